@@ -1,0 +1,1 @@
+"""Scripted baselines: the paper's controller as a policy, the paper's run, evaluation."""

@@ -1,0 +1,311 @@
+"""Rigid-body dynamics of the paper's front-steer, front-drive car, as pure array functions.
+
+All functions work on arrays with any number of leading batch axes: a state is ``(..., 5)`` (reduced
+form) or ``(..., 7)`` (the paper's form), a control is ``(..., 2)``; batch axes broadcast. No
+function loops over robots.
+
+Notation (spec section 2): M mass, I yaw inertia about the centre c, l wheelbase, theta body angle,
+phi steering angle, beta = theta + phi the front wheel's heading, u the front wheel's speed along
+beta. Inputs: tau1 = F1 [N], driving force at the front wheel along beta; tau2 = phi_dot [rad/s].
+
+Reduced state ``s = [x, y, theta, phi, u]`` (the nonholonomic constraints of eq (1) hold by
+construction)::
+
+    x_dot     = u (cos phi cos theta - 1/2 sin phi sin theta)
+    y_dot     = u (cos phi sin theta + 1/2 sin phi cos theta)
+    theta_dot = u sin phi / l
+    phi_dot   = tau2
+    u_dot     = (tau1 - 1/2 m_eff'(phi) u tau2) / m_eff(phi)
+
+with m_eff(phi) = M (cos^2 phi + 1/4 sin^2 phi) + (I/l^2) sin^2 phi, so that the kinetic energy is
+T = 1/2 m_eff u^2 = 1/2 M (x_dot^2 + y_dot^2) + 1/2 I theta_dot^2 and dT/dt = tau1 u exactly.
+
+The paper's form, eq (3)-(4): ``X = [x, x_dot, y, y_dot, theta, theta_dot, phi]``,
+X_dot = f(X) + G(X) U, with the corrected Appendix entries (errata 2-10); see ``docs/model.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carformation_env.params import VehicleParams
+
+__all__ = [
+    "REDUCED_DIM",
+    "FULL_DIM",
+    "CONTROL_DIM",
+    "X",
+    "Y",
+    "THETA",
+    "PHI",
+    "U",
+    "effective_mass",
+    "effective_mass_derivative",
+    "reduced_derivative",
+    "control_affine",
+    "full_derivative",
+    "body_accelerations",
+    "constraint_forces",
+    "reduced_to_full",
+    "full_to_reduced",
+    "wheel_speed",
+    "kinetic_energy",
+    "kinetic_energy_full",
+    "constraint_residual",
+    "center_velocity",
+    "check_array",
+]
+
+REDUCED_DIM = 5
+"""Length of the reduced state [x, y, theta, phi, u]."""
+FULL_DIM = 7
+"""Length of the paper's state [x, x_dot, y, y_dot, theta, theta_dot, phi] (eq 4)."""
+CONTROL_DIM = 2
+"""Length of the input U = [tau1, tau2] (eq 4)."""
+
+# Indices into the reduced state.
+X, Y, THETA, PHI, U = range(5)
+
+
+def check_array(value, name: str, last_dim: int, *, finite: bool = True) -> np.ndarray:
+    """Return ``value`` as a float array of shape ``(..., last_dim)``, or raise naming ``name``.
+
+    Raises ``ValueError`` if the last axis is not ``last_dim`` long or (with ``finite``) if any
+    entry is NaN or infinite.
+    """
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0 or arr.shape[-1] != last_dim:
+        raise ValueError(
+            f"{name} must have shape (..., {last_dim}), got shape {arr.shape}"
+        )
+    if finite and not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr!r}")
+    return arr
+
+
+def effective_mass(phi, params: VehicleParams):
+    """m_eff(phi) = M (cos^2 phi + 1/4 sin^2 phi) + (I/l^2) sin^2 phi [kg] (spec section 2)."""
+    s2 = np.sin(phi) ** 2
+    return params.mass * (1.0 - 0.75 * s2) + (params.inertia / params.wheelbase**2) * s2
+
+
+def effective_mass_derivative(phi, params: VehicleParams):
+    """d m_eff / d phi = 2 sin phi cos phi (I/l^2 - 3/4 M) [kg/rad]."""
+    return np.sin(2.0 * np.asarray(phi)) * (params.inertia / params.wheelbase**2
+                                            - 0.75 * params.mass)
+
+
+def center_velocity(state):
+    """World velocity (x_dot, y_dot) of the centre c from a reduced state; shape (..., 2)."""
+    state = np.asarray(state, dtype=np.float64)
+    th, ph, u = state[..., THETA], state[..., PHI], state[..., U]
+    cp, sp = np.cos(ph), 0.5 * np.sin(ph)
+    ct, st = np.cos(th), np.sin(th)
+    return np.stack((u * (cp * ct - sp * st), u * (cp * st + sp * ct)), axis=-1)
+
+
+def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleParams):
+    """Unchecked kernel of :func:`reduced_derivative` (used by the integrators)."""
+    th = state[..., THETA]
+    ph = state[..., PHI]
+    u = state[..., U]
+    tau1 = control[..., 0]
+    tau2 = control[..., 1]
+    cp = np.cos(ph)
+    sp = np.sin(ph)
+    ct = np.cos(th)
+    st = np.sin(th)
+    hsp = 0.5 * sp
+    il2 = params.inertia / params.wheelbase**2
+    s2 = sp * sp
+    m_eff = params.mass * (1.0 - 0.75 * s2) + il2 * s2
+    dm_eff = 2.0 * sp * cp * (il2 - 0.75 * params.mass)
+    tau2 = np.broadcast_to(tau2, np.broadcast_shapes(tau2.shape, u.shape))
+    out = np.empty(np.broadcast_shapes(state.shape, control.shape[:-1] + (REDUCED_DIM,)))
+    out[..., X] = u * (cp * ct - hsp * st)
+    out[..., Y] = u * (cp * st + hsp * ct)
+    out[..., THETA] = u * sp / params.wheelbase
+    out[..., PHI] = tau2
+    out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
+    return out
+
+
+def reduced_derivative(state, control, params: VehicleParams | None = None) -> np.ndarray:
+    """Time derivative of the reduced state ``[x, y, theta, phi, u]`` (spec section 2).
+
+    Args:
+        state: ``(..., 5)`` reduced states.
+        control: ``(..., 2)`` inputs ``[tau1 (N), tau2 (rad/s)]``, broadcast against ``state``.
+        params: vehicle parameters (default: Table 1).
+
+    Returns:
+        ``(..., 5)`` derivative ``[x_dot, y_dot, theta_dot, phi_dot, u_dot]``.
+    """
+    params = params or VehicleParams()
+    state = check_array(state, "state", REDUCED_DIM)
+    control = check_array(control, "control", CONTROL_DIM)
+    return _reduced_derivative(state, control, params)
+
+
+def wheel_speed(full_state, params: VehicleParams | None = None) -> np.ndarray:
+    """Front wheel speed u = x_dot cos beta + y_dot sin beta + (l/2) theta_dot sin phi, (...,)."""
+    params = params or VehicleParams()
+    X7 = np.asarray(full_state, dtype=np.float64)
+    beta = X7[..., 4] + X7[..., 6]
+    return (X7[..., 1] * np.cos(beta) + X7[..., 3] * np.sin(beta)
+            + 0.5 * params.wheelbase * X7[..., 5] * np.sin(X7[..., 6]))
+
+
+def reduced_to_full(state, params: VehicleParams | None = None) -> np.ndarray:
+    """Map ``(..., 5)`` reduced states to the paper's ``(..., 7)`` states (eq 4)."""
+    params = params or VehicleParams()
+    s = check_array(state, "state", REDUCED_DIM)
+    v = center_velocity(s)
+    out = np.empty(s.shape[:-1] + (FULL_DIM,))
+    out[..., 0] = s[..., X]
+    out[..., 1] = v[..., 0]
+    out[..., 2] = s[..., Y]
+    out[..., 3] = v[..., 1]
+    out[..., 4] = s[..., THETA]
+    out[..., 5] = s[..., U] * np.sin(s[..., PHI]) / params.wheelbase
+    out[..., 6] = s[..., PHI]
+    return out
+
+
+def full_to_reduced(full_state, params: VehicleParams | None = None) -> np.ndarray:
+    """Map the paper's ``(..., 7)`` states to reduced ``(..., 5)`` states.
+
+    The wheel speed is recovered by :func:`wheel_speed`; on states that violate the constraints
+    (see :func:`constraint_residual`) this is the projection along the front wheel's heading.
+    """
+    params = params or VehicleParams()
+    X7 = check_array(full_state, "full_state", FULL_DIM)
+    out = np.empty(X7.shape[:-1] + (REDUCED_DIM,))
+    out[..., X] = X7[..., 0]
+    out[..., Y] = X7[..., 2]
+    out[..., THETA] = X7[..., 4]
+    out[..., PHI] = X7[..., 6]
+    out[..., U] = wheel_speed(X7, params)
+    return out
+
+
+def body_accelerations(state, control, params: VehicleParams | None = None):
+    """Body-frame acceleration of c and yaw acceleration, spec section 2.
+
+    Returns ``(a_t, a_n, theta_ddot)``, each ``(...,)``: [x_ddot, y_ddot] = R(theta) [a_t, a_n].
+    """
+    params = params or VehicleParams()
+    s = check_array(state, "state", REDUCED_DIM)
+    c = check_array(control, "control", CONTROL_DIM)
+    M, I, l = params.mass, params.inertia, params.wheelbase
+    ph, u = s[..., PHI], s[..., U]
+    tau1, tau2 = c[..., 0], c[..., 1]
+    sp, cp = np.sin(ph), np.cos(ph)
+    D = l * l * effective_mass(ph, params)
+    a_t = -u * u * sp * sp / (2 * l) + (l * l * cp * tau1 - 0.25 * (4 * I + M * l * l) * u * sp
+                                         * tau2) / D
+    a_n = u * u * sp * cp / l + (0.5 * l * l * sp * tau1 + 0.5 * M * l * l * u * cp * tau2) / D
+    th_dd = (l * sp * tau1 + M * l * u * cp * tau2) / D
+    return a_t, a_n, th_dd
+
+
+def control_affine(full_state, params: VehicleParams | None = None):
+    """Drift f(X) and input matrix G(X) of eq (3)-(4), corrected (errata 2-10).
+
+    Args:
+        full_state: ``(..., 7)`` paper states ``[x, x_dot, y, y_dot, theta, theta_dot, phi]``.
+
+    Returns:
+        ``f`` of shape ``(..., 7)`` and ``G`` of shape ``(..., 7, 2)`` with
+        f = [x_dot, -y_dot theta_dot, y_dot, x_dot theta_dot, theta_dot, 0, 0] and the g_ij of
+        spec section 2, evaluated with u recovered by :func:`wheel_speed`.
+    """
+    params = params or VehicleParams()
+    X7 = check_array(full_state, "full_state", FULL_DIM)
+    M, I, l = params.mass, params.inertia, params.wheelbase
+    xd, yd, th, thd, ph = X7[..., 1], X7[..., 3], X7[..., 4], X7[..., 5], X7[..., 6]
+    u = wheel_speed(X7, params)
+    sp, cp = np.sin(ph), np.cos(ph)
+    st, ct = np.sin(th), np.cos(th)
+    D = l * l * effective_mass(ph, params)
+
+    f = np.zeros(X7.shape)
+    f[..., 0] = xd
+    f[..., 1] = -yd * thd  # f2 (erratum 4: equals the Appendix's f2 times W on the manifold)
+    f[..., 2] = yd
+    f[..., 3] = xd * thd  # f4
+    f[..., 4] = thd
+    # f6 = 0 and f7 = 0
+
+    G = np.zeros(X7.shape + (CONTROL_DIM,))
+    G[..., 1, 0] = l * l * (cp * ct - 0.5 * sp * st) / D  # g21, erratum 5
+    G[..., 3, 0] = l * l * (cp * st + 0.5 * sp * ct) / D  # g41, erratum 6
+    G[..., 5, 0] = l * sp / D  # g61, erratum 7
+    k = I + 0.25 * M * l * l
+    G[..., 1, 1] = -u * (k * sp * ct + 0.5 * M * l * l * cp * st) / D  # g22, erratum 8
+    G[..., 3, 1] = -u * (k * sp * st - 0.5 * M * l * l * cp * ct) / D  # g42, erratum 9
+    G[..., 5, 1] = M * l * u * cp / D  # g62, erratum 10
+    G[..., 6, 1] = 1.0  # phi_dot = tau2
+    return f, G
+
+
+def full_derivative(full_state, control, params: VehicleParams | None = None) -> np.ndarray:
+    """X_dot = f(X) + G(X) U for ``(..., 7)`` states and ``(..., 2)`` inputs (eq 3)."""
+    U_ = check_array(control, "control", CONTROL_DIM)
+    f, G = control_affine(full_state, params)
+    return f + np.einsum("...ij,...j->...i", G, U_)
+
+
+def constraint_forces(state, control, params: VehicleParams | None = None) -> np.ndarray:
+    """Lateral constraint forces ``(..., 2)``: [lambda1 (front, F2), lambda2 (rear, F3)] [N].
+
+    They are the Lagrange multipliers of eq (2) with the constraint rows of eq (1) (wheelbase l),
+    i.e. the forces the ground exerts on each wheel perpendicular to its heading [N].
+    """
+    params = params or VehicleParams()
+    s = check_array(state, "state", REDUCED_DIM)
+    c = check_array(control, "control", CONTROL_DIM)
+    M, I, l = params.mass, params.inertia, params.wheelbase
+    ph, u = s[..., PHI], s[..., U]
+    tau1, tau2 = c[..., 0], c[..., 1]
+    sp, cp = np.sin(ph), np.cos(ph)
+    D = l * l * effective_mass(ph, params)
+    lam1 = (-M * u * u * sp / (2 * l)
+            + ((3 * M * l * l - 4 * I) * np.sin(2 * ph) * tau1 / 8
+               - M * (4 * I + M * l * l) * u * tau2 / 4) / D)
+    lam2 = (-M * u * u * sp * cp / (2 * l)
+            + ((4 * I - M * l * l) * sp * tau1 + M * (4 * I - M * l * l) * u * cp * tau2)
+            / (4 * D))
+    return np.stack((lam1, lam2), axis=-1)
+
+
+def kinetic_energy(state, params: VehicleParams | None = None) -> np.ndarray:
+    """T = 1/2 m_eff(phi) u^2 [J] of ``(..., 5)`` reduced states."""
+    params = params or VehicleParams()
+    s = check_array(state, "state", REDUCED_DIM)
+    return 0.5 * effective_mass(s[..., PHI], params) * s[..., U] ** 2
+
+
+def kinetic_energy_full(full_state, params: VehicleParams | None = None) -> np.ndarray:
+    """T = 1/2 M (x_dot^2 + y_dot^2) + 1/2 I theta_dot^2 [J] of ``(..., 7)`` paper states."""
+    params = params or VehicleParams()
+    X7 = check_array(full_state, "full_state", FULL_DIM)
+    return 0.5 * params.mass * (X7[..., 1] ** 2 + X7[..., 3] ** 2) + 0.5 * params.inertia * X7[
+        ..., 5] ** 2
+
+
+def constraint_residual(full_state, params: VehicleParams | None = None) -> np.ndarray:
+    """Residual of the nonholonomic constraints eq (1), ``(..., 2)`` [m/s].
+
+    Row 0 (front wheel): x_dot sin beta - y_dot cos beta - (l/2) theta_dot cos phi;
+    row 1 (rear wheel):  x_dot sin theta - y_dot cos theta + (l/2) theta_dot.
+    Both vanish on physical states (eq 1 with d = l/2, erratum 1).
+    """
+    params = params or VehicleParams()
+    X7 = check_array(full_state, "full_state", FULL_DIM)
+    xd, yd, th, thd, ph = X7[..., 1], X7[..., 3], X7[..., 4], X7[..., 5], X7[..., 6]
+    beta = th + ph
+    h = 0.5 * params.wheelbase
+    front = xd * np.sin(beta) - yd * np.cos(beta) - h * thd * np.cos(ph)
+    rear = xd * np.sin(th) - yd * np.cos(th) + h * thd
+    return np.stack((front, rear), axis=-1)
