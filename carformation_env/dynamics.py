@@ -54,6 +54,7 @@ __all__ = [
     "constraint_residual",
     "center_velocity",
     "check_array",
+    "check_batch",
 ]
 
 REDUCED_DIM = 5
@@ -78,9 +79,31 @@ def check_array(value, name: str, last_dim: int, *, finite: bool = True) -> np.n
         raise ValueError(
             f"{name} must have shape (..., {last_dim}), got shape {arr.shape}"
         )
-    if finite and not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite (no NaN or inf), got {arr!r}")
+    if finite:
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            first = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise ValueError(
+                f"{name} must be finite (no NaN or inf): {int(bad.sum())} non-finite "
+                f"entr{'y' if bad.sum() == 1 else 'ies'}, first at index {first} = "
+                f"{arr[first]!r}"
+            )
     return arr
+
+
+def check_batch(state: np.ndarray, control: np.ndarray,
+                state_name: str = "state", control_name: str = "control") -> tuple[int, ...]:
+    """Broadcast batch shape of ``state`` ``(..., n)`` and ``control`` ``(..., 2)``.
+
+    Raises ``ValueError`` naming both arguments if their batch axes do not broadcast.
+    """
+    try:
+        return np.broadcast_shapes(state.shape[:-1], control.shape[:-1])
+    except ValueError:
+        raise ValueError(
+            f"{state_name} batch shape {state.shape[:-1]} and {control_name} batch shape "
+            f"{control.shape[:-1]} do not broadcast"
+        ) from None
 
 
 def effective_mass(phi, params: VehicleParams):
@@ -97,7 +120,7 @@ def effective_mass_derivative(phi, params: VehicleParams):
 
 def center_velocity(state):
     """World velocity (x_dot, y_dot) of the centre c from a reduced state; shape (..., 2)."""
-    state = np.asarray(state, dtype=np.float64)
+    state = check_array(state, "state", REDUCED_DIM)
     th, ph, u = state[..., THETA], state[..., PHI], state[..., U]
     cp, sp = np.cos(ph), 0.5 * np.sin(ph)
     ct, st = np.cos(th), np.sin(th)
@@ -144,13 +167,14 @@ def reduced_derivative(state, control, params: VehicleParams | None = None) -> n
     params = params or VehicleParams()
     state = check_array(state, "state", REDUCED_DIM)
     control = check_array(control, "control", CONTROL_DIM)
+    check_batch(state, control)
     return _reduced_derivative(state, control, params)
 
 
 def wheel_speed(full_state, params: VehicleParams | None = None) -> np.ndarray:
     """Front wheel speed u = x_dot cos beta + y_dot sin beta + (l/2) theta_dot sin phi, (...,)."""
     params = params or VehicleParams()
-    X7 = np.asarray(full_state, dtype=np.float64)
+    X7 = check_array(full_state, "full_state", FULL_DIM)
     beta = X7[..., 4] + X7[..., 6]
     return (X7[..., 1] * np.cos(beta) + X7[..., 3] * np.sin(beta)
             + 0.5 * params.wheelbase * X7[..., 5] * np.sin(X7[..., 6]))
@@ -197,6 +221,7 @@ def body_accelerations(state, control, params: VehicleParams | None = None):
     params = params or VehicleParams()
     s = check_array(state, "state", REDUCED_DIM)
     c = check_array(control, "control", CONTROL_DIM)
+    check_batch(s, c)
     M, I, l = params.mass, params.inertia, params.wheelbase
     ph, u = s[..., PHI], s[..., U]
     tau1, tau2 = c[..., 0], c[..., 1]
@@ -252,7 +277,9 @@ def control_affine(full_state, params: VehicleParams | None = None):
 def full_derivative(full_state, control, params: VehicleParams | None = None) -> np.ndarray:
     """X_dot = f(X) + G(X) U for ``(..., 7)`` states and ``(..., 2)`` inputs (eq 3)."""
     U_ = check_array(control, "control", CONTROL_DIM)
-    f, G = control_affine(full_state, params)
+    X7 = check_array(full_state, "full_state", FULL_DIM)
+    check_batch(X7, U_, "full_state", "control")
+    f, G = control_affine(X7, params)
     return f + np.einsum("...ij,...j->...i", G, U_)
 
 
@@ -265,6 +292,7 @@ def constraint_forces(state, control, params: VehicleParams | None = None) -> np
     params = params or VehicleParams()
     s = check_array(state, "state", REDUCED_DIM)
     c = check_array(control, "control", CONTROL_DIM)
+    check_batch(s, c)
     M, I, l = params.mass, params.inertia, params.wheelbase
     ph, u = s[..., PHI], s[..., U]
     tau1, tau2 = c[..., 0], c[..., 1]

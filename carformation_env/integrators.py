@@ -96,10 +96,11 @@ def step(
     params = params or VehicleParams()
     state = check_array(state, "state", REDUCED_DIM)
     control = check_array(control, "control", CONTROL_DIM)
-    check_positive("step", "dt", dt)
-    if method not in _SCHEMES:
+    check_positive("step", "dt", float(dt) if isinstance(dt, np.floating | np.integer) else dt)
+    if not isinstance(method, str) or method not in _SCHEMES:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    if not isinstance(substeps, (int, np.integer)) or substeps < 1:
+    if (isinstance(substeps, bool) or not isinstance(substeps, int | np.integer)
+            or substeps < 1):
         raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
     try:
         np.broadcast_shapes(state.shape[:-1], control.shape[:-1])
