@@ -6,7 +6,9 @@ The chain applied every control step, in this order::
       -> saturate: U / rho                 eq (13), rho = max(|tau1|/tau1max, |tau2|/tau2max, 1)
       -> lag: first-order 1/(tau_f s + 1)  eq (14)-(15), exact hold form by default (erratum 15)
       -> steering limit: clip tau2 so that |phi + tau2 dt| <= phi_max   (erratum 16)
-      -> plant (held over dt)
+      -> plant (held over dt), e.g. integrators.step
+      -> clamp_steering: clip phi of the new state to [-phi_max, phi_max] (removes the few-ulp
+         rounding excess that phi + tau2 dt can carry through the integrator)
 
 Every stage returns, per robot, a boolean saying whether it acted, for metrics and ``info``.
 The lag has state (its output and, for the paper's eq (15), the previous input), carried in
@@ -15,11 +17,12 @@ The lag has state (its output and, for the paper's eq (15), the previous input),
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env.dynamics import CONTROL_DIM, check_array
+from carformation_env.dynamics import CONTROL_DIM, PHI, REDUCED_DIM, check_array
 from carformation_env.params import ActuatorParams, check_positive
 
 __all__ = [
@@ -31,6 +34,7 @@ __all__ = [
     "limit_steering",
     "actuate",
     "steering_torque",
+    "clamp_steering",
 ]
 
 # Relative tolerance below which the lag is said not to have acted (its output equals its input).
@@ -62,20 +66,47 @@ class ActuatorReport(NamedTuple):
     """tau2 was clipped so that |phi| stays within phi_max (erratum 16)."""
 
 
+def _check_limits(limits) -> np.ndarray:
+    lim = np.asarray(limits, dtype=np.float64)
+    if lim.shape != (CONTROL_DIM,):
+        raise ValueError(f"limits must be (tau1max, tau2max), got shape {lim.shape}")
+    if not (np.isfinite(lim).all() and (lim > 0).all()):
+        raise ValueError(f"limits must be finite and > 0, got {tuple(lim.tolist())}")
+    return lim
+
+
+def _check_dt(owner: str, dt: float) -> None:
+    if isinstance(dt, np.floating | np.integer):
+        dt = float(dt)
+    check_positive(owner, "dt", dt)
+
+
 def saturate(command, limits) -> tuple[np.ndarray, np.ndarray]:
     """Common scaling of eq (13): ``U_s = U / rho`` keeps the direction of U.
 
+    The component that sets rho is set to exactly ``sign * limit`` (the literal eq (13)) and the
+    other is clipped to its limit, so ``|U_s| <= limits`` holds exactly, not only to rounding
+    (``U / rho`` alone can exceed a limit by one ulp).
+
     Args:
-        command: ``(..., 2)`` commands [tau1, tau2].
-        limits: (tau1max, tau2max), each > 0.
+        command: ``(..., 2)`` finite commands [tau1, tau2].
+        limits: (tau1max, tau2max), each finite and > 0.
 
     Returns:
         ``(U_s, saturated)``: scaled commands ``(..., 2)`` and flags ``(...,)`` where rho > 1.
+
+    Raises:
+        ValueError: naming ``command`` or ``limits``.
     """
-    command = np.asarray(command, dtype=np.float64)
-    lim = np.asarray(limits, dtype=np.float64)
-    rho = np.maximum(np.max(np.abs(command) / lim, axis=-1), 1.0)
-    return command / rho[..., None], rho > 1.0
+    command = check_array(command, "command", CONTROL_DIM)
+    lim = _check_limits(limits)
+    ratio = np.abs(command) / lim
+    rmax = np.max(ratio, axis=-1)
+    rho = np.maximum(rmax, 1.0)
+    saturated = rho > 1.0
+    scaled = np.clip(command / rho[..., None], -lim, lim)
+    at_limit = saturated[..., None] & (ratio == rmax[..., None])
+    return np.where(at_limit, np.copysign(lim, command), scaled), saturated
 
 
 def lag_init(command) -> LagState:
@@ -89,47 +120,98 @@ def lag_step(
 ) -> tuple[np.ndarray, LagState, np.ndarray, np.ndarray]:
     """Advance the actuator lag by one step of ``dt`` with input ``command`` (..., 2).
 
-    ``lag_mode="exact"``: tau_f <- e^-a tau_f + (1 - e^-a) tau, a = dt / tau_f (the exact
-    response to an input held over the step; a convex combination, so never beyond the limits).
-    ``lag_mode="paper"``: eq (15) as printed, tau_f(t+1) = tau_f(t) e^-a +
-    (tau(t+1) + tau(t) e^-a) dt / (2 tau_f); its DC gain (a/2) coth(a/2) exceeds 1, so the output
-    is clipped to the limits (erratum 15). ``lag_mode="none"`` or tau_f = 0: no lag.
+    With ``a = e^(-dt/tau_f)``:
+    ``lag_mode="exact"``: tau_f <- a tau_f + (1 - a) tau (the exact response to an input held
+    over the step; a convex combination, so within the limits whenever its inputs are).
+    ``lag_mode="paper"``: eq (15) as printed, tau_f(t+1) = tau_f(t) a +
+    (tau(t+1) + tau(t) a) dt / (2 tau_f); its DC gain (h/2) coth(h/2), h = dt/tau_f, exceeds 1
+    (erratum 15). ``lag_mode="none"`` or tau_f = 0: no lag.
+    In every mode the output is clipped to the limits; ``clipped`` says where that changed it
+    (in "exact" and "none" only for a lag state or command outside the limits).
 
     Returns:
-        ``(output, new_state, lagged, clipped)``.
+        ``(output, new_state, lagged, clipped)``; the flags are ``(...,)`` booleans.
+
+    Raises:
+        ValueError: naming ``command``, ``state`` or ``dt``.
     """
-    command = np.asarray(command, dtype=np.float64)
+    command = check_array(command, "command", CONTROL_DIM)
+    _check_dt("lag_step", dt)
+    prev_out = check_array(state.output, "state.output", CONTROL_DIM)
+    prev_in = check_array(state.previous_input, "state.previous_input", CONTROL_DIM)
+    for name, arr in (("state.output", prev_out), ("state.previous_input", prev_in)):
+        try:
+            np.broadcast_shapes(arr.shape, command.shape)
+        except ValueError:
+            raise ValueError(
+                f"lag {name} shape {arr.shape} does not broadcast with command shape "
+                f"{command.shape}"
+            ) from None
     tf = params.lag_time_constant
+    lim = np.asarray(params.limits)
     if params.lag_mode == "none" or tf == 0.0:
-        out = command
-        clipped = np.zeros(command.shape[:-1], dtype=bool)
+        raw = command
     else:
-        a = np.exp(-dt / tf)
+        a = math.exp(-dt / tf)
         if params.lag_mode == "exact":
-            out = a * state.output + (1.0 - a) * command
-            clipped = np.zeros(command.shape[:-1], dtype=bool)
+            raw = a * prev_out + (1.0 - a) * command
         else:  # "paper", eq (15)
-            raw = a * state.output + (command + a * state.previous_input) * (dt / (2.0 * tf))
-            lim = np.asarray(params.limits)
-            out = np.clip(raw, -lim, lim)
-            clipped = np.any(out != raw, axis=-1)
-    scale = np.asarray(params.limits)
-    lagged = np.any(np.abs(out - command) > _LAG_TOL * scale, axis=-1)
-    return out, LagState(out, command), lagged, clipped
+            raw = a * prev_out + (command + a * prev_in) * (dt / (2.0 * tf))
+    out = np.clip(raw, -lim, lim)
+    clipped = np.any(out != raw, axis=-1)
+    lagged = np.any(np.abs(out - command) > _LAG_TOL * lim, axis=-1)
+    return out, LagState(out, np.broadcast_to(command, out.shape).copy()), lagged, clipped
 
 
 def limit_steering(tau2, phi, dt: float, phi_max: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact steering-angle limit (erratum 16): clip tau2 to [-phi_max - phi, phi_max - phi]/dt.
 
     Since phi_dot = tau2 is held over the step, phi(t + dt) = phi + tau2 dt stays in
-    [-phi_max, phi_max] (to rounding). Returns ``(tau2_clipped, limited)``.
+    [-phi_max, phi_max] up to a few ulps of rounding in the integrator; :func:`clamp_steering`
+    removes those. For |phi| <= phi_max the clip only moves tau2 towards 0, so |tau2| never grows.
+    Returns ``(tau2_clipped, limited)``.
+
+    Raises:
+        ValueError: naming ``tau2``, ``phi``, ``dt`` or ``phi_max``.
     """
     tau2 = np.asarray(tau2, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
+    for name, arr in (("tau2", tau2), ("phi", phi)):
+        if not np.isfinite(arr).all():
+            raise ValueError(f"{name} must be finite (no NaN or inf)")
+    _check_dt("limit_steering", dt)
+    _check_phi_max(phi_max)
     lo = (-phi_max - phi) / dt
     hi = (phi_max - phi) / dt
     out = np.minimum(np.maximum(tau2, lo), hi)
     return out, out != tau2
+
+
+def _check_phi_max(phi_max: float) -> None:
+    if isinstance(phi_max, np.floating | np.integer):
+        phi_max = float(phi_max)
+    check_positive("steering limit", "phi_max", phi_max)
+    if phi_max >= math.pi / 2:
+        raise ValueError(f"phi_max must be < pi/2 rad (90 deg), got {phi_max!r}")
+
+
+def clamp_steering(state, phi_max: float) -> np.ndarray:
+    """Reduced states ``(..., 5)`` with phi clipped to [-phi_max, phi_max] (erratum 16).
+
+    Call it on the plant state after each integrator step. With tau2 from
+    :func:`limit_steering` the integrated phi = phi + tau2 dt can exceed phi_max by a few ulps
+    (rounding in the RK4 stages and in the substeps); this removes exactly that, so
+    ``|phi| <= phi_max`` holds exactly. A clipped phi keeps the state physical: the reduced form
+    satisfies the nonholonomic constraints for any phi. Returns a new array.
+
+    Raises:
+        ValueError: naming ``state`` or ``phi_max``.
+    """
+    state = check_array(state, "state", REDUCED_DIM)
+    _check_phi_max(phi_max)
+    out = state.copy()
+    out[..., PHI] = np.clip(state[..., PHI], -phi_max, phi_max)
+    return out
 
 
 def actuate(
@@ -140,7 +222,8 @@ def actuate(
     Args:
         command: ``(..., 2)`` commanded [tau1 (N), tau2 (rad/s)], finite.
         lag: the lag's state (see :func:`lag_init`).
-        phi: ``(...,)`` current steering angles [rad].
+        phi: ``(...,)`` current steering angles [rad], broadcastable to the command's batch
+            shape.
         dt: control step [s].
         params: actuator parameters.
 
@@ -150,7 +233,19 @@ def actuate(
     """
     params = params or ActuatorParams()
     command = check_array(command, "command", CONTROL_DIM)
-    check_positive("actuate", "dt", dt)
+    _check_dt("actuate", dt)
+    phi = np.asarray(phi, dtype=np.float64)
+    if not np.isfinite(phi).all():
+        raise ValueError("phi must be finite (no NaN or inf)")
+    try:
+        ok = np.broadcast_shapes(phi.shape, command.shape[:-1]) == command.shape[:-1]
+    except ValueError:
+        ok = False
+    if not ok:
+        raise ValueError(
+            f"phi shape {phi.shape} must broadcast to the command batch shape "
+            f"{command.shape[:-1]}"
+        )
     sat, saturated = saturate(command, params.limits)
     lagged_cmd, new_lag, lagged, clipped = lag_step(lag, sat, dt, params)
     tau2, limited = limit_steering(lagged_cmd[..., 1], phi, dt, params.phi_max)
