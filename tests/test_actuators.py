@@ -34,8 +34,10 @@ def test_saturation_keeps_direction_and_limits(t1, t2, l1, l2):
         return
     # same direction: parallel (cross product ~ 0), same signs, scaled by 1/rho
     assert abs(Us[0] * U[1] - Us[1] * U[0]) <= 4e-16 * abs(U[0] * U[1]) / ratio_in + 1e-300
-    assert np.array_equal(np.sign(Us), np.sign(U))
-    np.testing.assert_allclose(Us, U / ratio_in, rtol=4e-16, atol=0)
+    assert np.all(np.sign(Us) * np.sign(U) >= 0)  # no component flips sign
+    representable = np.abs(U) / ratio_in >= np.finfo(float).tiny  # not lost to underflow
+    assert np.array_equal(np.sign(Us)[representable], np.sign(U)[representable])
+    np.testing.assert_allclose(Us, U / ratio_in, rtol=4e-16, atol=1e-300)
     assert np.max(np.abs(Us) / lim) == 1.0
 
 
