@@ -1,0 +1,136 @@
+"""Artificial potential field, eq (21), corrected (erratum 21), as pure array functions.
+
+For robot i, the desired acceleration from the field is ``Lambda_dd_i = (F_agents + F_obstacles)/M``
+with, for every other robot j within the robot cut-off (centre distance R)::
+
+    F_ij = k_p g(R - R_R, robot_cutoff - R_R) (p_i - p_j)/R + k_d w(R) (v_j - v_i)
+
+and for every obstacle k (circle of radius r_k) within the obstacle cut-off (clearance
+c = |p_i - o_k| - r_k)::
+
+    F_ik = k_po g(c - R_o, obstacle_cutoff - R_o) (p_i - o_k)/|p_i - o_k| + k_do w_o(c) (v_k - v_i)
+
+where ``g(s, s_c) = 1/max(s, delta) - 1/s_c`` for s < s_c and 0 beyond: repulsive (erratum 21:
+the printed (x_j - x_i) attracts), bounded by 1/delta near and below the equilibrium distance,
+and continuous (zero) at the cut-off. The damping weight ``w = clip((cut - R)/(cut - R_eq), 0, 1)``
+tapers it linearly to zero at the cut-off (the printed damping acts at any range). All pairs
+j != i are summed (the printed j > i leaves the last robot with no avoidance), divided by M (the
+printed 1/m is the obstacle count). The paper's Lambda_dd_leader is not added: the predecessor's
+acceleration is already fed forward by eq (19)/(20).
+
+The switching signal of section 7 is ``sum_i sum_k |F_ik spring| / k_po`` [1/m].
+
+Cost is O(N^2 + N K) per environment (dense pairs); fine to a few hundred robots.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from carformation_env.presets import FieldParams
+
+__all__ = ["FieldResult", "field_acceleration", "obstacle_signal", "repulsion_profile"]
+
+
+class FieldResult(NamedTuple):
+    """Output of :func:`field_acceleration`."""
+
+    acc: np.ndarray
+    """``(..., N, 2)`` [m/s^2], total field acceleration Lambda_dd of eq (21), /M."""
+    robot_acc: np.ndarray
+    """``(..., N, 2)`` [m/s^2], the agent part."""
+    obstacle_acc: np.ndarray
+    """``(..., N, 2)`` [m/s^2], the obstacle part."""
+    obstacle_force: np.ndarray
+    """``(..., N)`` [1/m], per robot sum over obstacles of |spring force| / k_po."""
+    obstacle_force_sum: np.ndarray
+    """``(...)`` [1/m], the switching signal: ``obstacle_force`` summed over robots."""
+
+
+def repulsion_profile(gap, cutoff_gap, delta: float):
+    """g(s, s_c) = 1/max(s, delta) - 1/s_c for s < s_c, else 0 (s_c may be inf)."""
+    gap = np.asarray(gap, dtype=np.float64)
+    g = 1.0 / np.maximum(gap, delta) - 1.0 / cutoff_gap
+    return np.where(gap < cutoff_gap, np.maximum(g, 0.0), 0.0)
+
+
+def _taper(gap, cutoff_gap):
+    if np.isinf(cutoff_gap):
+        return np.ones_like(gap)
+    return np.clip(1.0 - gap / cutoff_gap, 0.0, 1.0)
+
+
+def _obstacle_terms(p, obstacle_positions, obstacle_radii, params: FieldParams):
+    op = np.asarray(obstacle_positions, dtype=np.float64)
+    orad = np.asarray(obstacle_radii, dtype=np.float64)
+    od = p[..., :, None, :] - op[..., None, :, :]  # (..., N, K, 2)
+    D = np.sqrt(od[..., 0] ** 2 + od[..., 1] ** 2)
+    clear = D - orad[..., None, :]
+    ogap = clear - params.R_o
+    ocut = params.obstacle_cutoff - params.R_o
+    oin = clear < params.obstacle_cutoff
+    g = np.where(oin, repulsion_profile(ogap, ocut, params.delta), 0.0)
+    return od, D, ogap, ocut, oin, g
+
+
+def obstacle_signal(positions, obstacle_positions, obstacle_radii, params: FieldParams):
+    """The switching signal ``(...)`` [1/m] alone: sum over robots and obstacles of |F|/k_po.
+
+    Bit-identical to ``field_acceleration(...).obstacle_force_sum`` on the same inputs.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params)[-1]
+    return g.sum(-1).sum(-1)
+
+
+def field_acceleration(
+    positions,
+    velocities,
+    obstacle_positions,
+    obstacle_velocities,
+    obstacle_radii,
+    params: FieldParams,
+    mass: float,
+) -> FieldResult:
+    """Eq (21) corrected, for all robots at once.
+
+    Args:
+        positions, velocities: ``(..., N, 2)`` robot centres [m] and their velocities [m/s].
+        obstacle_positions, obstacle_velocities: ``(..., K, 2)``; K may be 0.
+        obstacle_radii: ``(..., K)`` [m].
+        params: field parameters.
+        mass: M [kg], force to acceleration.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    v = np.asarray(velocities, dtype=np.float64)
+    n = p.shape[-2]
+    # Robot-robot.
+    diff = p[..., :, None, :] - p[..., None, :, :]  # (..., N, N, 2): p_i - p_j
+    R = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
+    eye = np.eye(n, dtype=bool)
+    gap = R - params.R_R
+    cut = params.robot_cutoff - params.R_R
+    inrange = (R < params.robot_cutoff) & ~eye
+    spring = params.k_p * repulsion_profile(gap, cut, params.delta)
+    Rs = np.where(R > 1e-12, R, 1.0)
+    coef = np.where(inrange, spring / Rs, 0.0)
+    f_robot = np.einsum("...ij,...ijk->...ik", coef, diff)
+    if params.k_d > 0:
+        w = np.where(inrange, params.k_d * _taper(np.maximum(gap, 0.0), cut), 0.0)
+        # sum_j w_ij (v_j - v_i)
+        f_robot = f_robot + np.einsum("...ij,...jk->...ik", w, v) - w.sum(-1)[..., None] * v
+    # Robot-obstacle.
+    ov = np.asarray(obstacle_velocities, dtype=np.float64)
+    od, D, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params)
+    Ds = np.where(D > 1e-12, D, 1.0)
+    f_obs = np.einsum("...ik,...ikj->...ij", params.k_po * g / Ds, od)
+    if params.k_do > 0:
+        wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
+        f_obs = f_obs + np.einsum("...ik,...kj->...ij", wo, ov) - wo.sum(-1)[..., None] * v
+    per_robot = g.sum(-1)
+    inv_m = 1.0 / mass
+    ra = f_robot * inv_m
+    oa = f_obs * inv_m
+    return FieldResult(ra + oa, ra, oa, per_robot, per_robot.sum(-1))

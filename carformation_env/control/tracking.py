@@ -1,0 +1,105 @@
+"""Feedback-linearising tracking controller, eq (8)-(10), in the closed form of spec section 3.
+
+For a reduced state ``[x, y, theta, phi, u]`` and a desired centre trajectory (position, velocity,
+acceleration), the outer loop is eq (8)::
+
+    V = [xdd_d - k1 (xd - xd_d) - k2 (x - x_d),  ydd_d - k3 (yd - yd_d) - k4 (y - y_d)]
+
+(erratum 13: k1, k3 velocity gains, k2, k4 position gains), with the position error clipped to the
+norm ``position_error_bound`` (spec section 7). The inner loop inverts the decoupling matrix E of
+eq (7) in closed form::
+
+    w_t =  cos(theta) (Vx + yd thd) + sin(theta) (Vy - xd thd)
+    w_n = -sin(theta) (Vx + yd thd) + cos(theta) (Vy - xd thd)
+    tau1 = M cos(phi) w_t + 2 c_n sin(phi) w_n
+    tau2 = (2 cos(phi) w_n - sin(phi) w_t) / u_reg,   u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1
+
+so that, before the actuators, xdd = Vx and ydd = Vy exactly (eq 11). The wheel speed is
+regularised inside the controller only (erratum 12); the physical state is never changed.
+
+All functions are pure and work on arrays with any leading batch axes ``(..., 5)``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from carformation_env.params import VehicleParams
+from carformation_env.presets import ControllerParams
+
+__all__ = ["outer_loop", "linearizing_command", "tracking_command"]
+
+
+def outer_loop(pos, vel, pos_d, vel_d, acc_d, gains: ControllerParams) -> np.ndarray:
+    """Eq (8): the artificial input V ``(..., 2)`` from the tracking errors.
+
+    The position error ``pos - pos_d`` is clipped to the norm ``gains.position_error_bound``.
+    """
+    e = np.asarray(pos, dtype=np.float64) - pos_d
+    bound = gains.position_error_bound
+    if np.isfinite(bound):
+        n = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2)
+        scale = bound / np.maximum(n, bound)
+        e = e * scale[..., None]
+    ev = np.asarray(vel, dtype=np.float64) - vel_d
+    V = np.empty(np.broadcast_shapes(e.shape, ev.shape, np.shape(acc_d)))
+    V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * e[..., 0]
+    V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * e[..., 1]
+    return V
+
+
+def linearizing_command(state, V, vehicle: VehicleParams, u_min: float) -> np.ndarray:
+    """Eq (10) in closed form: the command ``(..., 2)`` [tau1 N, tau2 rad/s] making xdd = V.
+
+    Args:
+        state: ``(..., 5)`` reduced states.
+        V: ``(..., 2)`` desired centre accelerations in the world frame [m/s^2].
+        vehicle: vehicle parameters (M, I, wheelbase).
+        u_min: speed regularisation [m/s] (erratum 12).
+    """
+    state = np.asarray(state, dtype=np.float64)
+    th = state[..., 2]
+    ph = state[..., 3]
+    u = state[..., 4]
+    ct, st = np.cos(th), np.sin(th)
+    cp, sp = np.cos(ph), np.sin(ph)
+    hsp = 0.5 * sp
+    xd = u * (cp * ct - hsp * st)
+    yd = u * (cp * st + hsp * ct)
+    thd = u * sp / vehicle.wheelbase
+    ax = V[..., 0] + yd * thd
+    ay = V[..., 1] - xd * thd
+    w_t = ct * ax + st * ay
+    w_n = -st * ax + ct * ay
+    u_reg = np.where(u >= 0.0, np.maximum(u, u_min), np.minimum(u, -u_min))
+    out = np.empty(np.broadcast_shapes(u.shape, V.shape[:-1]) + (2,))
+    out[..., 0] = vehicle.mass * cp * w_t + 2.0 * vehicle.c_n * sp * w_n
+    out[..., 1] = (2.0 * cp * w_n - sp * w_t) / u_reg
+    return out
+
+
+def tracking_command(
+    state, pos_d, vel_d, acc_d, gains: ControllerParams, vehicle: VehicleParams
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq (8)-(10): command ``(..., 2)`` and V ``(..., 2)`` tracking a desired centre trajectory.
+
+    Args:
+        state: ``(..., 5)`` reduced states ``[x, y, theta, phi, u]``.
+        pos_d, vel_d, acc_d: ``(..., 2)`` desired centre position [m], velocity [m/s] and
+            acceleration [m/s^2] in the world frame.
+        gains: controller parameters (Table 1 gains, u_min, error bound).
+        vehicle: vehicle parameters.
+
+    Returns:
+        ``(command, V)``: the command before the actuators, and the V of eq (8).
+    """
+    state = np.asarray(state, dtype=np.float64)
+    th = state[..., 2]
+    ph = state[..., 3]
+    u = state[..., 4]
+    cp, sp = np.cos(ph), 0.5 * np.sin(ph)
+    ct, st = np.cos(th), np.sin(th)
+    vel = np.stack((u * (cp * ct - sp * st), u * (cp * st + sp * ct)), axis=-1)
+    V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
+                   np.asarray(acc_d, dtype=np.float64), gains)
+    return linearizing_command(state, V, vehicle, gains.u_min), V

@@ -1,0 +1,262 @@
+"""Controller, potential-field, switching and formation parameters, as named presets.
+
+Every field carries its unit, the paper's symbol and equation, and the erratum of the
+project's model-and-errata spec where the value departs from the paper. Two presets ship:
+
+``"paper-calibrated"`` (the default)
+    The calibration of spec section 7, with which the seven-robot run meets the paper's claims:
+    k_po = 40 (1000x the printed 0.04, erratum 22), switching thresholds stated as F/k_po
+    (0.25 and 1.0 m^-1), robot and obstacle sensing cut-offs with the forces shifted to zero there
+    (erratum 21), a 0.5 m bound on the position error fed to eq (8), slots blended over 12 s
+    after a switch, hysteresis and a 3 s dwell.
+``"paper-literal"``
+    The printed numbers (Table 1): k_po = 0.04, F1c = 60 N, F2c = 150 N, no cut-offs, no error
+    bound, no blend, no hysteresis. Only the sign and singularity fixes of erratum 21 remain
+    (a robot cannot be attracted into another, and the force is bounded), because without them
+    the equations cannot be evaluated. With these numbers the thresholds are never reached and a
+    robot aimed at an obstacle drives through it (erratum 22).
+
+``get_preset(name)`` returns a :class:`Preset`; unknown names raise ``ValueError`` listing the
+allowed ones.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from dataclasses import field as dc_field
+
+from carformation_env.params import check_nonnegative, check_positive
+
+__all__ = [
+    "ControllerParams",
+    "FieldParams",
+    "SwitchingParams",
+    "FormationParams",
+    "Preset",
+    "PRESETS",
+    "PRESET_NAMES",
+    "DEFAULT_PRESET",
+    "get_preset",
+]
+
+
+def _check_pos_or_inf(owner: str, name: str, value: float) -> None:
+    if not isinstance(value, (int, float)) or isinstance(value, bool):
+        raise TypeError(f"{owner}.{name} must be a real number, got {type(value).__name__}")
+    if math.isnan(value) or value <= 0:
+        raise ValueError(f"{owner}.{name} must be > 0 (inf allowed), got {value!r}")
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Feedback-linearising tracking controller, eq (8)-(10) (spec section 3)."""
+
+    k1: float = 20.0
+    """k1 [1/s], velocity gain in x, eq (8)-(9), Table 1 (erratum 13: k1, k3 multiply the
+    velocity error, k2, k4 the position error; poles -0.25 and -19.7 1/s)."""
+    k2: float = 5.0
+    """k2 [1/s^2], position gain in x, eq (8)-(9), Table 1."""
+    k3: float = 25.0
+    """k3 [1/s], velocity gain in y, eq (8)-(9), Table 1 (poles -0.24 and -24.8 1/s)."""
+    k4: float = 6.0
+    """k4 [1/s^2], position gain in y, eq (8)-(9), Table 1."""
+    u_min: float = 0.05
+    """u_min [m/s], the wheel speed is regularised to sgn(u) max(|u|, u_min) inside the controller
+    only (erratum 12; the paper clamps the physical state instead)."""
+    position_error_bound: float = 0.5
+    """e_max [m], the position error (x - x_d, y - y_d) fed to eq (8) is clipped to this norm
+    (spec section 7: without it a robot that fell behind catches up at 1.5-2 m/s and weaves).
+    inf disables it (the paper)."""
+
+    def __post_init__(self) -> None:
+        for name in ("k1", "k2", "k3", "k4", "u_min"):
+            check_positive("ControllerParams", name, getattr(self, name))
+        _check_pos_or_inf("ControllerParams", "position_error_bound", self.position_error_bound)
+
+
+@dataclass(frozen=True)
+class FieldParams:
+    """Artificial potential field, eq (21), corrected (erratum 21).
+
+    Agent term on robot i from robot j at centre distance R < robot_cutoff::
+
+        F = k_p (1/max(R - R_R, delta) - 1/(robot_cutoff - R_R)) (p_i - p_j)/R
+            + k_d w(R) (v_j - v_i),     w(R) = clip((robot_cutoff - R)/(robot_cutoff - R_R), 0, 1)^2
+
+    Obstacle term from obstacle k (radius r_k) at clearance c = |p_i - o_k| - r_k < obstacle_cutoff,
+    the same with k_po, k_do, R_o. The acceleration is F / M (the paper's "1/m" is the obstacle
+    count, erratum 21).
+    """
+
+    k_p: float = 3.0
+    """k_p [N m], robot-robot spring coefficient, eq (21), Table 1."""
+    k_d: float = 26.0
+    """k_d [N s/m], robot-robot damping coefficient, eq (21), Table 1; tapered to zero at the
+    robot cut-off (spec section 7: so a 1 m convoy feels no force at rest)."""
+    R_R: float = 0.1
+    """R_R [m], robot-robot equilibrium (minimum allowable) centre distance, eq (21), Table 1."""
+    robot_cutoff: float = 0.9
+    """[m], robot sensing radius: no agent force beyond this centre distance (spec section 6);
+    inf = unlimited (the paper)."""
+    k_po: float = 40.0
+    """k_po [N m], obstacle spring coefficient, eq (21). Table 1 prints 0.04; 40 (1000x) is the
+    calibration of spec section 7 (erratum 22)."""
+    k_do: float = 0.04
+    """k_do [N s/m], obstacle damping coefficient, eq (21), Table 1; only within the cut-off."""
+    R_o: float = 0.2
+    """R_o [m], robot-obstacle equilibrium clearance (from the obstacle's surface), eq (21),
+    Table 1."""
+    obstacle_cutoff: float = 1.5
+    """[m], obstacle sensing range as clearance from the obstacle's surface (spec section 7);
+    inf = unlimited (the paper)."""
+    delta: float = 0.05
+    """delta [m], the spring's 1/(R - R_eq) is evaluated at max(R - R_eq, delta), so the force is
+    bounded by k/delta near and below the equilibrium distance (erratum 21: the printed term is
+    singular at R_R and flips sign below it)."""
+
+    def __post_init__(self) -> None:
+        for name in ("k_p", "k_d", "k_po", "k_do"):
+            check_nonnegative("FieldParams", name, getattr(self, name))
+        for name in ("R_R", "R_o", "delta"):
+            check_positive("FieldParams", name, getattr(self, name))
+        _check_pos_or_inf("FieldParams", "robot_cutoff", self.robot_cutoff)
+        _check_pos_or_inf("FieldParams", "obstacle_cutoff", self.obstacle_cutoff)
+        if self.robot_cutoff <= self.R_R:
+            raise ValueError(
+                f"FieldParams.robot_cutoff must exceed R_R={self.R_R}, got {self.robot_cutoff!r}"
+            )
+        if self.obstacle_cutoff <= self.R_o:
+            raise ValueError(
+                f"FieldParams.obstacle_cutoff must exceed R_o={self.R_o}, "
+                f"got {self.obstacle_cutoff!r}"
+            )
+
+
+@dataclass(frozen=True)
+class SwitchingParams:
+    """Formation switching, paper section 7.
+
+    The signal is the summed magnitude of the obstacle spring forces on all robots divided by
+    k_po, S = sum_i sum_k |F_ik| / k_po [1/m], shared by all robots. The formation tightens from
+    level m to m + 1 when S > thresholds[m], and loosens from m back to m - 1 when
+    S < hysteresis * thresholds[m - 1] after at least ``dwell_time`` in level m.
+    """
+
+    thresholds: tuple[float, ...] = (0.25, 1.0)
+    """[1/m], F/k_po thresholds for each tightening (paper: F1c, F2c). Calibrated (spec section
+    7): 0.25 and 1.0 m^-1, i.e. F1c = 10 N, F2c = 40 N at k_po = 40. The printed 60 N and 150 N at
+    k_po = 0.04 are 1500 and 3750 m^-1 (erratum 22). Strictly increasing."""
+    hysteresis: float = 0.5
+    """[-], loosen only below this fraction of the threshold that tightened (spec section 6);
+    1 = no hysteresis (the paper)."""
+    dwell_time: float = 3.0
+    """[s], minimum time in a formation before loosening (spec section 7); 0 = none (the paper)."""
+    blend_time: float = 12.0
+    """[s], after a switch each slot moves from the old formation's to the new one along a smooth
+    step (C2 quintic) in the world frame over this time (spec section 7: jumping slots, or a 2 s
+    blend, turn robots past 90 deg); 0 = jump (the paper)."""
+
+    def __post_init__(self) -> None:
+        th = self.thresholds
+        if not isinstance(th, tuple) or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in th
+        ):
+            raise TypeError(f"SwitchingParams.thresholds must be a tuple of numbers, got {th!r}")
+        for v in th:
+            if not math.isfinite(v) or v <= 0:
+                raise ValueError(f"SwitchingParams.thresholds must be finite and > 0, got {th!r}")
+        if any(b <= a for a, b in zip(th, th[1:], strict=False)):
+            raise ValueError(f"SwitchingParams.thresholds must be strictly increasing, got {th!r}")
+        check_positive("SwitchingParams", "hysteresis", self.hysteresis)
+        if self.hysteresis > 1.0:
+            raise ValueError(
+                f"SwitchingParams.hysteresis must be in (0, 1], got {self.hysteresis!r}"
+            )
+        check_nonnegative("SwitchingParams", "dwell_time", self.dwell_time)
+        check_nonnegative("SwitchingParams", "blend_time", self.blend_time)
+
+
+@dataclass(frozen=True)
+class FormationParams:
+    """Distances and bearings of the paper's three formations, Table 1, corrected (errata 18-20).
+
+    Bearings are measured in the predecessor's body frame (erratum 18), counter-clockwise from its
+    heading; followers sit behind their predecessor (bearings in (90, 270) deg; erratum 19, 20).
+    """
+
+    arrowhead_distance: float = 1.6
+    """L^1 [m], arrowhead separation, Table 1."""
+    arrowhead_bearing_left: float = 135.0
+    """alpha^1 [deg] of the left wing (0-based odd robots 1, 3, 5, ...; the paper's even robots),
+    Table 1 (erratum 18: the paper's odd bearings start at robot 2)."""
+    arrowhead_bearing_right: float = 225.0
+    """alpha^1 [deg] of the right wing (0-based even robots 2, 4, 6, ...), Table 1."""
+    double_line_front_distance: float = 1.0
+    """L^2_2 = L^2_3 [m], distance of the two column heads from the leader, Table 1."""
+    double_line_front_bearing_left: float = 135.0
+    """alpha^2_2 [deg], bearing of the left column head from the leader, Table 1."""
+    double_line_front_bearing_right: float = 225.0
+    """alpha^2_3 [deg], bearing of the right column head from the leader, Table 1."""
+    double_line_distance: float = 1.6
+    """L^2_i [m], spacing within each column, Table 1."""
+    double_line_bearing: float = 180.0
+    """alpha^2_i [deg], bearing within each column: 180 (erratum 19; Table 1 prints 0, which puts
+    the columns ahead of the leader)."""
+    convoy_distance: float = 1.0
+    """L^3 [m], convoy spacing, eq (20), Table 1 (erratum 20: behind the predecessor)."""
+
+    def __post_init__(self) -> None:
+        for name in ("arrowhead_distance", "double_line_front_distance", "double_line_distance",
+                     "convoy_distance"):
+            check_positive("FormationParams", name, getattr(self, name))
+        for name in ("arrowhead_bearing_left", "arrowhead_bearing_right",
+                     "double_line_front_bearing_left", "double_line_front_bearing_right",
+                     "double_line_bearing"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"FormationParams.{name} must be a finite angle in deg, got {v!r}")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named set of controller, field, switching and formation parameters."""
+
+    name: str
+    """The preset's name, as accepted by :func:`get_preset`."""
+    controller: ControllerParams = dc_field(default_factory=ControllerParams)
+    """Tracking controller, eq (8)-(10)."""
+    field: FieldParams = dc_field(default_factory=FieldParams)
+    """Potential field, eq (21)."""
+    switching: SwitchingParams = dc_field(default_factory=SwitchingParams)
+    """Formation switching, section 7."""
+    formation: FormationParams = dc_field(default_factory=FormationParams)
+    """Formation geometry, Table 1."""
+
+
+PRESETS: dict[str, Preset] = {
+    "paper-calibrated": Preset("paper-calibrated"),
+    "paper-literal": Preset(
+        "paper-literal",
+        controller=ControllerParams(position_error_bound=math.inf),
+        field=FieldParams(
+            k_po=0.04, robot_cutoff=math.inf, obstacle_cutoff=math.inf, delta=0.01
+        ),
+        switching=SwitchingParams(
+            thresholds=(60.0 / 0.04, 150.0 / 0.04), hysteresis=1.0, dwell_time=0.0,
+            blend_time=0.0,
+        ),
+    ),
+}
+PRESET_NAMES: tuple[str, ...] = tuple(PRESETS)
+DEFAULT_PRESET = "paper-calibrated"
+
+
+def get_preset(name: str = DEFAULT_PRESET) -> Preset:
+    """The preset called ``name``; raises ``ValueError`` naming the allowed names."""
+    try:
+        return PRESETS[name]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"unknown preset {name!r}; allowed: {list(PRESET_NAMES)}"
+        ) from None

@@ -1,0 +1,452 @@
+"""The simulation as three pure functions on a plain-array state.
+
+::
+
+    state = reset(scenario, rng)                          # WorldState
+    command, cinfo = scripted_command(state, scenario)   # the paper's controller, (N, 2)
+    state, sinfo = step(state, command, scenario, cinfo) # actuators, RK4, obstacles, switching
+
+:class:`WorldState` is a NamedTuple of numpy arrays and Python scalars (no callables): it pickles
+and deep-copies, and the same seed gives a bit-identical trajectory. ``step`` never calls the
+controller: an environment may pass any command (torque mode), the scripted one plus a residual
+(residual mode), or the scripted one alone (the paper's run).
+
+The scripted command for every robot at time t (paper sections 3-7, with spec section 7's
+findings): the leader tracks its path; each follower tracks its slot, computed from its
+predecessor's *current* measured pose (one gather by predecessor index), blended between
+formations after a switch; desired velocity and acceleration are the predecessor's measured ones
+(no theta-dot feed-forward); the field of eq (21) is added to the desired acceleration; eq (8)-(10)
+give the command. The measured acceleration of a robot is that of its current state under the
+input applied over the last step (what an accelerometer reads).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from carformation_env import actuators, dynamics, geometry, integrators
+from carformation_env.control.field import field_acceleration, obstacle_signal
+from carformation_env.control.formations import (
+    FormationTable,
+    chain_targets,
+    formation_table,
+    rigid_offsets,
+    slot_positions,
+    stack_tables,
+)
+from carformation_env.control.paths import path_eval
+from carformation_env.control.switching import (
+    SwitchState,
+    blend_weights,
+    switch_update,
+)
+from carformation_env.control.tracking import tracking_command
+from carformation_env.presets import Preset, get_preset
+from carformation_env.scenario import Scenario
+
+__all__ = [
+    "WorldState",
+    "ControlInfo",
+    "StepInfo",
+    "reset",
+    "scripted_command",
+    "step",
+    "formation_slots",
+    "relative_errors",
+    "measured_acceleration",
+    "mode_names",
+]
+
+
+class WorldState(NamedTuple):
+    """Everything that evolves in one run (N robots, K obstacles, M formation levels)."""
+
+    t: float
+    """[s], simulated time."""
+    step_count: int
+    """Number of steps taken since reset."""
+    robots: np.ndarray
+    """``(N, 5)`` reduced states [x m, y m, theta rad, phi rad, u m/s]; robot 0 is the leader.
+    theta is not wrapped."""
+    lag: actuators.LagState
+    """Actuator lag state (eq 14-15), ``(N, 2)`` arrays."""
+    command: np.ndarray
+    """``(N, 2)`` last command passed to :func:`step`, before the actuators [N, rad/s]."""
+    applied: np.ndarray
+    """``(N, 2)`` input held over the last step, after the actuators [N, rad/s]."""
+    obstacle_positions: np.ndarray
+    """``(K, 2)`` [m], obstacle centres at ``t``."""
+    obstacle_velocities: np.ndarray
+    """``(K, 2)`` [m/s], obstacle velocities at ``t``."""
+    obstacle_radii: np.ndarray
+    """``(K,)`` [m], obstacle radii."""
+    obstacle_origin: np.ndarray
+    """``(K, 2)`` [m], centres at t = 0 of constant-velocity obstacles (centre = origin + v t)."""
+    obstacle_path: np.ndarray
+    """``(K,)`` int, index into ``scenario.obstacles`` of obstacles moving along a path, else -1."""
+    mode: int
+    """Index into ``scenario.formations`` of the current (target) formation."""
+    mode_time: float
+    """[s], time since the last formation switch (or reset)."""
+    blend_from: np.ndarray
+    """``(M,)`` formation weights when the last switch happened (see control.switching)."""
+    blend_elapsed: float
+    """[s], time since the last switch's blend began (inf: no blend since reset)."""
+    switch_signal: float
+    """[1/m], the last switching signal sum |F_obstacle| / k_po (section 7)."""
+
+
+class ControlInfo(NamedTuple):
+    """What :func:`scripted_command` computed, per robot (everything observations and plots use)."""
+
+    slot: np.ndarray
+    """``(N, 2)`` [m], desired position (x_d, y_d) in the world frame (leader: its path)."""
+    desired_vel: np.ndarray
+    """``(N, 2)`` [m/s], desired velocity fed to eq (8)."""
+    feedforward_acc: np.ndarray
+    """``(N, 2)`` [m/s^2], desired acceleration from the chain / path, without the field."""
+    field_acc: np.ndarray
+    """``(N, 2)`` [m/s^2], Lambda_dd of eq (21) (agents + obstacles, /M)."""
+    desired_acc: np.ndarray
+    """``(N, 2)`` [m/s^2], total desired acceleration = feedforward_acc + field_acc."""
+    V: np.ndarray
+    """``(N, 2)`` [m/s^2], the artificial input V of eq (8)."""
+    predecessor: np.ndarray
+    """``(N,)`` int, predecessor in the current formation (-1 for the leader)."""
+    obstacle_force: np.ndarray
+    """``(N,)`` [1/m], per robot sum over obstacles of |spring force| / k_po."""
+    obstacle_force_sum: float
+    """[1/m], the switching signal (section 7), shared by all robots."""
+    velocity: np.ndarray
+    """``(N, 2)`` [m/s], measured centre velocities."""
+    acceleration: np.ndarray
+    """``(N, 2)`` [m/s^2], measured centre accelerations (current state, last applied input)."""
+    weights: np.ndarray
+    """``(M,)``, formation blend weights (one-hot outside a blend)."""
+    command: np.ndarray
+    """``(N, 2)`` [N, rad/s], the scripted command (before the actuators)."""
+
+
+class StepInfo(NamedTuple):
+    """What happened in one :func:`step`, evaluated at the new state (per robot unless said)."""
+
+    command: np.ndarray
+    """``(N, 2)``, the command passed in, before the actuators."""
+    applied: np.ndarray
+    """``(N, 2)``, the input held over the step, after saturation, lag and steering limit."""
+    saturated: np.ndarray
+    """``(N,)`` bool, eq (13) scaled the command."""
+    lagged: np.ndarray
+    """``(N,)`` bool, the lag's output differed from its input."""
+    steering_limited: np.ndarray
+    """``(N,)`` bool, tau2 was clipped to keep |phi| <= phi_max."""
+    body_overlap: np.ndarray
+    """``(N,)`` bool, the robot's body rectangle overlaps another's."""
+    too_close: np.ndarray
+    """``(N,)`` bool, centre distance to another robot < R_R."""
+    obstacle_collision: np.ndarray
+    """``(N,)`` bool, clearance to an obstacle (centre distance - radius) < R_o."""
+    collision: np.ndarray
+    """``(N,)`` bool, any of the three above."""
+    nearest_robot_distance: np.ndarray
+    """``(N,)`` [m], centre distance to the nearest other robot."""
+    nearest_obstacle_clearance: np.ndarray
+    """``(N,)`` [m], clearance to the nearest obstacle (inf without obstacles)."""
+    formation_error: np.ndarray
+    """``(N,)`` [m], distance from each robot to its (blended) slot; the leader's to its path."""
+    slot: np.ndarray
+    """``(N, 2)`` [m], the slots at the new state."""
+    mode: int
+    """Formation index after the step."""
+    switched: bool
+    """The formation changed in this step."""
+    switch_signal: float
+    """[1/m], the switching signal the decision used."""
+
+
+class _Context(NamedTuple):
+    preset: Preset
+    tables: FormationTable  # (M, N)
+    n_modes: int
+    schedule_t: np.ndarray
+    schedule_mode: np.ndarray
+    path_obstacles: tuple  # ((k, PathSpec), ...)
+
+
+_CTX: dict[int, tuple[Scenario, _Context]] = {}
+
+
+def _context(scenario: Scenario) -> _Context:
+    hit = _CTX.get(id(scenario))
+    if hit is not None and hit[0] is scenario:
+        return hit[1]
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    preset = get_preset(scenario.preset)
+    tables = stack_tables(scenario.formations, scenario.n_robots, preset.formation)
+    idx = {nm: i for i, nm in enumerate(scenario.formations)}
+    st = np.array([t for t, _ in scenario.schedule], dtype=np.float64)
+    sm = np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.intp)
+    paths = tuple((k, ob.path) for k, ob in enumerate(scenario.obstacles) if ob.path is not None)
+    ctx = _Context(preset, tables, len(scenario.formations), st, sm, paths)
+    if len(_CTX) > 256:
+        _CTX.clear()
+    _CTX[id(scenario)] = (scenario, ctx)
+    return ctx
+
+
+def mode_names(scenario: Scenario) -> tuple[str, ...]:
+    """Names of the formation levels, indexed by ``WorldState.mode``."""
+    return scenario.formations
+
+
+def _obstacles_at(ctx: _Context, state_like, t: float):
+    pos = state_like.obstacle_origin + state_like.obstacle_velocities * 0.0
+    vel = state_like.obstacle_velocities.copy()
+    const = state_like.obstacle_path < 0
+    pos = np.where(const[:, None], state_like.obstacle_origin + vel * t, pos)
+    for k, spec in ctx.path_obstacles:
+        p, v, _ = path_eval(spec, t)
+        pos[k] = p
+        vel[k] = v
+    return pos, vel
+
+
+def reset(scenario: Scenario, rng: np.random.Generator) -> WorldState:
+    """The state at t = 0: robots in the initial formation's slots, moving at the leader's path
+    speed with phi = 0, followers perturbed per ``scenario.perturbation``; obstacles placed
+    (random ones drawn from ``rng``, never the global RNG)."""
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    ctx = _context(scenario)
+    n = scenario.n_robots
+    lp, lv, _ = path_eval(scenario.leader_path, 0.0)
+    th0 = math.atan2(lv[1], lv[0])
+    speed = float(np.hypot(lv[0], lv[1]))
+    table0 = formation_table(scenario.initial_formation, n, ctx.preset.formation)
+    robots = np.zeros((n, 5))
+    robots[:, :2] = lp + rigid_offsets(table0, th0)
+    robots[:, 2] = th0
+    robots[:, 4] = speed
+    pert = scenario.perturbation
+    if pert.position > 0:
+        robots[1:, :2] += rng.uniform(-pert.position, pert.position, size=(n - 1, 2))
+    if pert.heading > 0:
+        robots[1:, 2] += rng.uniform(-pert.heading, pert.heading, size=n - 1)
+    origin = [ob.position for ob in scenario.obstacles]
+    vels = [ob.velocity for ob in scenario.obstacles]
+    radii = [ob.radius for ob in scenario.obstacles]
+    opath = [k if ob.path is not None else -1 for k, ob in enumerate(scenario.obstacles)]
+    ro = scenario.random_obstacles
+    if ro is not None:
+        for _ in range(ro.count):
+            for _attempt in range(1000):
+                c = (rng.uniform(ro.region[0], ro.region[1]), rng.uniform(ro.region[2],
+                                                                          ro.region[3]))
+                r = rng.uniform(*ro.radius_range)
+                clear = np.hypot(robots[:, 0] - c[0], robots[:, 1] - c[1]) - r
+                if clear.min() >= ro.min_start_clearance:
+                    break
+            else:
+                raise ValueError("random_obstacles: could not place an obstacle with "
+                                 f"min_start_clearance={ro.min_start_clearance} in 1000 draws")
+            s = rng.uniform(*ro.speed_range)
+            a = rng.uniform(0.0, 2.0 * math.pi)
+            origin.append(c)
+            vels.append((s * math.cos(a), s * math.sin(a)))
+            radii.append(r)
+            opath.append(-1)
+    k = len(origin)
+    zero2 = np.zeros((n, 2))
+    blend_from = np.zeros(ctx.n_modes)
+    mode = scenario.formations.index(scenario.initial_formation)
+    blend_from[mode] = 1.0
+    proto = WorldState(
+        t=0.0, step_count=0, robots=robots, lag=actuators.lag_init(zero2),
+        command=zero2.copy(), applied=zero2.copy(),
+        obstacle_positions=np.asarray(origin, dtype=np.float64).reshape(k, 2),
+        obstacle_velocities=np.asarray(vels, dtype=np.float64).reshape(k, 2),
+        obstacle_radii=np.asarray(radii, dtype=np.float64).reshape(k),
+        obstacle_origin=np.asarray(origin, dtype=np.float64).reshape(k, 2),
+        obstacle_path=np.asarray(opath, dtype=np.intp).reshape(k),
+        mode=mode, mode_time=0.0, blend_from=blend_from, blend_elapsed=math.inf,
+        switch_signal=0.0,
+    )
+    pos, vel = _obstacles_at(ctx, proto, 0.0)
+    signal = float(obstacle_signal(robots[:, :2], pos, proto.obstacle_radii,
+                                   ctx.preset.field))
+    return proto._replace(obstacle_positions=pos, obstacle_velocities=vel, switch_signal=signal)
+
+
+def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
+    """World-frame centre accelerations ``(..., N, 2)`` of ``robots`` under ``applied``."""
+    a_t, a_n, _ = dynamics.body_accelerations(robots, applied, vehicle)
+    th = robots[..., 2]
+    c, s = np.cos(th), np.sin(th)
+    return np.stack((c * a_t - s * a_n, s * a_t + c * a_n), axis=-1)
+
+
+def _switch_state(state: WorldState) -> SwitchState:
+    return SwitchState(np.asarray(state.mode), np.asarray(state.mode_time), state.blend_from,
+                       np.asarray(state.blend_elapsed))
+
+
+def scripted_command(state: WorldState, scenario: Scenario) -> tuple[np.ndarray, ControlInfo]:
+    """The paper's controller for every robot: command ``(N, 2)`` before actuators, and info."""
+    ctx = _context(scenario)
+    pre = ctx.preset
+    veh = scenario.vehicle
+    robots = state.robots
+    pos = robots[:, :2]
+    th = robots[:, 2]
+    vel = dynamics.center_velocity(robots)
+    acc = measured_acceleration(robots, state.applied, veh)
+    slots_m, vel_m, acc_m = chain_targets(pos, th, vel, acc, ctx.tables)  # (M, N, 2)
+    lp, lv, la = path_eval(scenario.leader_path, state.t)
+    w, wd, wdd = blend_weights(_switch_state(state), pre.switching.blend_time)
+    slot = np.einsum("m,mnk->nk", w, slots_m)
+    vd = np.einsum("m,mnk->nk", w, vel_m) + np.einsum("m,mnk->nk", wd, slots_m)
+    ad = (np.einsum("m,mnk->nk", w, acc_m) + 2.0 * np.einsum("m,mnk->nk", wd, vel_m)
+          + np.einsum("m,mnk->nk", wdd, slots_m))
+    slot[0] = lp
+    vd[0] = lv
+    ad[0] = la
+    fr = field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
+                            state.obstacle_radii, pre.field, veh.mass)
+    total = ad + fr.acc
+    command, V = tracking_command(robots, slot, vd, total, pre.controller, veh)
+    info = ControlInfo(
+        slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=fr.acc, desired_acc=total,
+        V=V, predecessor=ctx.tables.predecessor[state.mode],
+        obstacle_force=fr.obstacle_force, obstacle_force_sum=float(fr.obstacle_force_sum),
+        velocity=vel, acceleration=acc, weights=w, command=command,
+    )
+    return command, info
+
+
+def formation_slots(state: WorldState, scenario: Scenario) -> np.ndarray:
+    """The (blended) slots ``(N, 2)`` at ``state`` (leader row: its path position)."""
+    ctx = _context(scenario)
+    slots_m = slot_positions(state.robots[:, :2], state.robots[:, 2], ctx.tables)
+    w, _, _ = blend_weights(_switch_state(state), ctx.preset.switching.blend_time)
+    slot = np.einsum("m,mnk->nk", w, slots_m)
+    slot[0] = path_eval(scenario.leader_path, state.t)[0]
+    return slot
+
+
+def relative_errors(state: WorldState, scenario: Scenario, slot=None):
+    """Distance and bearing errors ``(N,)``, ``(N,)`` of each follower w.r.t. its predecessor.
+
+    In the predecessor's body frame (current formation's predecessor): measured (L, alpha) of the
+    robot minus (L, alpha) of its slot; bearing error wrapped to (-pi, pi]. Row 0 (leader) is 0.
+    """
+    ctx = _context(scenario)
+    if slot is None:
+        slot = formation_slots(state, scenario)
+    pred = ctx.tables.predecessor[state.mode]
+    pi = np.maximum(pred, 0)
+    pos = state.robots[:, :2]
+    pp = pos[pi]
+    thp = state.robots[pi, 2]
+    c, s = np.cos(thp), np.sin(thp)
+
+    def polar(v):
+        xb = c * v[:, 0] + s * v[:, 1]
+        yb = -s * v[:, 0] + c * v[:, 1]
+        return np.hypot(xb, yb), np.arctan2(yb, xb)
+
+    Lm, am = polar(pos - pp)
+    Ld, ad = polar(slot - pp)
+    de = Lm - Ld
+    ae = (am - ad + np.pi) % (2 * np.pi) - np.pi
+    de[pred < 0] = 0.0
+    ae[pred < 0] = 0.0
+    return de, ae
+
+
+def _check_command(command, n: int) -> np.ndarray:
+    try:
+        cmd = np.asarray(command, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"command must be a numeric array of shape ({n}, 2)") from None
+    if cmd.shape != (n, 2):
+        raise ValueError(f"command must have shape ({n}, 2), got {cmd.shape}")
+    if not np.isfinite(cmd).all():
+        bad = sorted(set(np.argwhere(~np.isfinite(cmd))[:, 0].tolist()))
+        raise ValueError(f"command must be finite (no NaN or inf); bad rows (robots) {bad}")
+    return cmd
+
+
+def step(state: WorldState, command, scenario: Scenario,
+         control_info: ControlInfo | None = None) -> tuple[WorldState, StepInfo]:
+    """Advance one ``scenario.dt``: actuators, integration, obstacles, formation switching.
+
+    Args:
+        state: the current state.
+        command: ``(N, 2)`` [tau1 N, tau2 rad/s] before the actuators (any policy's).
+        scenario: the scenario ``state`` was reset with.
+        control_info: the :class:`ControlInfo` of ``scripted_command`` at ``state``, if at hand;
+            its switching signal is reused (the result is bit-identical either way).
+
+    The actuator chain (eq 13 saturation, eq 15 lag, exact steering limit) is applied, the input
+    held over dt with ``scenario.integrator`` (RK4 default), and phi clamped to +-phi_max
+    (``actuators.clamp_steering``, removing integrator rounding). The switching signal at ``state``
+    decides the formation at t + dt (or ``scenario.schedule`` does, when given).
+    """
+    ctx = _context(scenario)
+    n = scenario.n_robots
+    cmd = _check_command(command, n)
+    dt = scenario.dt
+    robots = state.robots
+    applied, lag, rep = actuators.actuate(cmd, state.lag, robots[:, 3], dt, scenario.actuator)
+    new_robots = integrators.step(robots, applied, dt, scenario.vehicle,
+                                  method=scenario.integrator, substeps=scenario.substeps)
+    new_robots = actuators.clamp_steering(new_robots, scenario.actuator.phi_max)
+    t_new = (state.step_count + 1) * dt
+    # Switching: decided on the signal at the pre-step state.
+    if control_info is not None:
+        signal = float(control_info.obstacle_force_sum)
+    else:
+        signal = float(obstacle_signal(robots[:, :2], state.obstacle_positions,
+                                       state.obstacle_radii, ctx.preset.field))
+    forced = None
+    if ctx.schedule_t.size:
+        i = int(np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right")) - 1
+        forced = ctx.schedule_mode[i] if i >= 0 else scenario.formations.index(
+            scenario.initial_formation)
+    sw = switch_update(_switch_state(state), signal, dt, ctx.preset.switching, forced)
+    new_mode = int(sw.mode)
+    obs_pos, obs_vel = _obstacles_at(ctx, state, t_new)
+    new_state = WorldState(
+        t=t_new, step_count=state.step_count + 1, robots=new_robots, lag=lag,
+        command=cmd.copy(), applied=applied,
+        obstacle_positions=obs_pos, obstacle_velocities=obs_vel,
+        obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
+        obstacle_path=state.obstacle_path,
+        mode=new_mode, mode_time=float(sw.mode_time), blend_from=np.asarray(sw.blend_from),
+        blend_elapsed=float(sw.blend_elapsed), switch_signal=signal,
+    )
+    # Reports at the new state.
+    pos = new_robots[:, :2]
+    th = new_robots[:, 2]
+    veh = scenario.vehicle
+    fp = ctx.preset.field
+    dist = geometry.center_distances(pos)
+    overlap = geometry.body_overlap(pos, th, veh.length, veh.width).any(-1)
+    near = dist.min(-1)
+    clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
+    too_close = near < fp.R_R
+    obs_hit = clear < fp.R_o
+    slot = formation_slots(new_state, scenario)
+    ferr = np.hypot(pos[:, 0] - slot[:, 0], pos[:, 1] - slot[:, 1])
+    info = StepInfo(
+        command=cmd, applied=applied, saturated=rep.saturated, lagged=rep.lagged,
+        steering_limited=rep.steering_limited, body_overlap=overlap, too_close=too_close,
+        obstacle_collision=obs_hit, collision=overlap | too_close | obs_hit,
+        nearest_robot_distance=near, nearest_obstacle_clearance=clear, formation_error=ferr,
+        slot=slot, mode=new_mode, switched=new_mode != state.mode, switch_signal=signal,
+    )
+    return new_state, info

@@ -1,0 +1,126 @@
+"""world.reset / scripted_command / step: API, validation, determinism, pickling."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+import numpy as np
+import pytest
+
+from carformation_env import world
+from carformation_env.control.paths import PathSpec
+from carformation_env.scenario import ObstacleSpec, PerturbationSpec, Scenario, paper_scenario
+
+
+def _run(sc, seed, steps, pass_info=True):
+    st = world.reset(sc, np.random.default_rng(seed))
+    traj = []
+    for _ in range(steps):
+        cmd, ci = world.scripted_command(st, sc)
+        st, si = world.step(st, cmd, sc, ci if pass_info else None)
+        traj.append(st.robots.copy())
+    return st, np.array(traj)
+
+
+def test_reset_starts_in_formation_at_path_speed():
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    assert st.robots.shape == (7, 5) and st.t == 0.0 and st.mode == 0
+    assert np.allclose(st.robots[:, 4], 0.5) and np.allclose(st.robots[:, 2:4], 0.0)
+    slot = world.formation_slots(st, sc)
+    assert np.allclose(slot, st.robots[:, :2], atol=1e-12)
+    # Arrowhead: robot 6 is 3 x 1.6 m behind-right of the leader at 225 deg.
+    assert np.allclose(st.robots[6, :2], 4.8 * np.array([np.cos(1.25 * np.pi),
+                                                         np.sin(1.25 * np.pi)]))
+
+
+def test_same_seed_bit_identical_and_info_reuse_changes_nothing():
+    sc = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1), duration=5.0)
+    _, a = _run(sc, 3, 60)
+    _, b = _run(sc, 3, 60)
+    _, c = _run(sc, 3, 60, pass_info=False)
+    _, d = _run(sc, 4, 60)
+    assert np.array_equal(a, b) and np.array_equal(a, c)
+    assert not np.array_equal(a, d)
+
+
+def test_state_pickles_and_deepcopies_and_continues_identically():
+    sc = paper_scenario()
+    st, _ = _run(sc, 0, 10)
+    for clone in (pickle.loads(pickle.dumps(st)), copy.deepcopy(st)):
+        x, y = st, clone
+        for _ in range(20):
+            x, _ = world.step(x, world.scripted_command(x, sc)[0], sc)
+            y, _ = world.step(y, world.scripted_command(y, sc)[0], sc)
+        assert np.array_equal(x.robots, y.robots)
+
+
+def test_step_info_and_control_info_shapes():
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    cmd, ci = world.scripted_command(st, sc)
+    assert cmd.shape == (7, 2)
+    for name in ("slot", "desired_vel", "desired_acc", "field_acc", "V", "velocity"):
+        assert getattr(ci, name).shape == (7, 2), name
+    assert ci.predecessor.tolist() == [-1, 0, 0, 1, 2, 3, 4]
+    st2, si = world.step(st, cmd, sc, ci)
+    assert st2.t == pytest.approx(0.05) and st2.step_count == 1
+    for name in ("saturated", "steering_limited", "body_overlap", "collision",
+                 "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance"):
+        assert getattr(si, name).shape == (7,), name
+    assert not si.collision.any()
+    assert np.allclose(si.nearest_robot_distance[5:], 1.6, atol=0.01)
+
+
+@pytest.mark.parametrize("bad", [np.zeros((6, 2)), np.zeros((7, 3)), np.zeros(14)])
+def test_command_shape_errors_name_the_argument(bad):
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="command"):
+        world.step(st, bad, sc)
+
+
+def test_nan_command_error_names_robot():
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    cmd = np.zeros((7, 2))
+    cmd[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"command.*\[3\]"):
+        world.step(st, cmd, sc)
+
+
+def test_actuator_chain_limits_applied_command():
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    cmd = np.tile([5.0, 0.5], (7, 1))
+    _, si = world.step(st, cmd, sc)
+    assert si.saturated.all()
+    assert np.all(np.abs(si.applied) <= 1.0 + 1e-12)
+    assert np.array_equal(si.command, cmd)
+
+
+def test_obstacles_move_static_constant_velocity_and_path():
+    circ = PathSpec("circle", center=(0.0, 5.0), radius=1.0, speed=0.5)
+    sc = Scenario(obstacles=(ObstacleSpec((3, 3), 0.2), ObstacleSpec((5, 5), 0.2, (0.0, -0.3)),
+                             ObstacleSpec(radius=0.2, path=circ)), duration=2.0)
+    st = world.reset(sc, np.random.default_rng(0))
+    for _ in range(20):
+        st, _ = world.step(st, np.zeros((7, 2)), sc)
+    assert np.allclose(st.obstacle_positions[0], (3, 3))
+    assert np.allclose(st.obstacle_positions[1], (5, 5 - 0.3 * 1.0))
+    ang = -np.pi / 2 + 0.5 * 1.0
+    assert np.allclose(st.obstacle_positions[2], (np.cos(ang), 5 + np.sin(ang)))
+
+
+def test_collision_flags():
+    sc = Scenario(n_robots=2, formations=("convoy",), initial_formation="convoy",
+                  obstacles=(ObstacleSpec((0.0, -0.2), 0.05),))
+    st = world.reset(sc, np.random.default_rng(0))
+    robots = st.robots.copy()
+    robots[1, :2] = (0.25, 0.05)  # bodies overlap, centres 0.255 m apart (> R_R)
+    st = st._replace(robots=robots)
+    _, si = world.step(st, np.zeros((2, 2)), sc)
+    assert si.body_overlap.all() and not si.too_close.any()
+    assert si.collision.all()
+    assert si.nearest_obstacle_clearance[0] < 0.2 and si.obstacle_collision[0]
