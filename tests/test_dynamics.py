@@ -494,3 +494,64 @@ def test_mismatched_batches_name_both_arguments(name):
     state = np.zeros((3, 7)) if name == "full_derivative" else np.zeros((3, 5))
     with pytest.raises(ValueError, match=r"state batch shape \(3,\).*control batch shape \(4,\)"):
         fn(state, np.zeros((4, 2)))
+
+
+# --------------------------------------------------------------------------- the paper's forms
+@pytest.mark.parametrize("params", PARAM_SETS)
+def test_appendix_W_f_and_corrected_g_reproduce_control_affine(params):
+    """Errata 3-10: the Appendix's W (as printed), f2, f4, f6 (as printed) and the corrected
+    g_ij, all times W with d = the wheelbase, equal f and G of control_affine on the manifold."""
+    rng = np.random.default_rng(51)
+    n = 1000
+    s = random_reduced(rng, n)
+    X = dyn.reduced_to_full(s, params)
+    m, I, d = params.mass, params.inertia, params.wheelbase
+    xd, yd, th, thd, ph, u = X[:, 1], X[:, 3], X[:, 4], X[:, 5], X[:, 6], s[:, 4]
+    b = th + ph
+    sb, cb, st_, ct, sp, cp = np.sin(b), np.cos(b), np.sin(th), np.cos(th), np.sin(ph), np.cos(ph)
+    md2 = m * d**2
+    W_printed = 1.0 / (-4 * I * cb**2 + 8 * I * cb**2 * ct**2 + 8 * I * cb * sb * ct * st_
+                       - md2 * cp**2 - 2 * md2 * cp * st_ * sb - 4 * I * ct**2 - md2
+                       - 2 * md2 * ct * cp * cb)
+    W = -1.0 / (md2 * (1 + 3 * cp**2) + 4 * I * sp**2)  # erratum 3
+    np.testing.assert_allclose(W_printed, W, rtol=1e-13)
+    f2 = (md2 * xd * thd * (sb * cb + cp * sb * ct + cp**2 * st_ * ct + st_ * cp * cb)
+          + 4 * I * yd * thd * (-2 * ct**2 * cb**2 - 2 * cb * sb * ct * st_ + ct**2 + cb**2)
+          + md2 * yd * thd * (2 * cp * sb * st_ - ct**2 * cp**2 + cp**2 + sb**2))
+    f4 = (-xd * thd * (md2 * (cp**2 * ct**2 + 2 * ct * cp * cb + cb**2)
+                       + 4 * I * (ct**2 - 2 * cb**2 * ct**2 - 2 * sb * st_ * cb * ct + cb**2))
+          - md2 * yd * thd * (ct * cp * sb + cp**2 * ct * st_ + cp * cb * st_ + cb * sb))
+    f6 = (2 * m * d * xd * thd * (-sb * st_ * cb + ct - cb**2 * ct + cb * ct**2 * cp - cb * cp
+                                  + sb * st_ * cp * ct)
+          + 2 * m * d * yd * thd * (st_ * cb**2 - ct * cb * sb - sb * cp * ct**2
+                                    + cb * ct * cp * st_))
+    f, G = dyn.control_affine(X, params)
+    scale = np.abs(thd * np.hypot(xd, yd)).max()
+    for got, ref in ((f[:, 1], W * f2), (f[:, 3], W * f4), (f[:, 5], W * f6)):  # erratum 4
+        assert np.abs(got - ref).max() <= 1e-13 * scale
+    corrected = {
+        (1, 0): -d**2 * (4 * cp * ct - 2 * sp * st_),                       # erratum 5
+        (3, 0): -d**2 * (4 * cp * st_ + 2 * sp * ct),                       # erratum 6
+        (5, 0): -4 * d * sp,                                                # erratum 7
+        (1, 1): u * (4 * I * sp * ct + md2 * (sp * ct + 2 * cp * st_)),     # erratum 8
+        (3, 1): u * ((4 * I + md2) * sp * st_ - 2 * md2 * cp * ct),         # erratum 9
+        (5, 1): -4 * m * d * u * cp,                                        # erratum 10
+    }
+    for (i, j), g in corrected.items():
+        ref = W * g
+        assert np.abs(G[:, i, j] - ref).max() <= 1e-13 * np.abs(ref).max(), (i, j)
+    assert np.array_equal(G[:, 6], np.tile([0.0, 1.0], (n, 1)))
+    assert np.array_equal(f[:, [0, 2, 4, 6]], np.column_stack([xd, yd, thd, np.zeros(n)]))
+
+
+@pytest.mark.parametrize("params", PARAM_SETS)
+def test_eq17_holds_with_v_half_the_wheel_speed(params):
+    """Erratum 11: eq (17) as printed (d = l/2 of eq 1) is the kinematics with v = u / 2."""
+    rng = np.random.default_rng(52)
+    s = random_reduced(rng, 500)
+    sd = dyn.reduced_derivative(s, np.zeros(2), params)
+    th, ph, v, d = s[:, 2], s[:, 3], 0.5 * s[:, 4], 0.5 * params.wheelbase
+    eq17 = np.column_stack([v * (2 * np.cos(ph) * np.cos(th) - np.sin(ph) * np.sin(th)),
+                            v * (2 * np.sin(th) * np.cos(ph) + np.cos(th) * np.sin(ph)),
+                            v * np.sin(ph) / d])
+    np.testing.assert_allclose(sd[:, :3], eq17, rtol=1e-13, atol=1e-15)
