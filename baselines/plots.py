@@ -179,7 +179,7 @@ def _pyplot() -> Any:
 
 def _mode_name(log: Mapping[str, Any], m: int) -> str:
     names = log["mode_names"]
-    return str(names[m]) if 0 <= m < len(names) else f"mode {m}"
+    return str(names[m]).replace("_", " ") if 0 <= m < len(names) else f"mode {m}"
 
 
 def _mode_color(m: int) -> str:
@@ -197,6 +197,15 @@ def _switches(log: Mapping[str, Any]) -> list[tuple[int, int, int]]:
     """(index, old mode, new mode) at each formation switch."""
     mode = log["mode"]
     return [(int(i), int(mode[i - 1]), int(mode[i])) for i in np.flatnonzero(np.diff(mode)) + 1]
+
+
+def _break_wraps(y: np.ndarray, jump: float) -> np.ndarray:
+    """``y`` with NaN inserted where it jumps by more than ``jump`` (wrapped angles), so that
+    a plotted line breaks there instead of crossing the axes."""
+    y = np.asarray(y, dtype=float).copy()
+    big = np.flatnonzero(np.abs(np.diff(y)) > jump)
+    y[big + 1] = np.nan
+    return y
 
 
 def _robot_style(i: int, leader: int = 0) -> dict[str, Any]:
@@ -244,11 +253,29 @@ def _robot_legend(fig: Any, axes: Sequence[Any], n: int, extra: Sequence[Any] = 
                ncol=1 if len(handles) <= 18 else 2)
 
 
-def _time_figure(plt: Any, nrows: int, ncols: int = 1, height: float = 2.4) -> tuple[Any, Any]:
-    fig, axes = plt.subplots(nrows, ncols, figsize=(11.0 if ncols == 1 else 13.0,
-                                                    0.9 + height * nrows),
-                             sharex=True, squeeze=False, layout="constrained")
+def _time_figure(plt: Any, nrows: int, ncols: int = 1, height: float = 2.4,
+                 ratios: Sequence[float] | None = None) -> tuple[Any, Any]:
+    total = height * (sum(ratios) if ratios is not None else nrows)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(11.0 if ncols == 1 else 13.0, 0.9 + total),
+                             sharex=True, squeeze=False, layout="constrained",
+                             gridspec_kw=None if ratios is None else {"height_ratios": ratios})
     return fig, axes
+
+
+def _event_raster(ax: Any, t: np.ndarray, flags: np.ndarray, color: str, label: str) -> None:
+    """One row per robot, a bar wherever ``flags[:, i]`` holds (R1 at the top)."""
+    dt = float(np.median(np.diff(t)))
+    N = flags.shape[1]
+    for i in range(N):
+        f = np.concatenate([[False], flags[:, i], [False]]).astype(np.int8)
+        starts = np.flatnonzero(np.diff(f) == 1)
+        ends = np.flatnonzero(np.diff(f) == -1)
+        spans = [(t[a], t[b - 1] - t[a] + dt) for a, b in zip(starts, ends, strict=True)]
+        ax.broken_barh(spans, (N - 1 - i - 0.4, 0.8), facecolors=color, lw=0,
+                       label=label if i == 0 else None)
+    ax.set_ylim(-0.7, N - 0.3)
+    ticks = list(range(N)) if N <= 8 else list(range(0, N, max(1, N // 6)))
+    ax.set_yticks(ticks, [f"R{N - k}" for k in ticks], fontsize=7)
 
 
 def _finish_time_axes(axes: Any, log: Mapping[str, Any]) -> None:
@@ -276,6 +303,38 @@ def _body_corners(x: float, y: float, theta: float, length: float, width: float)
     hl, hw = length / 2.0, width / 2.0
     return np.array([ctr + fwd * hl + left * hw, ctr - fwd * hl + left * hw,
                      ctr - fwd * hl - left * hw, ctr + fwd * hl - left * hw])
+
+
+def _snapshot_indices(t: np.ndarray, xy: np.ndarray, margin: float,
+                      priority: Sequence[int] = (), max_snapshots: int = 12) -> list[int]:
+    """Steps at which to draw the bodies, none overlapping another.
+
+    Greedily: the first and last steps, then the ``priority`` steps, then candidates every
+    ~0.5 s in time order; a step is taken if its formation's bounding box (grown by
+    ``margin``) overlaps no box already taken. Returned sorted.
+    """
+    T = len(t)
+    dt = float(np.median(np.diff(t)))
+    stride = max(1, int(round(0.5 / dt)))
+
+    def box(i: int) -> np.ndarray | None:
+        p = xy[i][np.isfinite(xy[i]).all(axis=1)]
+        if not len(p):
+            return None
+        return np.concatenate([p.min(axis=0) - margin / 2, p.max(axis=0) + margin / 2])
+
+    def overlaps(b1: np.ndarray, b2: np.ndarray) -> bool:
+        return bool(np.all(b1[:2] < b2[2:]) and np.all(b2[:2] < b1[2:]))
+
+    taken: list[tuple[int, np.ndarray]] = []
+    candidates = [0, T - 1, *(int(i) for i in priority if 0 <= i < T), *range(0, T, stride)]
+    for i in candidates:
+        b = box(i)
+        if b is not None and not any(overlaps(b, bt) for _, bt in taken):
+            taken.append((i, b))
+        if len(taken) >= max_snapshots:
+            break
+    return sorted(i for i, _ in taken) or [0]
 
 
 # ---------------------------------------------------------------------------- figures
@@ -307,18 +366,13 @@ def _fig4(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
     # Obstacles: static ones once; moving ones faint at each snapshot plus their track.
     moving = obs_ok.any(axis=0) & (np.ptp(np.where(obs_ok[..., None], obstacles, 0.0),
                                            axis=0)[:, :2].max(axis=1) > 1e-9)
-    # Snapshots of the bodies, spaced so that consecutive formations do not overlap.
-    extent = float(np.nanmax(np.ptp(xy[..., 0], axis=1))) if N > 1 else length
-    lead = xy[:, 0]
-    speed = np.nanmedian(np.linalg.norm(np.diff(lead, axis=0), axis=1) / np.diff(t))
-    duration = t[-1] - t[0]
-    gap = max((extent + 1.2) / max(float(speed), 1e-6), duration / 9.0)
-    gap = min(gap, duration / 3.0)
-    n_snap = int(duration // gap) + 1
-    snap_t = t[0] + gap * np.arange(n_snap)
-    if t[-1] - snap_t[-1] > 0.6 * gap:
-        snap_t = np.append(snap_t, t[-1])
-    snaps = sorted(set(int(np.argmin(np.abs(t - s))) for s in snap_t))
+    # Bodies at snapshots: preferably mid-way through each formation (longest first), then
+    # 5 s after each switch (the formation mid-change).
+    dt = float(np.median(np.diff(t)))
+    segs = sorted(_segments(log)[1:-1], key=lambda seg: seg[0] - seg[1])
+    priority = [(a + b) // 2 for a, b, _ in segs]
+    priority += [i + int(round(5.0 / dt)) for i, _, _ in _switches(log)]
+    snaps = _snapshot_indices(t, xy, margin=max(0.3, length), priority=priority)
 
     for k in range(obstacles.shape[1]):
         ok = obs_ok[:, k]
@@ -353,10 +407,17 @@ def _fig4(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
             corners = _body_corners(*robots[s, i, :3], length, width)
             ax.add_patch(Polygon(corners, closed=True, fc=_mode_color(m),
                                  ec="black", lw=1.1 if i == 0 else 0.5, zorder=5))
-        top = np.nanmax(xy[s, :, 1]) + 0.35
-        ax.text(np.nanmean(xy[s, :, 0]), top, f"t = {t[s]:.0f} s\n{_mode_name(log, m)}",
-                ha="center", va="bottom", fontsize=7.5, color=_mode_color(m), zorder=6,
-                bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 1.0})
+    # Snapshot labels in a row along the top (a second row where two would collide).
+    last_x = {0: -np.inf, 1: -np.inf}
+    label_w = 0.09 * (hi[0] - lo[0])
+    for s in snaps:
+        cx = float(np.nanmean(xy[s, :, 0]))
+        row = 0 if cx - last_x[0] > label_w else 1
+        last_x[row] = cx
+        m = int(mode[s])
+        ax.text(cx, hi[1] - 0.1 - 0.55 * row, f"t = {t[s]:.1f} s", ha="center", va="top",
+                fontsize=7.5, color=_mode_color(m), zorder=6,
+                bbox={"fc": "white", "ec": "none", "alpha": 0.7, "pad": 0.8})
     # Robot numbers next to the first snapshot.
     s0 = snaps[0]
     for i in range(N):
@@ -431,11 +492,15 @@ def _fig6(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
     for i in range(1, N):
         st = _robot_style(i)
         axes[0, 0].plot(t, dist[:, i], label=_robot_label(i), **st)
-        axes[1, 0].plot(t, np.degrees(ang[:, i]), label=_robot_label(i), **st)
-        axes[2, 0].plot(t, ferr[:, i], label=_robot_label(i), **st)
+        axes[1, 0].plot(t, _break_wraps(np.degrees(ang[:, i]), 180.0), label=_robot_label(i),
+                        **st)
+        axes[2, 0].plot(t, np.maximum(ferr[:, i], 1e-4), label=_robot_label(i), **st)
     axes[0, 0].set_ylabel("distance error [m]")
     axes[1, 0].set_ylabel("bearing error [deg]")
-    axes[2, 0].set_ylabel("distance to slot [m]")
+    axes[2, 0].set_ylabel("distance to slot [m]\n(log scale)")
+    axes[2, 0].set_yscale("log")
+    top = float(np.nanmax(ferr[:, 1:])) if N > 1 and np.isfinite(ferr[:, 1:]).any() else 1.0
+    axes[2, 0].set_ylim(1e-3, max(0.2, 2.0 * top))
     axes[2, 0].axhline(0.05, color="black", lw=0.8, ls="--", label="5 cm")
     axes[2, 0].text(t[-1], 0.05, " 5 cm", va="center", ha="left", fontsize=8)
     for ax in axes[:2, 0]:
@@ -489,33 +554,28 @@ def _fig8(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
     lim = _limits(log)
     C = lim["C"]
     N = applied.shape[1]
-    fig, axes = _time_figure(plt, 2, height=2.9)
+    fig, axes = _time_figure(plt, 3, height=2.9, ratios=(1.0, 1.0, 0.25 + 0.06 * N))
     series = (applied[..., 0], applied[..., 1] / C)
     limits = (lim["tau1_max"], lim["tau2_max"] / C)
     for i in range(N):
         st = _robot_style(i)
         for r in range(2):
             axes[r, 0].plot(t, series[r][:, i], label=_robot_label(i), **st)
-    ti, ri = np.nonzero(sat)
-    extra = list(_mode_legend_handles(log))
     for r in range(2):
         ax = axes[r, 0]
         for sgn in (1, -1):
             ax.axhline(sgn * limits[r], color="black", lw=1.0, ls="--")
         ax.text(t[-1], limits[r], f" \u00b1{limits[r]:g}", va="center", fontsize=8)
         ax.set_ylim(-1.25 * limits[r], 1.25 * limits[r])
-        if len(ti):
-            sc = ax.scatter(t[ti], series[r][ti, ri], marker="o", s=9, fc="none", ec="black",
-                            lw=0.6, zorder=6, label="saturated step (eq 13)")
-    if len(ti):
-        extra.append(sc)
+    _event_raster(axes[2, 0], t, sat, "0.2", "saturated (eq 13)")
     frac = 100.0 * float(sat.mean())
     axes[0, 0].set_ylabel("driving force \u03c4\u2081 [N]")
     axes[1, 0].set_ylabel(f"steering torque \u03c4\u2082/C [N m]\n(C = {C:g})")
+    axes[2, 0].set_ylabel("saturated\nsteps", fontsize=8)
     _finish_time_axes(axes, log)
-    _robot_legend(fig, axes[0], N, extra)
-    fig.suptitle(f"Applied driving force and steering torque, with the saturation limits "
-                 f"({frac:.1f}% of robot-steps saturated)", fontsize=11)
+    _robot_legend(fig, axes[0], N, _mode_legend_handles(log))
+    fig.suptitle(f"Applied driving force and steering torque with the saturation limits; "
+                 f"saturated steps marked ({frac:.1f}% of robot-steps)", fontsize=11)
     return _save(fig, path, plt)
 
 

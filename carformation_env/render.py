@@ -13,7 +13,8 @@ What is drawn (world frame: x right, y up, metres):
   the two front wheels at ``+wheelbase/2``, turned by the steering angle (heading theta + phi);
   the leader in orange, followers in blue, robots flagged in ``collided`` in red;
 * obstacles as filled circles of their true radius;
-* desired slots as small crosses, trails as polylines (NaN points are skipped);
+* desired slots as small green crosses (the leader's, its path reference, in dark orange),
+  trails as polylines (NaN points are skipped);
 * a 1 m grid, a scale bar in metres, and the formation mode and time as text (skipped if
   pygame's font module is unavailable).
 
@@ -279,12 +280,15 @@ class Renderer:
         if slots is not None:
             arm = max(3, int(round(0.06 * ppm)))
             for i in range(n):
-                if i == int(frame.leader) or not np.all(np.isfinite(slots[i])):
+                if not np.all(np.isfinite(slots[i])):
                     continue
+                # The leader's "slot" is its path reference: drawn in a darker leader colour.
+                colour = (COLORS["slot"] if i != int(frame.leader)
+                          else _mix(COLORS["leader"], (0, 0, 0), 0.25))
                 sx, sy = self._to_px(slots[i], cx, cy, ppm)
                 sx, sy = int(round(sx)), int(round(sy))
-                pg.draw.line(surf, COLORS["slot"], (sx - arm, sy - arm), (sx + arm, sy + arm), 2)
-                pg.draw.line(surf, COLORS["slot"], (sx - arm, sy + arm), (sx + arm, sy - arm), 2)
+                pg.draw.line(surf, colour, (sx - arm, sy - arm), (sx + arm, sy + arm), 2)
+                pg.draw.line(surf, colour, (sx - arm, sy + arm), (sx + arm, sy - arm), 2)
         # Followers first, leader on top.
         order = [i for i in range(n) if i != int(frame.leader)]
         if 0 <= int(frame.leader) < n:
