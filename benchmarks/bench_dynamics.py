@@ -14,6 +14,10 @@ picks):
   ``math`` (the derivative of spec section 2, written out per robot);
 * **step per robot**: a Python loop calling ``integrators.step`` on one ``(5,)`` robot at a time.
 
+``--accuracy`` prints instead the work balance and constraint residual of the reduced and
+7-state forms under RK4 and Euler over 40 s (the run of the work-balance test), the numbers
+quoted in ``docs/model.md``.
+
 Before timing, the scalar loop is checked against the batched step (they must agree to 1e-12),
 so the comparison is of the same arithmetic. Timings depend on the machine and its load; they
 never go in the tests.
@@ -120,11 +124,102 @@ def format_table(rows) -> str:
     return "\n".join(lines)
 
 
+def _accuracy_inputs(t: float) -> np.ndarray:
+    """The varying input of tests/test_integrators.py's work-balance test."""
+    return np.array([0.2 + 0.8 * np.sin(0.3 * t), 0.45 * np.cos(0.5 * t)])
+
+
+def accuracy(dt: float = 0.05, t_end: float = 40.0) -> list[dict[str, float | str]]:
+    """Work balance and constraint residual over ``t_end`` s, as in the work-balance test.
+
+    For the reduced form (RK4, Euler) the work W = int tau1 u dt is integrated as an augmented
+    state with the same scheme; for the 7-state form (``full_derivative`` integrated directly)
+    the balance is T(X) - T(0) - W and the residual is ``constraint_residual(X)``.
+    """
+    from carformation_env import dynamics as dyn
+
+    rows = []
+    for wheelbase in (0.3, 0.6):
+        p = VehicleParams(wheelbase=wheelbase)
+        for form in ("reduced", "7-state"):
+            for method in ("rk4", "euler"):
+                s0 = np.array([0.0, 0.0, 0.3, 0.0, 0.4])
+                if form == "reduced":
+                    def deriv(z, c, params):
+                        d = np.empty_like(z)
+                        d[:5] = dyn.reduced_derivative(z[:5], c, params)
+                        d[5] = c[0] * z[4]
+                        return d
+
+                    def energy(z, params):
+                        return dyn.kinetic_energy(z[:5], params)
+
+                    def residual(z, params):
+                        return dyn.constraint_residual(dyn.reduced_to_full(z[:5], params),
+                                                       params)
+
+                    z = np.append(s0, 0.0)
+                else:
+                    def deriv(z, c, params):
+                        d = np.empty_like(z)
+                        d[:7] = dyn.full_derivative(z[:7], c, params)
+                        d[7] = c[0] * dyn.wheel_speed(z[:7], params)
+                        return d
+
+                    def energy(z, params):
+                        return dyn.kinetic_energy_full(z[:7], params)
+
+                    def residual(z, params):
+                        return dyn.constraint_residual(z[:7], params)
+
+                    z = np.append(dyn.reduced_to_full(s0, p), 0.0)
+                e0 = energy(z, p)
+                err = res = 0.0
+                diverged = ""
+                n = round(t_end / dt)
+                with np.errstate(all="ignore"):
+                    for k in range(n):
+                        z = integrators.integrate(deriv, z, _accuracy_inputs(k * dt), dt, p,
+                                                  method=method)
+                        if not np.isfinite(z).all():
+                            diverged = f"diverged (non-finite) at t = {(k + 1) * dt:.2f} s"
+                            break
+                        err = max(err, abs(energy(z, p) - e0 - z[-1]))
+                        res = max(res, float(np.abs(residual(z, p)).max()))
+                rows.append({"wheelbase": wheelbase, "form": form, "method": method,
+                             "energy_error": err, "residual": res, "note": diverged,
+                             "final_energy": energy(z, p) if not diverged else float("nan")})
+    return rows
+
+
+def format_accuracy(rows) -> str:
+    lines = [
+        "| wheelbase [m] | form | method | max abs(T - T0 - W) [J] | final T [J] "
+        "| max constraint residual [m/s] | note |",
+        "|---:|---|---|---:|---:|---:|---|",
+    ]
+    for r in rows:
+        if r["note"]:
+            nums = "— | — | —"
+        else:
+            nums = f"{r['energy_error']:.2g} | {r['final_energy']:.3g} | {r['residual']:.2g}"
+        lines.append(f"| {r['wheelbase']} | {r['form']} | {r['method']} | {nums} | "
+                     f"{r['note']} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="timeit repeats (best is kept)")
     ap.add_argument("--dt", type=float, default=0.05, help="step length [s]")
+    ap.add_argument("--accuracy", action="store_true",
+                    help="print the work-balance/residual table (40 s, varying input) instead")
     args = ap.parse_args(argv)
+    if args.accuracy:
+        print(f"Work balance over 40 s at dt = {args.dt} s, controls held over each step "
+              "(the input of the work-balance test; W integrated with the same scheme).\n")
+        print(format_accuracy(accuracy(dt=args.dt)))
+        return
     rows = run(repeat=args.repeat, dt=args.dt)
     print(f"One RK4 step (`integrators.step`, dt = {args.dt} s), best of {args.repeat}; "
           f"Python {platform.python_version()}, numpy {np.__version__}, "
