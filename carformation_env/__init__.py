@@ -3,21 +3,45 @@
 Implements, and corrects, Sayyaadi et al., "Flexible formation of multiple car-like robots with
 respect to a dynamic environment" (see ``docs/model.md`` for the model and the errata).
 
-Importing the package has no side effect beyond registering the Gymnasium ids.
+Entry points: :func:`parallel_env` (PettingZoo ParallelEnv), :func:`env` (PettingZoo AEC), and
+the Gymnasium id ``CarFormation-v0`` (one agent controlling every follower). Importing the package
+registers that id and does nothing else; the environment modules load on first use.
 """
 
 from __future__ import annotations
 
-from carformation_env import actuators, dynamics, integrators
+from typing import Any
+
 from carformation_env.params import ActuatorParams, VehicleParams
+from carformation_env.registration import ENV_IDS, register_envs
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "__version__",
-    "ActuatorParams",
-    "VehicleParams",
-    "actuators",
-    "dynamics",
-    "integrators",
-]
+register_envs()
+
+_LAZY = {
+    "parallel_env": "carformation_env.envs.parallel",
+    "env": "carformation_env.envs.aec",
+    "CarFormationParallelEnv": "carformation_env.envs.parallel",
+    "CarFormationEnv": "carformation_env.envs.single",
+    "EnvConfig": "carformation_env.envs.config",
+    "RewardWeights": "carformation_env.envs.config",
+    "Scenario": "carformation_env.scenario",
+}
+
+__all__ = ["__version__", "ENV_IDS", "ActuatorParams", "VehicleParams", "register_envs",
+           *_LAZY]
+
+
+def __getattr__(name: str) -> Any:  # PEP 562: load the env modules on first use
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'carformation_env' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -1,0 +1,237 @@
+"""Environment configuration: action mode, rewards, observations, episode end, and the scenario.
+
+An :class:`EnvConfig` holds everything the environments need; it is frozen and validated. Build
+one from keyword arguments (``EnvConfig.from_kwargs(n_robots=5, action_mode="residual")``): keys
+that name an :class:`EnvConfig` field go there, keys that name a
+:class:`~carformation_env.scenario.Scenario` field go to the scenario, and anything else is an
+error that names the key and lists the allowed ones. ``EnvConfig.from_file(path)`` reads the same
+layout from YAML or JSON (a top-level ``scenario:`` mapping may hold the scenario's fields).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from carformation_env.params import check_nonnegative, check_positive
+from carformation_env.scenario import Scenario
+
+__all__ = ["ACTION_MODES", "RewardWeights", "EnvConfig", "load_mapping"]
+
+ActionMode = Literal["torque", "residual", "acceleration"]
+ACTION_MODES: tuple[str, ...] = ("torque", "residual", "acceleration")
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the per-agent reward (see the env's manual, ``envs/parallel.py``).
+
+    reward_i = - formation * e_i^2 - collision * c_i - effort * |a_i|^2 - saturation * s_i
+    with e_i the distance to the robot's slot [m], c_i = 1 on a step with any collision of robot i,
+    a_i the normalised action in [-1, 1]^2 and s_i = 1 when the actuator saturated (eq 13).
+    """
+
+    formation: float = 1.0
+    """Weight of the squared formation error [1/m^2]."""
+    collision: float = 10.0
+    """Penalty per step in collision (body overlap, centre distance < R_R, clearance < R_o)."""
+    effort: float = 0.01
+    """Weight of the squared normalised action."""
+    saturation: float = 0.1
+    """Penalty per step in which eq (13) scaled the command."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            check_nonnegative("RewardWeights", f.name, getattr(self, f.name))
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of the environments (PettingZoo and Gymnasium alike)."""
+
+    scenario: Scenario = field(default_factory=Scenario)
+    """The world: robots, formations, leader path, obstacles, parameter preset."""
+    action_mode: ActionMode = "residual"
+    """"torque": a in [-1, 1]^2 scaled to (tau1max, tau2max); "residual": the scripted
+    controller's command plus a * residual_scale, saturated after the sum; "acceleration":
+    a * acceleration_scale is the V of eq (8)/(11), turned into torques by the feedback
+    linearization of eq (10)."""
+    residual_scale: tuple[float, float] = (0.5, 0.5)
+    """Per-channel scale of the residual, (N, rad/s)."""
+    acceleration_scale: float = 0.5
+    """Scale of the commanded acceleration in "acceleration" mode [m/s^2]."""
+    leader_is_agent: bool = False
+    """If True the leader (robot 0) is an agent too; otherwise it drives its path with the
+    scripted controller."""
+    rewards: RewardWeights = field(default_factory=RewardWeights)
+    """Reward weights."""
+    terminate_on_collision: bool = False
+    """If True an agent in collision is terminated (and removed); by default collisions are
+    penalised and reported but agents stay alive."""
+    max_episode_steps: int | None = None
+    """Truncation step limit; None means the scenario's duration / dt (70 s -> 1400 steps)."""
+    n_obstacles_observed: int = 4
+    """K nearest obstacles in each observation (padded, with a mask)."""
+    n_robots_observed: int = 4
+    """K nearest other robots in each observation (padded, with a mask)."""
+    obstacle_sensing_range: float = 3.0
+    """Obstacles beyond this clearance [m] are not observed."""
+    robot_sensing_range: float = 2.0
+    """Robots beyond this centre distance [m] are not observed."""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.scenario, Scenario):
+            raise TypeError(f"EnvConfig.scenario must be a Scenario, got {type(self.scenario)}")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(
+                f"EnvConfig.action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}"
+            )
+        if len(self.residual_scale) != 2:
+            raise ValueError(
+                f"EnvConfig.residual_scale must be two numbers (N, rad/s), "
+                f"got {self.residual_scale!r}"
+            )
+        for v in self.residual_scale:
+            check_positive("EnvConfig", "residual_scale", float(v))
+        check_positive("EnvConfig", "acceleration_scale", self.acceleration_scale)
+        if not isinstance(self.rewards, RewardWeights):
+            raise TypeError(f"EnvConfig.rewards must be RewardWeights, got {type(self.rewards)}")
+        if self.max_episode_steps is not None and (
+            not isinstance(self.max_episode_steps, int) or self.max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"EnvConfig.max_episode_steps must be None or an int >= 1, "
+                f"got {self.max_episode_steps!r}"
+            )
+        for name in ("n_obstacles_observed", "n_robots_observed"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or v < 0:
+                raise ValueError(f"EnvConfig.{name} must be an int >= 0, got {v!r}")
+        check_positive("EnvConfig", "obstacle_sensing_range", self.obstacle_sensing_range)
+        check_positive("EnvConfig", "robot_sensing_range", self.robot_sensing_range)
+        if self.scenario.n_robots < 2 and not self.leader_is_agent:
+            raise ValueError(
+                "EnvConfig: a scenario with 1 robot has no follower; set leader_is_agent=True "
+                "or n_robots >= 2"
+            )
+
+    @property
+    def episode_steps(self) -> int:
+        """The truncation limit in steps."""
+        if self.max_episode_steps is not None:
+            return self.max_episode_steps
+        return max(1, int(math.ceil(self.scenario.duration / self.scenario.dt - 1e-9)))
+
+    # ----------------------------------------------------------------------------- building
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> EnvConfig:
+        """Build from keyword arguments; see the module docstring for how keys are routed."""
+        return cls.from_dict(kwargs)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> EnvConfig:
+        """Build from a mapping of env fields, scenario fields, and an optional ``scenario``."""
+        if isinstance(data, EnvConfig):
+            return data
+        if not isinstance(data, Mapping):
+            raise TypeError(f"config must be a mapping, got {type(data).__name__}")
+        data = dict(data)
+        env_names = set(cls.field_names())
+        scen_names = {f.name for f in dataclasses.fields(Scenario)}
+        scenario = data.pop("scenario", None)
+        if isinstance(scenario, (str, Path)):
+            scenario = load_mapping(scenario)
+        if scenario is None:
+            scen_kwargs: dict[str, Any] = {}
+        elif isinstance(scenario, Scenario):
+            scen_kwargs = scenario.to_dict()
+        elif isinstance(scenario, Mapping):
+            scen_kwargs = dict(scenario)
+        else:
+            raise TypeError(
+                f"config key 'scenario' must be a Scenario, a mapping or a file path, "
+                f"got {type(scenario).__name__}"
+            )
+        env_kwargs: dict[str, Any] = {}
+        unknown = []
+        for key, value in data.items():
+            if key in env_names:
+                env_kwargs[key] = value
+            elif key in scen_names:
+                scen_kwargs[key] = value
+            else:
+                unknown.append(key)
+        if unknown:
+            raise ValueError(
+                f"unknown config key(s) {sorted(unknown)}; allowed env keys: "
+                f"{sorted(env_names)}; scenario keys: {sorted(scen_names)}"
+            )
+        if "rewards" in env_kwargs and isinstance(env_kwargs["rewards"], Mapping):
+            rw = dict(env_kwargs["rewards"])
+            allowed = {f.name for f in dataclasses.fields(RewardWeights)}
+            bad = sorted(set(rw) - allowed)
+            if bad:
+                raise ValueError(
+                    f"unknown config key(s) rewards.{bad}; allowed: {sorted(allowed)}"
+                )
+            env_kwargs["rewards"] = RewardWeights(**rw)
+        if "residual_scale" in env_kwargs:
+            env_kwargs["residual_scale"] = tuple(float(v) for v in env_kwargs["residual_scale"])
+        return cls(scenario=Scenario.from_dict(scen_kwargs), **env_kwargs)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> EnvConfig:
+        """Read a YAML (``.yaml``/``.yml``, needs PyYAML) or JSON file."""
+        return cls.from_dict(load_mapping(path))
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain mapping that :meth:`from_dict` turns back into an equal config."""
+        out: dict[str, Any] = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, Scenario):
+                out[f.name] = v.to_dict()
+            elif isinstance(v, RewardWeights):
+                out[f.name] = dataclasses.asdict(v)
+            elif isinstance(v, tuple):
+                out[f.name] = list(v)
+            else:
+                out[f.name] = v
+        return out
+
+
+def load_mapping(path: str | Path) -> dict[str, Any]:
+    """Read a mapping from a YAML or JSON file; a bare name is looked up among the shipped
+    scenarios (``carformation_env/scenarios/NAME.yaml``)."""
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and p.parent == Path("."):
+        shipped = Path(__file__).resolve().parent.parent / "scenarios" / f"{p.name}.yaml"
+        if shipped.exists():
+            p = shipped
+    if not p.exists():
+        raise FileNotFoundError(f"config file not found: {path}")
+    text = p.read_text()
+    if p.suffix.lower() in (".yaml", ".yml"):
+        try:
+            import yaml
+        except ImportError as e:  # pragma: no cover - depends on the install
+            raise ImportError(
+                'reading YAML needs PyYAML: pip install "carformation-env[config]"'
+            ) from e
+        data = yaml.safe_load(text)
+    elif p.suffix.lower() == ".json":
+        data = json.loads(text)
+    else:
+        raise ValueError(f"config file must end in .yaml, .yml or .json, got {p.name!r}")
+    if not isinstance(data, Mapping):
+        raise ValueError(f"config file {p} must hold a mapping at the top level")
+    return dict(data)

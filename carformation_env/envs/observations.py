@@ -1,0 +1,213 @@
+"""Local, body-frame observations of every robot, built at once on arrays.
+
+Each robot i sees, in its own body frame (x forward, y to the left), in physical units, clipped to
+the documented bounds and cast to float32 (the entries and their order are
+:data:`ObservationLayout.entries`; ``docs`` of the env list them):
+
+==================  ====  =============================================================  =========
+entry               size  meaning                                                        bound
+==================  ====  =============================================================  =========
+speed               1     front wheel speed u [m/s]                                      +-3
+yaw_rate            1     theta_dot [rad/s]                                              +-10
+steering            1     steering angle phi [rad]                                       +-pi/2
+last_command        2     applied (tau1/tau1max, tau2/tau2max) of the previous step      +-1
+pred_position       2     predecessor's centre relative to own centre [m]                +-10
+pred_velocity       2     predecessor's velocity relative to own [m/s]                   +-5
+pred_heading        2     (cos, sin) of predecessor heading minus own heading            +-1
+slot_position       2     own slot (desired position) relative to own centre [m]         +-10
+slot_velocity       2     slot velocity relative to own velocity [m/s]                   +-5
+obstacles           6K    K nearest obstacles in range: rel. position [m], rel. velocity  see text
+                          [m/s], radius [m], mask (1 = present); sorted by clearance
+robots              6K    K nearest robots in range: rel. position, rel. velocity,        see text
+                          body radius (half diagonal) [m], mask
+mode                M     one-hot formation mode                                          0..1
+base_command        2     residual mode only: scripted command / limits (before eq 13)    +-5
+==================  ====  =============================================================  =========
+
+The leader has no predecessor: its ``pred_*`` entries are zero and its slot is its path point.
+Padded obstacle/robot rows are all zero (mask 0).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from carformation_env.dynamics import PHI, THETA, U, center_velocity
+
+__all__ = ["ObservationLayout", "make_layout", "observe"]
+
+_POS = 10.0
+_VEL = 5.0
+_RAD = 5.0
+
+
+class ObservationLayout(NamedTuple):
+    """Names, sizes and bounds of the observation vector (built once per env)."""
+
+    entries: tuple[tuple[str, int], ...]
+    low: np.ndarray
+    high: np.ndarray
+    n_obstacles: int
+    n_robots: int
+    n_modes: int
+    base_command: bool
+
+    @property
+    def size(self) -> int:
+        return int(self.low.shape[0])
+
+    def slices(self) -> dict[str, slice]:
+        out, i = {}, 0
+        for name, n in self.entries:
+            out[name] = slice(i, i + n)
+            i += n
+        return out
+
+
+def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: bool
+                ) -> ObservationLayout:
+    """Build the layout for K obstacles, K robots, M modes (and the base command if set)."""
+    lows: list[np.ndarray] = []
+    highs: list[np.ndarray] = []
+    entries: list[tuple[str, int]] = []
+
+    def add(name: str, lo, hi) -> None:
+        lo = np.atleast_1d(np.asarray(lo, dtype=np.float64))
+        hi = np.atleast_1d(np.asarray(hi, dtype=np.float64))
+        entries.append((name, lo.size))
+        lows.append(lo)
+        highs.append(hi)
+
+    add("speed", -3.0, 3.0)
+    add("yaw_rate", -10.0, 10.0)
+    add("steering", -math.pi / 2, math.pi / 2)
+    add("last_command", [-1, -1], [1, 1])
+    add("pred_position", [-_POS] * 2, [_POS] * 2)
+    add("pred_velocity", [-_VEL] * 2, [_VEL] * 2)
+    add("pred_heading", [-1, -1], [1, 1])
+    add("slot_position", [-_POS] * 2, [_POS] * 2)
+    add("slot_velocity", [-_VEL] * 2, [_VEL] * 2)
+    row_lo = [-_POS, -_POS, -_VEL, -_VEL, 0.0, 0.0]
+    row_hi = [_POS, _POS, _VEL, _VEL, _RAD, 1.0]
+    add("obstacles", row_lo * n_obstacles, row_hi * n_obstacles)
+    add("robots", row_lo * n_robots, row_hi * n_robots)
+    add("mode", [0.0] * n_modes, [1.0] * n_modes)
+    if base_command:
+        add("base_command", [-5.0, -5.0], [5.0, 5.0])
+    entries = [(n, s) for n, s in entries if s > 0]
+    return ObservationLayout(
+        tuple(entries),
+        np.concatenate(lows).astype(np.float32),
+        np.concatenate(highs).astype(np.float32),
+        n_obstacles,
+        n_robots,
+        n_modes,
+        base_command,
+    )
+
+
+def _to_body(vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> np.ndarray:
+    """Rotate world vectors (N, ..., 2) into each robot's body frame (cos/sin shaped (N,))."""
+    shape = (-1,) + (1,) * (vec.ndim - 2)
+    c = cos_t.reshape(shape)
+    s = sin_t.reshape(shape)
+    x = vec[..., 0]
+    y = vec[..., 1]
+    return np.stack((c * x + s * y, -s * x + c * y), axis=-1)
+
+
+def _nearest(rel_pos, rel_vel, radius, gap, k: int, in_range):
+    """Rows (N, k, 6) of the k entries with smallest ``gap`` that are ``in_range``."""
+    n, m = gap.shape
+    out = np.zeros((n, k, 6))
+    if k == 0 or m == 0:
+        return out
+    key = np.where(in_range, gap, np.inf)
+    kk = min(k, m)
+    order = np.argsort(key, axis=1, kind="stable")[:, :kk]
+    rows = np.arange(n)[:, None]
+    mask = np.isfinite(key[rows, order])
+    out[:, :kk, 0:2] = rel_pos[rows, order]
+    out[:, :kk, 2:4] = rel_vel[rows, order]
+    out[:, :kk, 4] = np.broadcast_to(radius, (n, m))[rows, order]
+    out[:, :kk, 5] = 1.0
+    out[:, :kk] *= mask[..., None]
+    return out
+
+
+def observe(
+    layout: ObservationLayout,
+    robots: np.ndarray,
+    last_applied_norm: np.ndarray,
+    predecessor: np.ndarray,
+    slot_pos: np.ndarray,
+    slot_vel: np.ndarray,
+    obstacles: np.ndarray,
+    obstacle_vel: np.ndarray,
+    mode: int,
+    *,
+    body_radius: float,
+    wheelbase: float,
+    obstacle_range: float,
+    robot_range: float,
+    base_command_norm: np.ndarray | None = None,
+) -> tuple[np.ndarray, int]:
+    """All robots' observations, ``(N, layout.size)`` float32, and how many entries were clipped.
+
+    Args:
+        robots: ``(N, 5)`` reduced states.
+        last_applied_norm: ``(N, 2)`` applied commands divided by the limits.
+        predecessor: ``(N,)`` predecessor index per robot, -1 for the leader.
+        slot_pos, slot_vel: ``(N, 2)`` desired position and velocity (world frame).
+        obstacles: ``(K, 3)`` [x, y, radius]; obstacle_vel ``(K, 2)``.
+        mode: formation mode index.
+    """
+    n = robots.shape[0]
+    pos = robots[:, :2]
+    vel = center_velocity(robots)
+    th = robots[:, THETA]
+    ct, st = np.cos(th), np.sin(th)
+    parts: list[np.ndarray] = [
+        robots[:, U:U + 1],
+        (robots[:, U] * np.sin(robots[:, PHI]) / wheelbase)[:, None],  # theta_dot
+        robots[:, PHI:PHI + 1],
+        last_applied_norm,
+    ]
+    has_pred = predecessor >= 0
+    pidx = np.where(has_pred, predecessor, 0)
+    hp = has_pred[:, None]
+    parts.append(_to_body(np.where(hp, pos[pidx] - pos, 0.0), ct, st))
+    parts.append(_to_body(np.where(hp, vel[pidx] - vel, 0.0), ct, st))
+    dth = th[pidx] - th
+    parts.append(np.where(hp, np.stack((np.cos(dth), np.sin(dth)), axis=-1), 0.0))
+    parts.append(_to_body(slot_pos - pos, ct, st))
+    parts.append(_to_body(slot_vel - vel, ct, st))
+    if layout.n_obstacles:
+        rel = obstacles[None, :, :2] - pos[:, None, :]
+        relv = obstacle_vel[None, :, :] - vel[:, None, :]
+        gap = np.hypot(rel[..., 0], rel[..., 1]) - obstacles[None, :, 2]
+        rows = _nearest(_to_body(rel, ct, st), _to_body(relv, ct, st), obstacles[:, 2], gap,
+                        layout.n_obstacles, gap <= obstacle_range)
+        parts.append(rows.reshape(n, -1))
+    if layout.n_robots:
+        rel = pos[None, :, :] - pos[:, None, :]
+        relv = vel[None, :, :] - vel[:, None, :]
+        dist = np.hypot(rel[..., 0], rel[..., 1])
+        in_range = (dist <= robot_range) & ~np.eye(n, dtype=bool)
+        rows = _nearest(_to_body(rel, ct, st), _to_body(relv, ct, st), body_radius, dist,
+                        layout.n_robots, in_range)
+        parts.append(rows.reshape(n, -1))
+    if layout.n_modes:
+        onehot = np.zeros((n, layout.n_modes))
+        onehot[:, mode] = 1.0
+        parts.append(onehot)
+    if layout.base_command:
+        parts.append(base_command_norm)
+    obs = np.concatenate(parts, axis=1)
+    # NaN never reaches an observation: it would count as clipped and be reported.
+    clipped = np.clip(np.nan_to_num(obs, nan=0.0), layout.low, layout.high)
+    n_clipped = int(np.count_nonzero(clipped != obs))
+    return clipped.astype(np.float32), n_clipped

@@ -1,0 +1,419 @@
+"""# CarFormation: car-like robots in formation (PettingZoo parallel API)
+
+| Import            | `carformation_env.parallel_env(**config)`; AEC: `carformation_env.env()` |
+|-------------------|--------------------------------------------------------------------------|
+| Agents            | followers `robot_1` ... `robot_{N-1}` (N = `n_robots`, default 7); the   |
+|                   | leader `robot_0` too if `leader_is_agent=True`                           |
+| Action space      | `Box(-1, 1, (2,), float32)` per agent (see *Action modes*)               |
+| Observation space | `Box(low, high, (D,), float32)`, local, body frame (see *Observations*)  |
+| State space       | `Box(-100, 100, (S,), float32)`, global, for centralized critics         |
+| Parallel API      | yes (AEC by PettingZoo's conversion: `carformation_env.env`)             |
+| Render modes      | `"rgb_array"` (uint8 H x W x 3), `"human"` (a pygame window)             |
+
+Every robot, agent or not, runs the full rigid-body dynamics of the paper's front-steer,
+front-drive car (``carformation_env.dynamics``), integrated by RK4 at dt = 0.05 s, behind the
+actuator chain (saturation eq (13), first-order lag eq (15), steering limit; see
+``docs/model.md``), in the potential field of the other robots and the obstacles (eq (21),
+corrected). Formation switching (arrowhead / double line / convoy) follows the summed obstacle
+repulsion as in the paper's section 7, and the slots (desired positions) of the formation are the
+ones the scripted controller tracks.
+
+## Action modes (`action_mode`)
+
+* `"residual"` (default): the scripted paper controller's command plus a residual,
+  `tau = tau_scripted + a * residual_scale` (default (0.5 N, 0.5 rad/s)); the sum then passes
+  the actuator chain (so it is saturated after the sum). A zero action reproduces the scripted
+  run bit for bit.
+* `"torque"`: `tau = a * (tau1max, tau2max)`, then the actuator chain.
+* `"acceleration"`: `a * acceleration_scale` [m/s^2] is the V of eq (8)/(11), turned into
+  torques by the feedback linearization of eq (10) (closed form, spec section 3).
+
+Actions outside [-1, 1] are clipped and reported (`info["action_clipped"]`); a NaN or infinite
+action, a wrong shape, a missing or an unknown agent key raises `ValueError`.
+
+## Observations
+
+Per agent, in its body frame (see ``carformation_env.envs.observations`` for the table of
+entries, their units and bounds): own speed, yaw rate, steering angle and last applied command;
+the predecessor's relative position, velocity and heading; the own slot's relative position and
+velocity (the formation error); the K nearest obstacles and K nearest robots within sensing range
+(relative position, velocity, radius, mask; padded); the formation mode (one-hot); and, in
+residual mode, the scripted base command. Values are clipped into the Box and the number of
+clipped entries is reported in `info["obs_clipped"]`; an observation never contains NaN.
+
+## Rewards
+
+Per agent i and step: `- w_formation * e_i^2 - w_collision * c_i - w_effort * |a_i|^2
+- w_saturation * s_i`, with e_i the distance [m] from robot i to its slot, c_i = 1 if robot i is in
+any collision (body overlap with another robot, centre distance below R_R, or obstacle clearance
+below R_o), a_i the normalised action and s_i = 1 if eq (13) scaled its command. Weights:
+`rewards={"formation": 1.0, "collision": 10.0, "effort": 0.01, "saturation": 0.1}`.
+
+## Episode end
+
+Truncation at `max_episode_steps` (default: the scenario's duration / dt, 70 s -> 1400 steps);
+then every agent is removed. Collisions are penalised and reported, agents stay alive, unless
+`terminate_on_collision=True`, which terminates (and removes) an agent in collision.
+
+## Info (per agent)
+
+`formation_error` [m], `nearest_robot_distance` [m], `nearest_obstacle_clearance` [m],
+`collision`, `body_overlap`, `too_close`, `obstacle_collision` (bool), `base_command` and
+`applied_command` [(N, rad/s)], `saturated`, `lagged`, `steering_limited`, `action_clipped` (bool),
+`obs_clipped` (int), `formation_mode` (str), `time` [s].
+
+## Arguments
+
+`parallel_env(render_mode=None, config=None, **kwargs)`: `config` an `EnvConfig`, a mapping or a
+YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `residual_scale`,
+`acceleration_scale`, `leader_is_agent`, `rewards`, `terminate_on_collision`,
+`max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
+`robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
+Unknown keys raise `ValueError` naming the key.
+
+## Version history
+
+* v0: initial release.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from carformation_env import world
+from carformation_env.control import tracking
+from carformation_env.envs.config import EnvConfig
+from carformation_env.envs.observations import make_layout, observe
+from carformation_env.presets import get_preset
+
+__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config"]
+
+_TRAIL = 200
+_STATE_BOUND = 100.0
+
+
+def _obstacle_array(W: world.WorldState) -> np.ndarray:
+    """``(K, 3)`` [x, y, radius] of the obstacles at the state's time."""
+    return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
+
+
+def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
+    """An :class:`EnvConfig` from an EnvConfig, mapping or file path, updated by ``kwargs``."""
+    if config is None:
+        return EnvConfig.from_kwargs(**kwargs)
+    if isinstance(config, EnvConfig):
+        if not kwargs:
+            return config
+        return EnvConfig.from_dict({**config.to_dict(), **kwargs})
+    if isinstance(config, (str, bytes)) or hasattr(config, "__fspath__"):
+        from carformation_env.envs.config import load_mapping
+
+        return EnvConfig.from_dict({**load_mapping(config), **kwargs})
+    return EnvConfig.from_dict({**dict(config), **kwargs})
+
+
+class CarFormationParallelEnv(ParallelEnv):
+    """PettingZoo ParallelEnv of the car formation; the module docstring is its manual."""
+
+    metadata = {
+        "name": "carformation_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 20,
+        "is_parallelizable": True,
+    }
+
+    def __init__(self, render_mode: str | None = None, config: Any = None, **kwargs: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self.config = make_config(config, **kwargs)
+        cfg = self.config
+        sc = cfg.scenario
+        self.scenario = sc
+        self.n_robots = sc.n_robots
+        first = 0 if cfg.leader_is_agent else 1
+        self._agent_rows = np.arange(first, sc.n_robots)
+        self.possible_agents = [f"robot_{i}" for i in self._agent_rows]
+        self.agent_name_mapping = {a: int(i) for a, i in zip(self.possible_agents,
+                                                             self._agent_rows, strict=True)}
+        self.agents: list[str] = []
+        self._mode_names = tuple(world.mode_names(sc))
+        self._layout = make_layout(cfg.n_obstacles_observed, cfg.n_robots_observed,
+                                   len(self._mode_names), cfg.action_mode == "residual")
+        self._limits = np.asarray(sc.actuator.limits, dtype=np.float64)
+        self._residual_scale = np.asarray(cfg.residual_scale, dtype=np.float64)
+        v = sc.vehicle
+        self._u_min = get_preset(sc.preset).controller.u_min
+        self._body_radius = 0.5 * float(np.hypot(v.length, v.width))
+        self._observation_spaces = {
+            a: spaces.Box(self._layout.low, self._layout.high, dtype=np.float32)
+            for a in self.possible_agents
+        }
+        self._action_spaces = {
+            a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
+        }
+        self._n_obstacles = len(sc.obstacles) + (
+            sc.random_obstacles.count if sc.random_obstacles is not None else 0)
+        state_dim = sc.n_robots * 7 + self._n_obstacles * 5 + len(self._mode_names) + 1
+        self.state_space = spaces.Box(-_STATE_BOUND, _STATE_BOUND, shape=(state_dim,),
+                                      dtype=np.float32)
+        self._rng: np.random.Generator | None = None
+        self._world: world.WorldState | None = None
+        self._base: np.ndarray | None = None
+        self._ctl: Any = None
+        self._steps = 0
+        self._trail: np.ndarray | None = None
+        self._renderer: Any = None
+
+    # ---------------------------------------------------------------- spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        """The agent's observation Box (built once; the same object on every call)."""
+        return self._observation_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        """The agent's action Box (built once; the same object on every call)."""
+        return self._action_spaces[agent]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        """The env's one random generator (made in ``reset(seed=...)``)."""
+        if self._rng is None:
+            self._rng = np.random.default_rng()
+        return self._rng
+
+    # ---------------------------------------------------------------- reset / step
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None or self._rng is None:
+            self._rng = np.random.default_rng(seed)
+        self._world = world.reset(self.scenario, self._rng)
+        self._steps = 0
+        self.agents = list(self.possible_agents)
+        self._base, self._ctl = world.scripted_command(self._world, self.scenario)
+        if self.render_mode is not None:
+            self._trail = np.repeat(self._world.robots[None, :, :2], 1, axis=0)
+        obs, n_clipped = self._observe()
+        infos = {a: {"formation_mode": self._mode_names[self._world.mode],
+                     "obs_clipped": n_clipped} for a in self.agents}
+        return self._split(obs), infos
+
+    def _check_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+        if not isinstance(actions, dict):
+            raise ValueError(
+                f"actions must be a dict mapping agent names to arrays of shape (2,), "
+                f"got {type(actions).__name__}"
+            )
+        keys = set(actions)
+        live = set(self.agents)
+        if keys != live:
+            missing = sorted(live - keys)
+            unknown = sorted(keys - live)
+            raise ValueError(
+                f"actions must have exactly one entry per live agent; missing: {missing}, "
+                f"unknown or not live: {unknown}; live agents: {self.agents}"
+            )
+        rows = np.fromiter((self.agent_name_mapping[a] for a in self.agents), dtype=np.int64,
+                           count=len(self.agents))
+        try:
+            a = np.asarray([actions[k] for k in self.agents], dtype=np.float64)
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"actions must be arrays of shape (2,) per agent: {e}") from None
+        if a.shape != (len(self.agents), 2):
+            raise ValueError(
+                f"each action must have shape (2,), got shapes "
+                f"{[np.shape(actions[k]) for k in self.agents]}"
+            )
+        if not np.isfinite(a).all():
+            bad = [k for k in self.agents if not np.isfinite(np.asarray(actions[k])).all()]
+            raise ValueError(f"actions must be finite (no NaN or inf); non-finite for {bad}")
+        return rows, a
+
+    def step(self, actions: dict[str, Any]):
+        if self._world is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            raise RuntimeError("the episode is over (no live agents): call reset()")
+        rows, a = self._check_actions(actions)
+        clipped_a = np.clip(a, -1.0, 1.0)
+        action_clipped = np.any(clipped_a != a, axis=1)
+        cfg = self.config
+        command = self._base.copy()
+        mode = cfg.action_mode
+        if mode == "residual":
+            command[rows] += clipped_a * self._residual_scale
+        elif mode == "torque":
+            command[rows] = clipped_a * self._limits
+        else:  # "acceleration"
+            V = clipped_a * cfg.acceleration_scale
+            command[rows] = tracking.linearizing_command(
+                self._world.robots[rows], V, self.scenario.vehicle, self._u_min)
+        base_cmd = self._base
+        self._world, sinfo = world.step(self._world, command, self.scenario, self._ctl)
+        self._steps += 1
+        self._base, self._ctl = world.scripted_command(self._world, self.scenario)
+        if self._trail is not None:
+            self._trail = np.concatenate((self._trail[-(_TRAIL - 1):],
+                                          self._world.robots[None, :, :2]))
+        obs, n_clipped = self._observe()
+
+        w = cfg.rewards
+        err = sinfo.formation_error
+        collision = sinfo.collision
+        effort = np.zeros(self.n_robots)
+        effort[rows] = np.sum(clipped_a * clipped_a, axis=1)
+        reward_all = (-w.formation * err * err - w.collision * collision
+                      - w.effort * effort - w.saturation * sinfo.saturated)
+
+        truncate = self._steps >= cfg.episode_steps
+        terminated_rows = collision if cfg.terminate_on_collision else np.zeros(
+            self.n_robots, dtype=bool)
+        live = self.agents
+        obs_d, rew_d, term_d, trunc_d, info_d = {}, {}, {}, {}, {}
+        clipped_by_row = np.zeros(self.n_robots, dtype=bool)
+        clipped_by_row[rows] = action_clipped
+        mode_name = self._mode_names[self._world.mode]
+        t = float(self._world.t)
+        for agent in live:
+            i = self.agent_name_mapping[agent]
+            obs_d[agent] = obs[i]
+            rew_d[agent] = float(reward_all[i])
+            term_d[agent] = bool(terminated_rows[i])
+            trunc_d[agent] = bool(truncate)
+            info_d[agent] = {
+                "formation_error": float(err[i]),
+                "nearest_robot_distance": float(sinfo.nearest_robot_distance[i]),
+                "nearest_obstacle_clearance": float(sinfo.nearest_obstacle_clearance[i]),
+                "collision": bool(collision[i]),
+                "body_overlap": bool(sinfo.body_overlap[i]),
+                "too_close": bool(sinfo.too_close[i]),
+                "obstacle_collision": bool(sinfo.obstacle_collision[i]),
+                "base_command": base_cmd[i].copy(),
+                "applied_command": sinfo.applied[i].copy(),
+                "saturated": bool(sinfo.saturated[i]),
+                "lagged": bool(sinfo.lagged[i]),
+                "steering_limited": bool(sinfo.steering_limited[i]),
+                "action_clipped": bool(clipped_by_row[i]),
+                "obs_clipped": n_clipped,
+                "formation_mode": mode_name,
+                "time": t,
+            }
+        self.agents = [a for a in live if not (term_d[a] or trunc_d[a])]
+        if self.render_mode == "human":
+            self.render()
+        return obs_d, rew_d, term_d, trunc_d, info_d
+
+    # ---------------------------------------------------------------- observations / state
+    def _observe(self) -> tuple[np.ndarray, int]:
+        W = self._world
+        ctl = self._ctl
+        base_norm = self._base / self._limits if self._layout.base_command else None
+        obstacles = _obstacle_array(W)
+        return observe(
+            self._layout,
+            W.robots,
+            W.applied / self._limits,
+            ctl.predecessor,
+            ctl.slot,
+            ctl.desired_vel,
+            obstacles,
+            W.obstacle_velocities,
+            int(W.mode),
+            body_radius=self._body_radius,
+            wheelbase=self.scenario.vehicle.wheelbase,
+            obstacle_range=self.config.obstacle_sensing_range,
+            robot_range=self.config.robot_sensing_range,
+            base_command_norm=base_norm,
+        )
+
+    def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
+        return {a: obs[self.agent_name_mapping[a]] for a in self.agents}
+
+    def state(self) -> np.ndarray:
+        """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
+        applied tau1/tau1max... see the manual; float32 in the state_space Box."""
+        if self._world is None:
+            raise RuntimeError("call reset() before state()")
+        W = self._world
+        r = W.robots
+        origin = r[0, :2]
+        rob = np.concatenate(
+            (r[:, :2] - origin, np.cos(r[:, 2:3]), np.sin(r[:, 2:3]), r[:, 3:5],
+             W.applied[:, :1] / self._limits[0]), axis=1)
+        obst = _obstacle_array(W)
+        obs_part = np.concatenate((obst[:, :2] - origin, obst[:, 2:3], W.obstacle_velocities),
+                                  axis=1)
+        onehot = np.zeros(len(self._mode_names))
+        onehot[int(W.mode)] = 1.0
+        s = np.concatenate((rob.ravel(), obs_part.ravel(), onehot,
+                            [float(W.t) / self.scenario.duration]))
+        return np.clip(np.nan_to_num(s), -_STATE_BOUND, _STATE_BOUND).astype(np.float32)
+
+    # ---------------------------------------------------------------- rendering
+    def _frame(self):
+        from carformation_env.render import RenderFrame
+
+        W = self._world
+        v = self.scenario.vehicle
+        collided = None
+        return RenderFrame(
+            robots=W.robots,
+            length=v.length,
+            width=v.width,
+            wheelbase=v.wheelbase,
+            obstacles=_obstacle_array(W),
+            slots=self._ctl.slot,
+            trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
+            mode_name=self._mode_names[int(W.mode)],
+            time=float(W.t),
+            collided=collided,
+        )
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium
+
+            gymnasium.logger.warn(
+                "render() called without a render_mode; set render_mode='rgb_array' or 'human'"
+            )
+            return None
+        if self._world is None:
+            raise RuntimeError("call reset() before render()")
+        from carformation_env.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer()
+        if self.render_mode == "rgb_array":
+            return self._renderer.render_rgb(self._frame())
+        self._renderer.render_human(self._frame(), fps=self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ---------------------------------------------------------------- pickling
+    def __getstate__(self):
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # pygame surfaces do not pickle; re-made on demand
+        return state
+
+    def __deepcopy__(self, memo):
+        new = self.__class__.__new__(self.__class__)
+        memo[id(self)] = new
+        for k, v in self.__dict__.items():
+            setattr(new, k, None if k == "_renderer" else copy.deepcopy(v, memo))
+        return new
+
+
+def parallel_env(render_mode: str | None = None, config: Any = None, **kwargs: Any
+                 ) -> CarFormationParallelEnv:
+    """The PettingZoo ParallelEnv; see the module docstring for the manual."""
+    return CarFormationParallelEnv(render_mode=render_mode, config=config, **kwargs)
