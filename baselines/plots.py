@@ -358,8 +358,11 @@ def _fig4(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
         hi = np.maximum(hi, (o[:, :2] + o[:, 2:3]).max(axis=0))
     lo, hi = lo - 0.8, hi + np.array([0.8, 1.6])  # headroom above for the snapshot labels
     span = np.maximum(hi - lo, 1.0)
+    ratio = span[1] / span[0]
     fig_w = 12.0
-    ax_h = float(np.clip(0.92 * fig_w * span[1] / span[0], 2.4, 8.0))
+    ax_h = float(np.clip(0.92 * fig_w * ratio, 2.4, 8.0))
+    if 0.92 * fig_w * ratio > 8.0:  # a tall run: narrow the figure rather than pad it
+        fig_w = float(max(7.0, ax_h / ratio / 0.92 + 1.0))
     fig = plt.figure(figsize=(fig_w, ax_h + 1.6), layout="constrained")
     ax = fig.add_subplot()
 
@@ -455,8 +458,8 @@ def _fig4(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
                label="formation switch"),
         Circle((0, 0), 1, fc="0.62", ec="0.25", hatch="////", label="obstacle (to scale)"),
     ]
-    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8,
-               frameon=False)
+    fig.legend(handles=handles, loc="outside lower center", fontsize=8, frameon=False,
+               ncol=len(handles) if fig_w >= 11.0 else (len(handles) + 1) // 2)
     title = (f"Trajectories of {N} robots; bodies ({length:g} m \u00d7 {width:g} m) and "
              "obstacles to scale, coloured by formation")
     if switch_text:
