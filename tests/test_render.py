@@ -122,6 +122,19 @@ def test_bad_shapes_raise_value_error_naming_the_field():
         Renderer(view=(1.0, 0.0, 0.0, 1.0))
 
 
+def test_font_failure_skips_text_but_still_draws(monkeypatch):
+    import pygame.font
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no font")
+
+    monkeypatch.setattr(pygame.font, "Font", broken)
+    renderer = Renderer(view=VIEW)
+    img = renderer.render_rgb(make_frame())
+    assert tuple(img[240, 320]) == COLORS["leader"]
+    assert renderer._fonts is None
+
+
 def test_missing_pygame_raises_import_error_with_install_hint(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` raise ImportError
     with pytest.raises(ImportError, match=r"carformation-env\[render\]"):
