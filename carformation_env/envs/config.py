@@ -3,9 +3,12 @@
 An :class:`EnvConfig` holds everything the environments need; it is frozen and validated. Build
 one from keyword arguments (``EnvConfig.from_kwargs(n_robots=5, action_mode="residual")``): keys
 that name an :class:`EnvConfig` field go there, keys that name a
-:class:`~carformation_env.scenario.Scenario` field go to the scenario, and anything else is an
-error that names the key and lists the allowed ones. ``EnvConfig.from_file(path)`` reads the same
-layout from YAML or JSON (a top-level ``scenario:`` mapping may hold the scenario's fields).
+:class:`~carformation_env.scenario.Scenario` field modify the scenario (by default the paper's
+run, :func:`~carformation_env.scenario.paper_scenario`; with a ``scenario`` mapping, that
+scenario), and anything else is an error that names the key and lists the allowed ones.
+``EnvConfig.from_file(path)`` reads the same layout from YAML or JSON (a top-level
+``scenario:`` mapping may hold the scenario's fields); a bare name such as ``"paper"`` is one
+of the files shipped in ``carformation_env/scenarios``.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from carformation_env.params import check_nonnegative, check_positive
-from carformation_env.scenario import Scenario
+from carformation_env.scenario import Scenario, paper_scenario
 
 __all__ = ["ACTION_MODES", "RewardWeights", "EnvConfig", "load_mapping"]
 
@@ -54,8 +57,9 @@ class RewardWeights:
 class EnvConfig:
     """Configuration of the environments (PettingZoo and Gymnasium alike)."""
 
-    scenario: Scenario = field(default_factory=Scenario)
-    """The world: robots, formations, leader path, obstacles, parameter preset."""
+    scenario: Scenario = field(default_factory=paper_scenario)
+    """The world: robots, formations, leader path, obstacles, parameter preset. Default: the
+    paper's run (7 robots, arrowhead, three obstacles, 70 s)."""
     action_mode: ActionMode = "residual"
     """"torque": a in [-1, 1]^2 scaled to (tau1max, tau2max); "residual": the scripted
     controller's command plus a * residual_scale, saturated after the sum; "acceleration":
@@ -150,8 +154,8 @@ class EnvConfig:
         scenario = data.pop("scenario", None)
         if isinstance(scenario, (str, Path)):
             scenario = load_mapping(scenario)
-        if scenario is None:
-            scen_kwargs: dict[str, Any] = {}
+        if scenario is None:  # top-level scenario keys modify the paper's run
+            scen_kwargs: dict[str, Any] = paper_scenario().to_dict()
         elif isinstance(scenario, Scenario):
             scen_kwargs = scenario.to_dict()
         elif isinstance(scenario, Mapping):

@@ -1,0 +1,7 @@
+# Five robots in convoy behind a leader on a circle of 5 m radius.
+scenario:
+  name: circle
+  n_robots: 5
+  initial_formation: convoy
+  leader_path: {kind: circle, center: [0.0, 5.0], radius: 5.0, speed: 0.4}
+  duration: 60.0
