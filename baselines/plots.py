@@ -29,8 +29,10 @@ Usage::
     python -m baselines.plots out/paper_run/trajectory.npz --out out/paper_run
 
 writes ``fig4_trajectories.png`` ... ``fig8_torques.png`` and ``trajectory.mp4`` (a GIF if
-ffmpeg is unavailable). matplotlib (Agg backend) and imageio are imported only when called
-(``pip install "carformation-env[plot]"``); the video also needs pygame (``[render]``).
+ffmpeg is unavailable). matplotlib and imageio are imported only when called (``pip install
+"carformation-env[plot]"``); the video also needs pygame (``[render]``). The figures are bare
+Agg-backed matplotlib ``Figure`` objects: pyplot is never imported, the caller's backend and
+pyplot state are left alone.
 """
 
 from __future__ import annotations
@@ -166,15 +168,37 @@ def _limits(log: Mapping[str, Any]) -> dict[str, float]:
 
 
 # ---------------------------------------------------------------------------- helpers
-def _pyplot() -> Any:
-    try:
-        import matplotlib
-    except ImportError as err:
-        raise ImportError(PLOT_HINT) from err
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+class _Figures:
+    """The little of ``matplotlib.pyplot`` the figures use, on bare Agg-backed ``Figure``
+    objects: no pyplot state, no GUI, and the caller's backend left as it was."""
 
-    return plt
+    def __init__(self) -> None:
+        try:
+            import matplotlib
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+            from matplotlib.figure import Figure
+        except ImportError as err:
+            raise ImportError(PLOT_HINT) from err
+        self.rc_context = matplotlib.rc_context
+        self._canvas = FigureCanvasAgg
+        self._figure = Figure
+
+    def figure(self, **kwargs: Any) -> Any:
+        fig = self._figure(**kwargs)
+        self._canvas(fig)
+        return fig
+
+    def subplots(self, nrows: int, ncols: int, *, figsize: Any = None, layout: Any = None,
+                 **kwargs: Any) -> tuple[Any, Any]:
+        fig = self.figure(figsize=figsize, layout=layout)
+        return fig, fig.subplots(nrows, ncols, **kwargs)
+
+    def close(self, fig: Any) -> None:
+        fig.clear()
+
+
+def _pyplot() -> _Figures:
+    return _Figures()
 
 
 def _mode_name(log: Mapping[str, Any], m: int) -> str:
