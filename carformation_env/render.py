@@ -184,6 +184,12 @@ class Renderer:
         self._window: Any = None
         self._clock: Any = None
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickle the settings only; pygame objects (module, fonts, window) are re-made."""
+        state = self.__dict__.copy()
+        state.update(_pg=None, _fonts=None, _font_failed=False, _window=None, _clock=None)
+        return state
+
     # ------------------------------------------------------------------ geometry
     def camera(self, frame: RenderFrame) -> tuple[float, float, float]:
         """(centre x [m], centre y [m], pixels per metre) used for ``frame``."""
@@ -417,7 +423,7 @@ class Renderer:
         pg = self._pygame()
         parts = []
         if frame.mode_name:
-            parts.append(str(frame.mode_name))
+            parts.append(str(frame.mode_name).replace("_", " "))
         parts.append(f"t = {float(frame.time):.2f} s")
         img = fonts[0].render("   ".join(parts), True, COLORS["text"])
         pad = 5

@@ -135,6 +135,15 @@ def test_font_failure_skips_text_but_still_draws(monkeypatch):
     assert renderer._fonts is None
 
 
+def test_renderer_pickles_and_draws_after_unpickling():
+    import pickle
+
+    renderer = Renderer(view=VIEW)
+    first = renderer.render_rgb(make_frame())
+    clone = pickle.loads(pickle.dumps(renderer))
+    assert np.array_equal(clone.render_rgb(make_frame()), first)
+
+
 def test_missing_pygame_raises_import_error_with_install_hint(monkeypatch):
     monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` raise ImportError
     with pytest.raises(ImportError, match=r"carformation-env\[render\]"):
