@@ -143,8 +143,11 @@ def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleP
     s2 = sp * sp
     m_eff = params.mass * (1.0 - 0.75 * s2) + il2 * s2
     dm_eff = 2.0 * sp * cp * (il2 - 0.75 * params.mass)
-    tau2 = np.broadcast_to(tau2, np.broadcast_shapes(tau2.shape, u.shape))
-    out = np.empty(np.broadcast_shapes(state.shape, control.shape[:-1] + (REDUCED_DIM,)))
+    if control.shape[:-1] == state.shape[:-1]:
+        shape = state.shape
+    else:
+        shape = np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (REDUCED_DIM,)
+    out = np.empty(shape)
     out[..., X] = u * (cp * ct - hsp * st)
     out[..., Y] = u * (cp * st + hsp * ct)
     out[..., THETA] = u * sp / params.wheelbase
