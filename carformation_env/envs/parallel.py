@@ -171,6 +171,7 @@ class CarFormationParallelEnv(ParallelEnv):
         self._ctl: Any = None
         self._steps = 0
         self._trail: np.ndarray | None = None
+        self._collided: np.ndarray | None = None
         self._renderer: Any = None
 
     # ---------------------------------------------------------------- spaces
@@ -195,6 +196,7 @@ class CarFormationParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng(seed)
         self._world = world.reset(self.scenario, self._rng)
         self._steps = 0
+        self._collided = np.zeros(self.n_robots, dtype=bool)
         self.agents = list(self.possible_agents)
         self._base, self._ctl = world.scripted_command(self._world, self.scenario)
         if self.render_mode is not None:
@@ -257,6 +259,7 @@ class CarFormationParallelEnv(ParallelEnv):
         base_cmd = self._base
         self._world, sinfo = world.step(self._world, command, self.scenario, self._ctl)
         self._steps += 1
+        self._collided = sinfo.collision
         self._base, self._ctl = world.scripted_command(self._world, self.scenario)
         if self._trail is not None:
             self._trail = np.concatenate((self._trail[-(_TRAIL - 1):],
@@ -361,7 +364,6 @@ class CarFormationParallelEnv(ParallelEnv):
 
         W = self._world
         v = self.scenario.vehicle
-        collided = None
         return RenderFrame(
             robots=W.robots,
             length=v.length,
@@ -372,7 +374,7 @@ class CarFormationParallelEnv(ParallelEnv):
             trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
             mode_name=self._mode_names[int(W.mode)],
             time=float(W.t),
-            collided=collided,
+            collided=self._collided,
         )
 
     def render(self):
