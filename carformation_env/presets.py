@@ -156,6 +156,13 @@ class SwitchingParams:
     """[s], after a switch each slot moves from the old formation's to the new one along a smooth
     step (C2 quintic) in the world frame over this time (spec section 7: jumping slots, or a 2 s
     blend, turn robots past 90 deg); 0 = jump (the paper)."""
+    blend_clock: str = "leader_progress"
+    """What advances the blend: ``"time"``, or ``"leader_progress"`` (default): the leader's
+    progress along its path in seconds of nominal travel, so the blend pauses while an obstacle
+    holds the group up and no robot is asked to move sideways while the group stands still
+    (this project's addition; docs/paper-reproduction.md)."""
+    min_blend_rate: float = 0.4
+    """[-], floor of the leader-progress blend clock's rate (0..1)."""
 
     def __post_init__(self) -> None:
         th = self.thresholds
@@ -175,6 +182,13 @@ class SwitchingParams:
             )
         check_nonnegative("SwitchingParams", "dwell_time", self.dwell_time)
         check_nonnegative("SwitchingParams", "blend_time", self.blend_time)
+        if self.blend_clock not in ("time", "leader_progress"):
+            raise ValueError("SwitchingParams.blend_clock must be 'time' or 'leader_progress', "
+                             f"got {self.blend_clock!r}")
+        check_nonnegative("SwitchingParams", "min_blend_rate", self.min_blend_rate)
+        if self.min_blend_rate > 1:
+            raise ValueError(f"SwitchingParams.min_blend_rate must be <= 1, "
+                             f"got {self.min_blend_rate!r}")
 
 
 @dataclass(frozen=True)

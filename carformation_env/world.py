@@ -31,16 +31,17 @@ from carformation_env import actuators, dynamics, geometry, integrators
 from carformation_env.control.field import field_acceleration, obstacle_signal
 from carformation_env.control.formations import (
     FormationTable,
-    chain_targets,
     formation_table,
     rigid_offsets,
-    slot_positions,
     stack_tables,
 )
 from carformation_env.control.paths import path_eval
 from carformation_env.control.switching import (
     SwitchState,
-    blend_weights,
+    blend_rate,
+    blend_targets,
+    reanchor,
+    smooth_step,
     switch_update,
 )
 from carformation_env.control.tracking import tracking_command
@@ -91,8 +92,9 @@ class WorldState(NamedTuple):
     """Index into ``scenario.formations`` of the current (target) formation."""
     mode_time: float
     """[s], time since the last formation switch (or reset)."""
-    blend_from: np.ndarray
-    """``(M,)`` formation weights when the last switch happened (see control.switching)."""
+    blend_offset: np.ndarray
+    """``(N, 2)`` [m], each slot's offset from its (new) predecessor at the last switch, held in
+    the world frame during the blend (row 0 unused; see :func:`scripted_command`)."""
     blend_elapsed: float
     """[s], time since the last switch's blend began (inf: no blend since reset)."""
     switch_signal: float
@@ -124,8 +126,8 @@ class ControlInfo(NamedTuple):
     """``(N, 2)`` [m/s], measured centre velocities."""
     acceleration: np.ndarray
     """``(N, 2)`` [m/s^2], measured centre accelerations (current state, last applied input)."""
-    weights: np.ndarray
-    """``(M,)``, formation blend weights (one-hot outside a blend)."""
+    blend: float
+    """Blend progress q in [0, 1] since the last switch (1: the slots are the formation's)."""
     command: np.ndarray
     """``(N, 2)`` [N, rad/s], the scripted command (before the actuators)."""
 
@@ -170,6 +172,7 @@ class StepInfo(NamedTuple):
 class _Context(NamedTuple):
     preset: Preset
     tables: FormationTable  # (M, N)
+    offsets: np.ndarray  # (M, N, 2), L [cos alpha, sin alpha]; 0 for the leader
     n_modes: int
     schedule_t: np.ndarray
     schedule_mode: np.ndarray
@@ -191,7 +194,10 @@ def _context(scenario: Scenario) -> _Context:
     st = np.array([t for t, _ in scenario.schedule], dtype=np.float64)
     sm = np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.intp)
     paths = tuple((k, ob.path) for k, ob in enumerate(scenario.obstacles) if ob.path is not None)
-    ctx = _Context(preset, tables, len(scenario.formations), st, sm, paths)
+    L = np.where(tables.predecessor < 0, 0.0, tables.distance)
+    offs = np.stack((L * np.cos(tables.bearing), L * np.sin(tables.bearing)), axis=-1)
+    offs.setflags(write=False)
+    ctx = _Context(preset, tables, offs, len(scenario.formations), st, sm, paths)
     if len(_CTX) > 256:
         _CTX.clear()
     _CTX[id(scenario)] = (scenario, ctx)
@@ -213,6 +219,15 @@ def _obstacles_at(ctx: _Context, state_like, t: float):
         pos[k] = p
         vel[k] = v
     return pos, vel
+
+
+def _world_offsets(ctx: _Context, robots, mode: int) -> np.ndarray:
+    """The formation's slot offsets from each predecessor, in the world frame, ``(N, 2)``."""
+    pi = np.maximum(ctx.tables.predecessor[mode], 0)
+    th = robots[pi, 2]
+    mu = ctx.offsets[mode]
+    c, s = np.cos(th), np.sin(th)
+    return np.stack((c * mu[:, 0] - s * mu[:, 1], s * mu[:, 0] + c * mu[:, 1]), axis=-1)
 
 
 def reset(scenario: Scenario, rng: np.random.Generator) -> WorldState:
@@ -261,9 +276,7 @@ def reset(scenario: Scenario, rng: np.random.Generator) -> WorldState:
             opath.append(-1)
     k = len(origin)
     zero2 = np.zeros((n, 2))
-    blend_from = np.zeros(ctx.n_modes)
     mode = scenario.formations.index(scenario.initial_formation)
-    blend_from[mode] = 1.0
     proto = WorldState(
         t=0.0, step_count=0, robots=robots, lag=actuators.lag_init(zero2),
         command=zero2.copy(), applied=zero2.copy(),
@@ -272,7 +285,8 @@ def reset(scenario: Scenario, rng: np.random.Generator) -> WorldState:
         obstacle_radii=np.asarray(radii, dtype=np.float64).reshape(k),
         obstacle_origin=np.asarray(origin, dtype=np.float64).reshape(k, 2),
         obstacle_path=np.asarray(opath, dtype=np.intp).reshape(k),
-        mode=mode, mode_time=0.0, blend_from=blend_from, blend_elapsed=math.inf,
+        mode=mode, mode_time=0.0, blend_offset=_world_offsets(ctx, robots, mode),
+        blend_elapsed=math.inf,
         switch_signal=0.0,
     )
     pos, vel = _obstacles_at(ctx, proto, 0.0)
@@ -290,8 +304,20 @@ def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
 
 
 def _switch_state(state: WorldState) -> SwitchState:
-    return SwitchState(np.asarray(state.mode), np.asarray(state.mode_time), state.blend_from,
+    return SwitchState(np.asarray(state.mode), np.asarray(state.mode_time), state.blend_offset,
                        np.asarray(state.blend_elapsed))
+
+
+def _slot_targets(ctx: _Context, robots, mode: int, blend_offset, blend_elapsed: float,
+                  vel=None, acc=None, rate: float = 1.0):
+    """Slots (and, given vel/acc, desired velocity and acceleration), ``(N, 2)`` each."""
+    pi = np.maximum(ctx.tables.predecessor[mode], 0)
+    pv = vel[pi] if vel is not None else np.zeros((pi.shape[0], 2))
+    pa = acc[pi] if acc is not None else pv
+    slot, vd, ad = blend_targets(robots[pi, :2], robots[pi, 2], pv, pa, blend_offset,
+                                 ctx.offsets[mode], blend_elapsed,
+                                 ctx.preset.switching.blend_time, rate)
+    return slot if vel is None else (slot, vd, ad)
 
 
 def scripted_command(state: WorldState, scenario: Scenario) -> tuple[np.ndarray, ControlInfo]:
@@ -301,16 +327,12 @@ def scripted_command(state: WorldState, scenario: Scenario) -> tuple[np.ndarray,
     veh = scenario.vehicle
     robots = state.robots
     pos = robots[:, :2]
-    th = robots[:, 2]
     vel = dynamics.center_velocity(robots)
     acc = measured_acceleration(robots, state.applied, veh)
-    slots_m, vel_m, acc_m = chain_targets(pos, th, vel, acc, ctx.tables)  # (M, N, 2)
     lp, lv, la = path_eval(scenario.leader_path, state.t)
-    w, wd, wdd = blend_weights(_switch_state(state), pre.switching.blend_time)
-    slot = np.einsum("m,mnk->nk", w, slots_m)
-    vd = np.einsum("m,mnk->nk", w, vel_m) + np.einsum("m,mnk->nk", wd, slots_m)
-    ad = (np.einsum("m,mnk->nk", w, acc_m) + 2.0 * np.einsum("m,mnk->nk", wd, vel_m)
-          + np.einsum("m,mnk->nk", wdd, slots_m))
+    rate = float(blend_rate(vel[0], lv, pre.switching))
+    slot, vd, ad = _slot_targets(ctx, robots, state.mode, state.blend_offset,
+                                 state.blend_elapsed, vel, acc, rate)
     slot[0] = lp
     vd[0] = lv
     ad[0] = la
@@ -318,11 +340,14 @@ def scripted_command(state: WorldState, scenario: Scenario) -> tuple[np.ndarray,
                             state.obstacle_radii, pre.field, veh.mass)
     total = ad + fr.acc
     command, V = tracking_command(robots, slot, vd, total, pre.controller, veh)
+    bt = pre.switching.blend_time
     info = ControlInfo(
         slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=fr.acc, desired_acc=total,
         V=V, predecessor=ctx.tables.predecessor[state.mode],
         obstacle_force=fr.obstacle_force, obstacle_force_sum=float(fr.obstacle_force_sum),
-        velocity=vel, acceleration=acc, weights=w, command=command,
+        velocity=vel, acceleration=acc,
+        blend=float(smooth_step(state.blend_elapsed / bt)[0]) if bt > 0 else 1.0,
+        command=command,
     )
     return command, info
 
@@ -330,9 +355,7 @@ def scripted_command(state: WorldState, scenario: Scenario) -> tuple[np.ndarray,
 def formation_slots(state: WorldState, scenario: Scenario) -> np.ndarray:
     """The (blended) slots ``(N, 2)`` at ``state`` (leader row: its path position)."""
     ctx = _context(scenario)
-    slots_m = slot_positions(state.robots[:, :2], state.robots[:, 2], ctx.tables)
-    w, _, _ = blend_weights(_switch_state(state), ctx.preset.switching.blend_time)
-    slot = np.einsum("m,mnk->nk", w, slots_m)
+    slot = _slot_targets(ctx, state.robots, state.mode, state.blend_offset, state.blend_elapsed)
     slot[0] = path_eval(scenario.leader_path, state.t)[0]
     return slot
 
@@ -417,8 +440,20 @@ def step(state: WorldState, command, scenario: Scenario,
         i = int(np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right")) - 1
         forced = ctx.schedule_mode[i] if i >= 0 else scenario.formations.index(
             scenario.initial_formation)
-    sw = switch_update(_switch_state(state), signal, dt, ctx.preset.switching, forced)
+    rate = float(blend_rate(dynamics.center_velocity(robots[0]),
+                            path_eval(scenario.leader_path, state.t)[1], ctx.preset.switching))
+    sw, changed = switch_update(_switch_state(state), signal, dt, ctx.preset.switching,
+                                ctx.n_modes, forced, rate)
     new_mode = int(sw.mode)
+    blend_offset = state.blend_offset
+    if bool(changed):
+        # Re-anchor the slots (as they are at t + dt under the old formation) on the new
+        # predecessors, so that the slots are continuous across the switch.
+        old_slot = _slot_targets(ctx, new_robots, state.mode, state.blend_offset,
+                                 state.blend_elapsed + dt * rate)
+        pi = np.maximum(ctx.tables.predecessor[new_mode], 0)
+        blend_offset = reanchor(old_slot, new_robots[pi, :2])
+        blend_offset[0] = 0.0
     obs_pos, obs_vel = _obstacles_at(ctx, state, t_new)
     new_state = WorldState(
         t=t_new, step_count=state.step_count + 1, robots=new_robots, lag=lag,
@@ -426,7 +461,7 @@ def step(state: WorldState, command, scenario: Scenario,
         obstacle_positions=obs_pos, obstacle_velocities=obs_vel,
         obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
         obstacle_path=state.obstacle_path,
-        mode=new_mode, mode_time=float(sw.mode_time), blend_from=np.asarray(sw.blend_from),
+        mode=new_mode, mode_time=float(sw.mode_time), blend_offset=blend_offset,
         blend_elapsed=float(sw.blend_elapsed), switch_signal=signal,
     )
     # Reports at the new state.

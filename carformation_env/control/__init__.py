@@ -22,7 +22,14 @@ from carformation_env.control.formations import (
     stack_tables,
 )
 from carformation_env.control.paths import PathSpec, path_eval
-from carformation_env.control.switching import SwitchState, blend_weights, switch_update
+from carformation_env.control.switching import (
+    SwitchState,
+    blend_rate,
+    blend_targets,
+    reanchor,
+    smooth_step,
+    switch_update,
+)
 from carformation_env.control.tracking import linearizing_command, outer_loop, tracking_command
 
 __all__ = [
@@ -45,7 +52,10 @@ __all__ = [
     "PathSpec",
     "path_eval",
     "SwitchState",
-    "blend_weights",
+    "blend_rate",
+    "blend_targets",
+    "reanchor",
+    "smooth_step",
     "switch_update",
     "linearizing_command",
     "outer_loop",

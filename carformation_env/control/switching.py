@@ -8,13 +8,24 @@ double line, convoy). The switching signal ``S`` is the summed obstacle repulsio
 - loosen from m to m - 1 when ``S < hysteresis * thresholds[m-1]`` and the group has been in m for
   at least ``dwell_time`` (spec sections 6-7: without hysteresis and dwell the formation chatters).
 
-After a switch each robot's slot moves from where it was (possibly itself a blend) to the new
-formation's along a C2 quintic smooth step in the world frame over ``blend_time`` (spec section
-7). The blend is carried as weights over the M formations: ``w(t) = (1 - s) w_from + s e_mode``,
-``s = q((t - t_switch)/blend_time)``, ``q(x) = 10x^3 - 15x^4 + 6x^5``; the desired slot is
-``sum_m w_m slot_m`` and its velocity and acceleration include the exact w-dot, w-ddot terms.
+**Blend.** At a switch every follower keeps the slot it had (possibly itself mid-blend), expressed
+as a world-frame offset from its predecessor in the *new* formation, ``d_from = slot - p_p``.
+Over ``blend_time`` the slot then moves to the new formation's offset ``R(theta_p) mu_to``
+(``mu_to = L [cos alpha, sin alpha]``, body frame of the predecessor) along a C2 quintic smooth
+step ``q``::
 
-Every function is pure and works with any leading batch axes (mode ``(...)``, weights ``(..., M)``).
+    slot = p_p + d_from + q(tau / blend_time) (R(theta_p) mu_to - d_from)
+
+The slot is continuous at the switch; ``d_from`` is held in the world frame, so a long offset does
+not swing with the predecessor's heading; and because every robot blends with the same q, a group
+holding its heading moves along straight world-frame lines from the old shape to the new one (by
+induction along the chain). The blend clock ``tau`` runs with the leader's progress along its
+path (:func:`blend_rate`): while an obstacle holds the group up, the slots do not keep morphing
+sideways, which would turn slow robots past 90 deg. Only the predecessor's current state and a
+stored offset are used: the information stays local. (This form is the project's reading of spec
+section 7's "smooth step in the world frame"; see docs/paper-reproduction.md.)
+
+Every function is pure and works with leading batch axes (mode ``(...)``, offsets ``(..., N, 2)``).
 """
 
 from __future__ import annotations
@@ -25,8 +36,8 @@ import numpy as np
 
 from carformation_env.presets import SwitchingParams
 
-__all__ = ["SwitchState", "switch_init", "smooth_step", "blend_weights", "next_mode",
-           "switch_update"]
+__all__ = ["SwitchState", "smooth_step", "blend_targets", "blend_rate", "next_mode",
+           "switch_update", "reanchor"]
 
 
 class SwitchState(NamedTuple):
@@ -36,23 +47,15 @@ class SwitchState(NamedTuple):
     """int ``(...)``, index of the current (target) formation level."""
     mode_time: np.ndarray
     """[s] ``(...)``, time since the last switch (or since reset)."""
-    blend_from: np.ndarray
-    """``(..., M)``, formation weights at the moment of the last switch (sum to 1)."""
+    blend_offset: np.ndarray
+    """[m] ``(..., N, 2)``, d_from: each slot's world-frame offset from its predecessor (in the
+    current formation) at the moment of the last switch."""
     blend_elapsed: np.ndarray
-    """[s] ``(...)``, time since the blend started (>= blend_time: blend finished)."""
-
-
-def switch_init(mode, n_modes: int) -> SwitchState:
-    """Start in level ``mode`` (no blend)."""
-    mode = np.asarray(mode, dtype=np.intp)
-    w = np.zeros(mode.shape + (n_modes,))
-    np.put_along_axis(w, mode[..., None], 1.0, axis=-1)
-    big = np.full(mode.shape, np.inf)
-    return SwitchState(mode, np.zeros(mode.shape), w, big)
+    """[s] ``(...)``, time since the blend started (>= blend_time, or inf: finished)."""
 
 
 def smooth_step(x):
-    """Quintic smooth step q(x) on [0, 1] (0 before, 1 after) and its first two derivatives."""
+    """Quintic smooth step q(x) = 10x^3 - 15x^4 + 6x^5 on [0, 1] (0 before, 1 after), q', q''."""
     x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
     x2 = x * x
     s = x2 * x * (10.0 - 15.0 * x + 6.0 * x2)
@@ -61,24 +64,41 @@ def smooth_step(x):
     return s, ds, dds
 
 
-def blend_weights(sw: SwitchState, blend_time: float, rate=1.0):
-    """Formation weights ``(..., M)`` and their first and second time derivatives.
+def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration, offset_from,
+                  offset_to, elapsed, blend_time: float, rate=1.0):
+    """Blended slot, desired velocity and acceleration, each ``(..., N, 2)``.
 
-    ``rate`` ``(...)`` is d(blend_elapsed)/dt (1: the blend runs in time); the derivatives take
-    it as constant over the step.
+    Args:
+        pred_position, pred_velocity, pred_acceleration: ``(..., N, 2)``, each robot's
+            predecessor's measured centre position, velocity and acceleration (gathered).
+        pred_heading: ``(..., N)``, the predecessor's body angle.
+        offset_from: ``(..., N, 2)`` [m], d_from, world frame.
+        offset_to: ``(..., N, 2)`` [m], mu_to, predecessor's body frame.
+        elapsed: ``(...)``, the blend clock since the switch (inf: finished).
+        blend_time: [s]; 0 means the slots jump.
+        rate: ``(...)``, d(clock)/dt, for the derivative terms (taken constant over a step).
+
+    Velocity and acceleration are the predecessor's plus the blend's q-dot and q-ddot terms; the
+    predecessor's theta-dot terms are left out (errata 18 and 20, spec section 7).
     """
-    n_modes = sw.blend_from.shape[-1]
-    target = (np.arange(n_modes) == np.asarray(sw.mode)[..., None]).astype(np.float64)
+    c, s = np.cos(pred_heading), np.sin(pred_heading)
+    mu = np.asarray(offset_to, dtype=np.float64)
+    to = np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]), axis=-1)
     if blend_time <= 0:
-        z = np.zeros_like(target)
-        return target, z, z
-    s, ds, dds = smooth_step(np.asarray(sw.blend_elapsed) / blend_time)
-    rate = np.asarray(rate, dtype=np.float64)
-    delta = target - sw.blend_from
-    w = sw.blend_from + s[..., None] * delta
-    wd = (ds * rate / blend_time)[..., None] * delta
-    wdd = (dds * (rate / blend_time) ** 2)[..., None] * delta
-    return w, wd, wdd
+        return pred_position + to, np.asarray(pred_velocity) + 0.0, \
+            np.asarray(pred_acceleration) + 0.0
+    q, dq, ddq = smooth_step(np.asarray(elapsed) / blend_time)
+    k = np.asarray(rate, dtype=np.float64) / blend_time
+    d = to - offset_from
+    slot = pred_position + offset_from + q[..., None, None] * d
+    vel = pred_velocity + (dq * k)[..., None, None] * d
+    acc = pred_acceleration + (ddq * k * k)[..., None, None] * d
+    return slot, vel, acc
+
+
+def reanchor(slot, pred_position):
+    """d_from ``(..., N, 2)``: the world-frame offsets of ``slot`` from the new predecessors."""
+    return np.asarray(slot, dtype=np.float64) - pred_position
 
 
 def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
@@ -94,28 +114,38 @@ def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
     return np.where(level > mode, level, np.where(loosen, mode - 1, mode)).astype(np.intp)
 
 
-def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams,
-                  forced_mode=None, rate=1.0) -> SwitchState:
-    """Advance the switching state by ``dt`` and apply the decision for ``signal``.
+def blend_rate(leader_velocity, path_velocity, params: SwitchingParams):
+    """d(blend clock)/dt ``(...)``.
 
-    ``forced_mode`` (int array or None) overrides the decision (a scripted schedule);
-    ``rate`` is d(blend_elapsed)/dt (1: the blend runs in time).
+    ``blend_clock="time"``: 1. ``"leader_progress"``: the leader's measured velocity projected on
+    its path velocity over the path speed squared, clipped to [min_blend_rate, 1] (1 where the
+    path speed is 0): while an obstacle holds the group up, the slots stop morphing sideways.
     """
-    n_modes = sw.blend_from.shape[-1]
-    mt = sw.mode_time + dt
-    el = sw.blend_elapsed + dt * np.asarray(rate, dtype=np.float64)
-    adv = SwitchState(sw.mode, mt, sw.blend_from, el)
+    lv = np.asarray(leader_velocity, dtype=np.float64)
+    if params.blend_clock == "time":
+        return np.ones(lv.shape[:-1])
+    pv = np.asarray(path_velocity, dtype=np.float64)
+    sp2 = pv[..., 0] ** 2 + pv[..., 1] ** 2
+    proj = (lv[..., 0] * pv[..., 0] + lv[..., 1] * pv[..., 1]) / np.where(sp2 > 0, sp2, 1.0)
+    return np.where(sp2 > 1e-12, np.clip(proj, params.min_blend_rate, 1.0), 1.0)
+
+
+def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n_modes: int,
+                  forced_mode=None, rate=1.0) -> tuple[SwitchState, np.ndarray]:
+    """Advance the timers by ``dt`` and decide the level for ``signal``.
+
+    ``forced_mode`` (int array or None) overrides the decision (a scripted schedule); the blend
+    clock advances by ``rate * dt`` (:func:`blend_rate`).
+    Returns ``(new_state, changed)``; where ``changed``, the timers restart at 0 and the caller
+    must set ``blend_offset`` with :func:`reanchor` on the new predecessors (it needs the robots'
+    poses, which this module does not see).
+    """
+    mt = np.asarray(sw.mode_time) + dt
+    el = np.asarray(sw.blend_elapsed) + dt * np.asarray(rate, dtype=np.float64)
     if forced_mode is None:
         new = next_mode(sw.mode, mt, signal, params, n_modes)
     else:
         new = np.asarray(forced_mode, dtype=np.intp)
-    changed = new != sw.mode
-    if not np.any(changed):
-        return adv
-    w_now, _, _ = blend_weights(adv, params.blend_time)
-    return SwitchState(
-        new,
-        np.where(changed, 0.0, mt),
-        np.where(changed[..., None], w_now, sw.blend_from),
-        np.where(changed, 0.0, el),
-    )
+    changed = new != np.asarray(sw.mode)
+    return SwitchState(new, np.where(changed, 0.0, mt), sw.blend_offset,
+                       np.where(changed, 0.0, el)), changed
