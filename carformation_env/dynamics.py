@@ -289,8 +289,10 @@ def full_derivative(full_state, control, params: VehicleParams | None = None) ->
 def constraint_forces(state, control, params: VehicleParams | None = None) -> np.ndarray:
     """Lateral constraint forces ``(..., 2)``: [lambda1 (front, F2), lambda2 (rear, F3)] [N].
 
-    They are the Lagrange multipliers of eq (2) with the constraint rows of eq (1) (wheelbase l),
-    i.e. the forces the ground exerts on each wheel perpendicular to its heading [N].
+    They are the Lagrange multipliers of eq (2) with the constraint rows A of eq (1) (d = l/2),
+    M_q q_ddot = Q + A^T lambda, i.e. the forces the ground exerts on each wheel perpendicular to
+    its heading [N]: lambda1 positive along (sin beta, -cos beta), lambda2 along
+    (sin theta, -cos theta), to each wheel's right.
     """
     params = params or VehicleParams()
     s = check_array(state, "state", REDUCED_DIM)

@@ -4,7 +4,8 @@
 ``(..., 2)`` held constant over ``dt``. RK4 is the default: on the reduced form it keeps the
 nonholonomic constraints exactly (they hold by construction) and closes the work balance
 dT/dt = tau1 u to integrator accuracy. Euler is available to reproduce the paper's scheme
-(the paper steps Euler at dt = 0.05 s; spec section 2 measured an 11 % energy error with it).
+(the paper steps Euler at dt = 0.05 s; over the 40 s run of the work-balance test it leaves a
+1.2 J work-balance error against 7e-9 J for RK4, see docs/model.md section 5).
 
 The integrators are generic: any ``deriv(state, control, params) -> d_state`` works, e.g.
 :func:`carformation_env.dynamics.full_derivative` for the paper's 7-state form.
