@@ -1,40 +1,189 @@
-"""Placeholder main job: one robot driven open-loop, until the scripted controller lands.
+"""The paper's seven-robot run (section 8, figures 4-8), reproduced with the scripted controller.
 
-Usage: ``python -m baselines.paper_run --out DIR``
+Usage::
+
+    python -m baselines.paper_run --out out/paper_run [--preset paper-calibrated] [--seed 0]
+
+Runs :func:`carformation_env.scenario.paper_scenario` (7 robots in arrowhead, leader at 0.5 m/s
+along +x, an obstacle on its path at t = 16.8 s and two flanking ones, 70 s at dt = 0.05 s),
+prints a table of the paper's claims beside the measured values, and writes ``metrics.json`` and
+the trajectory log ``trajectory.npz`` (keys in :mod:`baselines.plots`) into ``--out``; then, if
+:mod:`baselines.plots` is importable, figures 4-8 and an animation.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from carformation_env import dynamics, integrators
-from carformation_env.params import VehicleParams
+from baselines.scripted import rollout
+from carformation_env.presets import PRESET_NAMES, get_preset
+from carformation_env.scenario import Scenario, paper_scenario
+
+__all__ = ["compute_metrics", "claims_table", "TRAJECTORY_KEYS", "save_trajectory", "main"]
+
+TRAJECTORY_KEYS = (
+    "t", "robots", "slot", "desired_acc", "field_acc", "command", "applied", "saturated",
+    "steering_limited", "mode", "mode_names", "obstacles", "dist_error", "angle_error",
+    "formation_error", "wheelbase", "length", "width", "tau1_max", "tau2_max", "phi_max",
+    "steering_damping", "switch_signal",
+)
+SETTLE_TOL = 0.05
+"""[m], the formation-error level of the claim "errors converge" (5 cm)."""
+SETTLE_WINDOW = 30.0
+"""[s], the errors must fall below SETTLE_TOL within this time of the last switch."""
+
+
+def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
+    """The paper's claims, measured on a rollout log (:func:`baselines.scripted.rollout`)."""
+    fp = get_preset(scenario.preset).field
+    t = log["t"]
+    dt = scenario.dt
+    names = list(scenario.formations)
+    mode = log["mode"]
+    seq: list[tuple[str, float]] = [(names[int(mode[0])], float(t[0]))]
+    for i in np.nonzero(np.diff(mode))[0] + 1:
+        seq.append((names[int(mode[i])], float(t[i])))
+    idx = [names.index(nm) for nm, _ in seq]
+    top = len(names) - 1
+    passes = (idx[0] == 0 and (top == 0 or (top in idx and all(
+        lvl in idx[: idx.index(top) + 1] for lvl in range(top + 1)))))
+    returns = idx[-1] == idx[0]
+    last_switch = seq[-1][1] if len(seq) > 1 else 0.0
+    ferr = log["formation_error"][:, 1:].max(axis=1)
+    above = np.nonzero(ferr >= SETTLE_TOL)[0]
+    if above.size == 0:
+        settled = float(t[0])
+    elif above[-1] == len(t) - 1:
+        settled = None
+    else:
+        settled = float(t[above[-1] + 1])
+    robots = log["robots"]
+    min_dist = float(log["nearest_robot_distance"].min())
+    overlap_steps = int(log["body_overlap"].any(axis=1).sum())
+    clear = log["nearest_obstacle_clearance"]
+    min_clear = float(clear.min()) if np.isfinite(clear).any() else math.inf
+    max_phi = float(np.degrees(np.abs(robots[:, :, 3]).max()))
+    max_theta = float(np.degrees(np.abs(robots[:, :, 2]).max()))
+    sat_frac = float(log["saturated"].mean())
+    phi_lim = math.degrees(scenario.actuator.phi_max)
+    claims = {
+        "no_collision_center_distance": min_dist > fp.R_R,
+        "no_body_overlap": overlap_steps == 0,
+        "no_obstacle_collision": min_clear > fp.R_o,
+        "formation_passes_and_returns": bool(passes and returns),
+        "steering_within_limit": max_phi <= phi_lim + 1e-9,
+        "drives_forward": max_theta < 90.0,
+        "torques_saturate": sat_frac > 0,
+        "errors_settle_within_30s": settled is not None
+        and settled - last_switch <= SETTLE_WINDOW,
+    }
+    return {
+        "scenario": scenario.name,
+        "preset": scenario.preset,
+        "n_robots": scenario.n_robots,
+        "duration_s": float(t[-1] + dt),
+        "mode_sequence": [[nm, round(tt, 4)] for nm, tt in seq],
+        "last_switch_s": round(last_switch, 4),
+        "min_center_distance_m": min_dist,
+        "R_R_m": fp.R_R,
+        "body_overlap_steps": overlap_steps,
+        "min_obstacle_clearance_m": min_clear,
+        "R_o_m": fp.R_o,
+        "max_abs_phi_deg": max_phi,
+        "max_abs_theta_deg": max_theta,
+        "saturated_fraction": sat_frac,
+        "steering_limited_fraction": float(log["steering_limited"].mean()),
+        "settled_at_s": settled,
+        "settle_after_last_switch_s": None if settled is None
+        else round(settled - last_switch, 4),
+        "final_max_formation_error_m": float(ferr[-1]),
+        "final_leader_path_error_m": float(log["formation_error"][-1, 0]),
+        "claims": claims,
+        "all_claims_met": all(claims.values()),
+    }
+
+
+def claims_table(m: dict[str, Any]) -> str:
+    """A plain-text table: the paper's claim, what was measured, and whether it holds."""
+    seq = " -> ".join(f"{nm} {tt:.2f}s" for nm, tt in m["mode_sequence"])
+    settle = ("not settled" if m["settled_at_s"] is None else
+              f"{m['settled_at_s']:.2f} s ({m['settle_after_last_switch_s']:.1f} s after the "
+              f"last switch)")
+    rows = [
+        ("no collision: centre distance > R_R", f"min {m['min_center_distance_m']:.3f} m "
+         f"(R_R = {m['R_R_m']} m)", "no_collision_center_distance"),
+        ("no collision: bodies do not overlap", f"{m['body_overlap_steps']} steps with overlap",
+         "no_body_overlap"),
+        ("no collision with obstacles: clearance > R_o", f"min {m['min_obstacle_clearance_m']:.3f}"
+         f" m (R_o = {m['R_o_m']} m)", "no_obstacle_collision"),
+        ("arrowhead -> double line -> convoy and back", seq, "formation_passes_and_returns"),
+        ("|phi| <= 60 deg", f"max {m['max_abs_phi_deg']:.1f} deg", "steering_within_limit"),
+        ("robots drive forward: |theta| < 90 deg", f"max {m['max_abs_theta_deg']:.1f} deg",
+         "drives_forward"),
+        ("torques saturate several times", f"{100 * m['saturated_fraction']:.1f} % of "
+         f"robot-steps", "torques_saturate"),
+        ("errors converge (< 5 cm within 30 s of last switch)", settle,
+         "errors_settle_within_30s"),
+    ]
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    lines = [f"{'claim':<{w0}}  {'measured':<{w1}}  ok", "-" * (w0 + w1 + 6)]
+    for claim, meas, key in rows:
+        lines.append(f"{claim:<{w0}}  {meas:<{w1}}  {'yes' if m['claims'][key] else 'NO'}")
+    lines.append(f"all claims met: {'yes' if m['all_claims_met'] else 'NO'}")
+    return "\n".join(lines)
+
+
+def save_trajectory(log: dict[str, Any], path: Path) -> None:
+    """Write the trajectory log keys (see :mod:`baselines.plots`) to ``path`` (.npz)."""
+    np.savez_compressed(path, **{k: log[k] for k in TRAJECTORY_KEYS})
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--out", type=Path, default=Path("out/paper_run"))
-    parser.add_argument("--duration", type=float, default=10.0)
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.paper_run",
+        description="Reproduce the paper's seven-robot run: metrics table, metrics.json, "
+                    "trajectory.npz, figures 4-8 and an animation.")
+    parser.add_argument("--out", type=Path, default=Path("out/paper_run"),
+                        help="output directory (created)")
+    parser.add_argument("--preset", default="paper-calibrated", choices=PRESET_NAMES)
+    parser.add_argument("--seed", type=int, default=0, help="reset seed (the run has no noise)")
+    parser.add_argument("--duration", type=float, default=None, help="override 70 s")
+    parser.add_argument("--no-figures", action="store_true", help="skip figures and video")
     args = parser.parse_args(argv)
-    params = VehicleParams()
-    dt = 0.05
-    state = np.array([0.0, 0.0, 0.0, 0.0, 0.5])
-    control = np.array([0.1, 0.0])
-    work = 0.0
-    t0 = float(dynamics.kinetic_energy(state, params))
-    for _ in range(int(round(args.duration / dt))):
-        u0 = state[4]
-        state = integrators.step(state, control, dt, params)
-        work += control[0] * 0.5 * (u0 + state[4]) * dt
-    metrics = {"final_state": state.tolist(), "energy_gain_J": float(
-        dynamics.kinetic_energy(state, params)) - t0, "work_J": work}
+    changes: dict[str, Any] = {"preset": args.preset}
+    if args.duration is not None:
+        changes["duration"] = args.duration
+    scenario = paper_scenario(**changes)
+    log = rollout(scenario, seed=args.seed)
+    metrics = compute_metrics(log, scenario)
+    metrics["command"] = "python -m baselines.paper_run " + " ".join(
+        argv if argv is not None else __import__("sys").argv[1:])
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    print(json.dumps(metrics, indent=2))
+    npz = args.out / "trajectory.npz"
+    save_trajectory(log, npz)
+    print(claims_table(metrics))
+    print(f"wrote {args.out / 'metrics.json'} and {npz}")
+    if not args.no_figures:
+        try:
+            from baselines import plots
+        except ImportError:
+            plots = None
+        if plots is not None and hasattr(plots, "make_figures") and hasattr(plots, "make_video"):
+            try:
+                figs = plots.make_figures(npz, args.out)
+                print("figures:", ", ".join(str(f) for f in figs))
+                video = plots.make_video(npz, args.out / "trajectory.mp4")
+                print("video:", video)
+            except ImportError as exc:  # matplotlib / imageio / pygame missing
+                print(f"figures skipped: {exc}")
     return 0
 
 

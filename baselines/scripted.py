@@ -1,0 +1,117 @@
+"""The paper's controller as a policy object, and a rollout that records a trajectory log.
+
+``ScriptedPolicy`` wraps :func:`carformation_env.world.scripted_command` (paper sections 3-7 with
+the project's corrections): given a :class:`~carformation_env.world.WorldState` and its
+:class:`~carformation_env.scenario.Scenario` it returns the ``(N, 2)`` command before the
+actuators. Helpers give the same command in the environments' action modes: ``"torque"``
+(normalised to [-1, 1] by the actuator limits, clipped), ``"residual"`` (zero: the scripted
+command itself is the base), ``"acceleration"`` (the V of eq 8).
+
+``rollout(scenario, seed)`` runs one episode with a policy and returns the trajectory log whose
+keys and shapes are those of ``trajectory.npz`` (see :mod:`baselines.plots`), plus per-step
+collision reports.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from carformation_env import world
+from carformation_env.scenario import Scenario
+
+__all__ = ["ScriptedPolicy", "rollout"]
+
+
+class ScriptedPolicy:
+    """The paper's scripted controller (feedback linearisation + formation chain + field)."""
+
+    def __call__(self, state: world.WorldState, scenario: Scenario) -> np.ndarray:
+        """Command ``(N, 2)`` [tau1 N, tau2 rad/s] before the actuators."""
+        return world.scripted_command(state, scenario)[0]
+
+    def command(self, state: world.WorldState, scenario: Scenario):
+        """``(command, ControlInfo)`` as :func:`carformation_env.world.scripted_command`."""
+        return world.scripted_command(state, scenario)
+
+    def action(self, state: world.WorldState, scenario: Scenario,
+               mode: str = "torque") -> np.ndarray:
+        """The scripted command expressed in an environment action mode, ``(N, 2)``.
+
+        ``"torque"``: command / (tau1max, tau2max), clipped to [-1, 1] (the env rescales it and
+        applies the actuator chain, whose saturation then changes only the clipped rows: eq (13)
+        scales both channels, clipping does not); ``"residual"``: zeros; ``"acceleration"``: V.
+        """
+        if mode == "residual":
+            return np.zeros((scenario.n_robots, 2))
+        cmd, info = world.scripted_command(state, scenario)
+        if mode == "torque":
+            lim = np.asarray(scenario.actuator.limits)
+            return np.clip(cmd / lim, -1.0, 1.0)
+        if mode == "acceleration":
+            return info.V
+        raise ValueError(f"mode must be 'torque', 'residual' or 'acceleration', got {mode!r}")
+
+
+def rollout(scenario: Scenario, seed: int = 0, policy=None,
+            max_steps: int | None = None) -> dict[str, Any]:
+    """Run ``scenario`` for ``scenario.n_steps`` steps (or ``max_steps``) and log it.
+
+    ``policy(state, scenario) -> (N, 2)`` defaults to :class:`ScriptedPolicy`; the controller's
+    info (slots, accelerations) is always the scripted one's. Row k of every per-step array is the
+    state at t_k = k dt and what was computed from it; ``collision``-type arrays are the
+    :class:`~carformation_env.world.StepInfo` of the step t_k -> t_k+1.
+    """
+    steps = scenario.n_steps if max_steps is None else int(max_steps)
+    st = world.reset(scenario, np.random.default_rng(seed))
+    n, k = scenario.n_robots, st.obstacle_radii.shape[0]
+    log: dict[str, Any] = {
+        "t": np.zeros(steps), "robots": np.zeros((steps, n, 5)), "slot": np.zeros((steps, n, 2)),
+        "desired_acc": np.zeros((steps, n, 2)), "field_acc": np.zeros((steps, n, 2)),
+        "command": np.zeros((steps, n, 2)), "applied": np.zeros((steps, n, 2)),
+        "saturated": np.zeros((steps, n), bool), "steering_limited": np.zeros((steps, n), bool),
+        "mode": np.zeros(steps, np.int64), "obstacles": np.zeros((steps, k, 3)),
+        "dist_error": np.zeros((steps, n)), "angle_error": np.zeros((steps, n)),
+        "formation_error": np.zeros((steps, n)), "switch_signal": np.zeros(steps),
+        "body_overlap": np.zeros((steps, n), bool), "too_close": np.zeros((steps, n), bool),
+        "obstacle_collision": np.zeros((steps, n), bool),
+        "nearest_robot_distance": np.zeros((steps, n)),
+        "nearest_obstacle_clearance": np.zeros((steps, n)),
+    }
+    for i in range(steps):
+        cmd_s, ci = world.scripted_command(st, scenario)
+        cmd = cmd_s if policy is None else np.asarray(policy(st, scenario), dtype=np.float64)
+        de, ae = world.relative_errors(st, scenario, ci.slot)
+        log["t"][i] = st.t
+        log["robots"][i] = st.robots
+        log["slot"][i] = ci.slot
+        log["desired_acc"][i] = ci.desired_acc
+        log["field_acc"][i] = ci.field_acc
+        log["command"][i] = cmd
+        log["mode"][i] = st.mode
+        log["obstacles"][i, :, :2] = st.obstacle_positions
+        log["obstacles"][i, :, 2] = st.obstacle_radii
+        log["dist_error"][i] = de
+        log["angle_error"][i] = ae
+        log["formation_error"][i] = np.hypot(*(st.robots[:, :2] - ci.slot).T)
+        log["switch_signal"][i] = ci.obstacle_force_sum
+        st, si = world.step(st, cmd, scenario, ci if policy is None else None)
+        log["applied"][i] = si.applied
+        log["saturated"][i] = si.saturated
+        log["steering_limited"][i] = si.steering_limited
+        log["body_overlap"][i] = si.body_overlap
+        log["too_close"][i] = si.too_close
+        log["obstacle_collision"][i] = si.obstacle_collision
+        log["nearest_robot_distance"][i] = si.nearest_robot_distance
+        log["nearest_obstacle_clearance"][i] = si.nearest_obstacle_clearance
+    log["mode_names"] = np.array(scenario.formations)
+    log["wheelbase"] = np.float64(scenario.vehicle.wheelbase)
+    log["length"] = np.float64(scenario.vehicle.length)
+    log["width"] = np.float64(scenario.vehicle.width)
+    log["tau1_max"] = np.float64(scenario.actuator.tau1_max)
+    log["tau2_max"] = np.float64(scenario.actuator.tau2_max)
+    log["phi_max"] = np.float64(scenario.actuator.phi_max)
+    log["steering_damping"] = np.float64(scenario.actuator.steering_damping)
+    log["final_state"] = st
+    return log
