@@ -1,0 +1,280 @@
+"""A parameter-sharing stable-baselines3 ``VecEnv`` over the PettingZoo ParallelEnv.
+
+Every agent (robot) of every one of ``n_envs`` environments is one sub-environment *slot*: slot
+``k * A + j`` is agent ``j`` (in ``possible_agents`` order) of environment ``k``, with ``A`` agents
+per environment, so ``num_envs = n_envs * A``. One policy sees each slot's observation and
+chooses each slot's action (parameter sharing). A VecEnv step calls ``env.step`` once per
+environment with the actions of all its agents (vectorized over agents inside an env).
+
+Semantics (``docs/training.md`` has the long form):
+
+* **Seeding.** ``seed(s)`` (what ``PPO(seed=s)`` calls) makes the *next* ``reset()`` seed
+  environment ``k`` with ``s + k`` (not ``s + slot``); later automatic resets pass ``seed=None``,
+  so each environment continues its own generator and a seeded run is reproducible.
+  ``seed()`` returns the per-slot seeds (the env seed repeated for each of its agents).
+* **Episode end.** An environment's episode ends for all its slots at once, when
+
+  - it truncates (the step limit, ``max_episode_steps``): every slot is ``done`` with
+    ``info["TimeLimit.truncated"] = True``;
+  - any agent terminates (only with ``terminate_on_collision=True``): the terminated agents are
+    ``done`` with ``TimeLimit.truncated = False`` (a true terminal state, not bootstrapped); the
+    agents still alive are ``done`` too, with ``TimeLimit.truncated = True`` (their episode was cut
+    short, not finished, so SB3 bootstraps their value). Ending the whole environment keeps the
+    slot layout fixed: an agent removed mid-episode would otherwise leave a hole in the batch.
+
+  On ``done`` the slot's info holds ``terminal_observation`` (the last observation of the ended
+  episode) and ``episode = {"r": return, "l": length, "t": seconds since the VecEnv was made}``
+  (what SB3's ``Monitor`` writes; ``r`` is the sum of that slot's rewards), and the returned
+  observation is the first one of the environment's next episode (automatic reset).
+* **Statistics.** Because of ``episode``, SB3 logs ``rollout/ep_rew_mean`` without a monitor and
+  ``VecNormalize`` (which passes infos through) reports raw returns; ``env_is_wrapped(Monitor)``
+  is True for that reason (False with ``monitor=False``). Wrapping in ``VecMonitor`` also works
+  (it recomputes the same numbers, after a harmless warning).
+
+The trainer builds its VecEnv with :func:`make_vec_env`, whose ``backend`` names an entry of
+:data:`BACKENDS`: a later batched simulator (issue 6) registers its VecEnv there and the trainer,
+evaluation and tests need no other change. A backend takes ``(n_envs, env_kwargs, seed,
+render_mode, monitor)`` and returns an SB3 VecEnv with the slot layout above and an
+``agents_per_env`` attribute.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+__all__ = ["ParallelVecEnv", "make_vec_env", "BACKENDS", "register_backend"]
+
+
+class ParallelVecEnv(VecEnv):
+    """Parameter-sharing VecEnv: one slot per agent per environment (see the module docstring).
+
+    Args:
+        env_fns: one zero-argument callable per environment, each returning a PettingZoo
+            ParallelEnv; all must have the same agents and spaces.
+        monitor: write SB3 ``Monitor`` episode statistics (``info["episode"]``) on done.
+    """
+
+    def __init__(self, env_fns: Sequence[Callable[[], Any]], *, monitor: bool = True):
+        if len(env_fns) < 1:
+            raise ValueError("ParallelVecEnv needs at least one environment")
+        self.envs = [fn() for fn in env_fns]
+        first = self.envs[0]
+        self.agents: list[str] = list(first.possible_agents)
+        if not self.agents:
+            raise ValueError("the environment has no agents")
+        for e in self.envs[1:]:
+            if list(e.possible_agents) != self.agents:
+                raise ValueError(
+                    f"all environments must have the same agents; got {list(e.possible_agents)} "
+                    f"and {self.agents}"
+                )
+        obs_space = first.observation_space(self.agents[0])
+        act_space = first.action_space(self.agents[0])
+        for e in self.envs:
+            for a in self.agents:
+                if e.observation_space(a) != obs_space or e.action_space(a) != act_space:
+                    raise ValueError(
+                        f"parameter sharing needs one observation and action space for all "
+                        f"agents; agent {a!r} differs"
+                    )
+        if not isinstance(obs_space, spaces.Box) or not isinstance(act_space, spaces.Box):
+            raise TypeError("ParallelVecEnv supports Box observation and action spaces")
+        self.n_envs = len(self.envs)
+        self.agents_per_env = len(self.agents)
+        self.monitor = bool(monitor)
+        self.render_mode = getattr(first, "render_mode", None)
+        super().__init__(self.n_envs * self.agents_per_env, obs_space, act_space)
+        self._env_seeds: list[int | None] = [None] * self.n_envs
+        self._actions: np.ndarray | None = None
+        self._obs = np.zeros((self.num_envs, *obs_space.shape), dtype=obs_space.dtype)
+        self._ep_return = np.zeros(self.num_envs, dtype=np.float64)
+        self._ep_length = np.zeros(self.num_envs, dtype=np.int64)
+        self._t_start = time.time()
+
+    # ---------------------------------------------------------------- layout
+    def slot(self, env_index: int, agent: str) -> int:
+        """The slot of ``agent`` in environment ``env_index``."""
+        return env_index * self.agents_per_env + self.agents.index(agent)
+
+    def _slots(self, k: int) -> slice:
+        a = self.agents_per_env
+        return slice(k * a, (k + 1) * a)
+
+    def _env_indices(self, indices: VecEnvIndices) -> list[int]:
+        """Environments owning the slots ``indices``, in order, without repeats."""
+        slots = self._get_indices(indices)
+        out: list[int] = []
+        for s in slots:
+            k = int(s) // self.agents_per_env
+            if k not in out:
+                out.append(k)
+        return out
+
+    # ---------------------------------------------------------------- seeding / reset
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed environment k with ``seed + k`` at the next ``reset()``; per-slot seeds."""
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        self._env_seeds = [int(seed) + k for k in range(self.n_envs)]
+        self._seeds = [self._env_seeds[s // self.agents_per_env] for s in range(self.num_envs)]
+        return list(self._seeds)
+
+    def _reset_env(self, k: int, seed: int | None) -> list[dict]:
+        options = self._options[k * self.agents_per_env] or None
+        obs, infos = self.envs[k].reset(seed=seed, options=options)
+        missing = [a for a in self.agents if a not in obs]
+        if missing:
+            raise RuntimeError(f"env {k} reset without observations for {missing}")
+        sl = self._slots(k)
+        self._obs[sl] = np.stack([obs[a] for a in self.agents])
+        self._ep_return[sl] = 0.0
+        self._ep_length[sl] = 0
+        return [dict(infos.get(a, {})) for a in self.agents]
+
+    def reset(self) -> np.ndarray:
+        for k in range(self.n_envs):
+            infos = self._reset_env(k, self._env_seeds[k])
+            self.reset_infos[self._slots(k)] = infos
+        self._env_seeds = [None] * self.n_envs
+        self._reset_seeds()
+        self._reset_options()
+        return self._obs.copy()
+
+    # ---------------------------------------------------------------- step
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_async() must be called before step_wait()")
+        actions = self._actions.reshape(self.num_envs, *self.action_space.shape)
+        self._actions = None
+        rewards = np.zeros(self.num_envs, dtype=np.float32)
+        dones = np.zeros(self.num_envs, dtype=bool)
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for k, env in enumerate(self.envs):
+            sl = self._slots(k)
+            base = sl.start
+            act = {a: actions[base + j] for j, a in enumerate(self.agents)}
+            obs, rew, term, trunc, info = env.step(act)
+            ended = False
+            terminated = np.zeros(self.agents_per_env, dtype=bool)
+            truncated = np.zeros(self.agents_per_env, dtype=bool)
+            for j, a in enumerate(self.agents):
+                s = base + j
+                self._obs[s] = obs[a]
+                r = float(rew[a])
+                rewards[s] = r
+                self._ep_return[s] += r
+                self._ep_length[s] += 1
+                terminated[j] = bool(term[a])
+                truncated[j] = bool(trunc[a])
+                infos[s] = dict(info.get(a, {}))
+            if terminated.any() or truncated.any() or not env.agents:
+                ended = True
+            if ended:
+                now = round(time.time() - self._t_start, 6)
+                for j in range(self.agents_per_env):
+                    s = base + j
+                    dones[s] = True
+                    # Not terminated -> the episode was cut short (time limit, or another
+                    # agent of this env terminated): flag it so SB3 bootstraps.
+                    infos[s]["TimeLimit.truncated"] = not terminated[j]
+                    infos[s]["terminal_observation"] = self._obs[s].copy()
+                    if self.monitor:
+                        infos[s]["episode"] = {"r": float(self._ep_return[s]),
+                                               "l": int(self._ep_length[s]), "t": now}
+                reset_infos = self._reset_env(k, None)
+                self.reset_infos[sl] = reset_infos
+        return self._obs.copy(), rewards, dones, infos
+
+    # ---------------------------------------------------------------- attributes / methods
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """``getattr`` on the environment of each slot in ``indices`` (one entry per slot)."""
+        return [getattr(self.envs[int(s) // self.agents_per_env], attr_name)
+                for s in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """``setattr`` on each environment owning a slot in ``indices`` (once per env)."""
+        for k in self._env_indices(indices):
+            setattr(self.envs[k], attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
+                   **method_kwargs) -> list[Any]:
+        """Call the method once per environment owning a slot in ``indices``; the result of
+        that call is repeated for each of the environment's slots asked for."""
+        slots = list(self._get_indices(indices))
+        results: dict[int, Any] = {}
+        for k in self._env_indices(slots):
+            results[k] = getattr(self.envs[k], method_name)(*method_args, **method_kwargs)
+        return [results[int(s) // self.agents_per_env] for s in slots]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        """True for SB3's ``Monitor`` when the adapter writes its statistics; else False (the
+        environments are PettingZoo envs, never Gymnasium wrappers)."""
+        from stable_baselines3.common.monitor import Monitor
+
+        wrapped = self.monitor and issubclass(wrapper_class, Monitor)
+        return [wrapped for _ in self._get_indices(indices)]
+
+    def get_images(self) -> list[np.ndarray | None]:
+        return [e.render() for e in self.envs]
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        """The ``rgb_array`` frame of environment 0 (envs must be made with that render_mode)."""
+        if mode not in (None, "rgb_array") or self.render_mode != "rgb_array":
+            return super().render(mode)
+        return self.envs[0].render()
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+
+def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
+                    render_mode: str | None, monitor: bool) -> ParallelVecEnv:
+    import carformation_env
+
+    kwargs = dict(env_kwargs)
+
+    def make() -> Any:
+        return carformation_env.parallel_env(render_mode=render_mode, **kwargs)
+
+    venv = ParallelVecEnv([make] * n_envs, monitor=monitor)
+    if seed is not None:
+        venv.seed(seed)
+    return venv
+
+
+BACKENDS: dict[str, Callable[..., VecEnv]] = {"python": _python_backend}
+"""VecEnv factories by name; ``"python"``: :class:`ParallelVecEnv` over ``n_envs`` ParallelEnvs."""
+
+
+def register_backend(name: str, factory: Callable[..., VecEnv]) -> None:
+    """Make ``factory(n_envs, env_kwargs, seed, render_mode, monitor)`` available by ``name``."""
+    BACKENDS[name] = factory
+
+
+def make_vec_env(n_envs: int, env_kwargs: dict[str, Any] | None = None, *, seed: int | None = None,
+                 backend: str = "python", render_mode: str | None = None,
+                 monitor: bool = True) -> VecEnv:
+    """The trainer's VecEnv: ``n_envs`` environments built with ``carformation_env.parallel_env(
+    **env_kwargs)``, one slot per agent, seeded ``seed + k`` at the first reset."""
+    if not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown VecEnv backend {backend!r}; known: {sorted(BACKENDS)}")
+    return BACKENDS[backend](n_envs, dict(env_kwargs or {}), seed, render_mode, monitor)
