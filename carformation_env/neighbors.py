@@ -27,12 +27,14 @@ def brute_force_pairs(points, radius: float) -> tuple[np.ndarray, np.ndarray]:
     return i, j
 
 
-def radius_pairs(points, radius: float) -> tuple[np.ndarray, np.ndarray]:
+def radius_pairs(points, radius: float, groups=None) -> tuple[np.ndarray, np.ndarray]:
     """Ordered pairs (i, j), i != j, with |p_i - p_j| <= ``radius``, by cell lists.
 
     Args:
         points: ``(N, 2)`` positions [m]; NaN rows are ignored.
         radius: cut-off [m], > 0.
+        groups: optional ``(N,)`` non-negative ints; only points of the same group pair up
+            (e.g. the environment index when B environments are flattened into one array).
 
     Returns:
         ``(i, j)``: int arrays of equal length, sorted by i then j.
@@ -51,6 +53,12 @@ def radius_pairs(points, radius: float) -> tuple[np.ndarray, np.ndarray]:
     cell = np.floor((q - q.min(axis=0)) / radius).astype(np.int64) + 1  # >= 1: room for -1
     width = int(cell[:, 1].max()) + 2
     key = cell[:, 0] * width + cell[:, 1]
+    if groups is not None:
+        g = np.asarray(groups, dtype=np.int64)
+        if g.shape != (p.shape[0],) or (g.size and g.min() < 0):
+            raise ValueError(f"groups must be ({p.shape[0]},) non-negative ints, got {g.shape}")
+        height = int(cell[:, 0].max()) + 2
+        key = key + g[idx] * (height * width)  # a group's cells never neighbour another's
     order = np.argsort(key, kind="stable")
     skey = key[order]
     ukeys, starts, counts = np.unique(skey, return_index=True, return_counts=True)

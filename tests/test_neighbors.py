@@ -49,3 +49,14 @@ def test_symmetric_and_no_self_pairs():
 def test_bad_input_names_the_argument(pts, r):
     with pytest.raises(ValueError, match="points|radius"):
         radius_pairs(pts, r)
+
+
+def test_groups_only_pair_within_a_group():
+    rng = np.random.default_rng(3)
+    p = rng.uniform(0, 5, (300, 2))
+    g = np.repeat(np.arange(3), 100)
+    i, j = radius_pairs(p, 0.9, groups=g)
+    bi, bj = brute_force_pairs(p, 0.9)
+    same = g[bi] == g[bj]
+    assert _same((i, j), (bi[same], bj[same]))
+    assert len(i) < len(bi)  # some cross-group pairs were excluded

@@ -36,8 +36,9 @@ from typing import NamedTuple
 import numpy as np
 
 from carformation_env.dynamics import PHI, THETA, U, center_velocity
+from carformation_env.neighbors import radius_pairs
 
-__all__ = ["ObservationLayout", "make_layout", "observe"]
+__all__ = ["DENSE_LIMIT", "ObservationLayout", "make_layout", "observe"]
 
 _POS = 10.0
 _VEL = 5.0
@@ -110,32 +111,61 @@ def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: boo
 
 
 def _to_body(vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> np.ndarray:
-    """Rotate world vectors (N, ..., 2) into each robot's body frame (cos/sin shaped (N,))."""
-    shape = (-1,) + (1,) * (vec.ndim - 2)
-    c = cos_t.reshape(shape)
-    s = sin_t.reshape(shape)
+    """Rotate world vectors ``(..., 2)`` into body frames; cos/sin broadcast to ``vec[..., 0]``."""
     x = vec[..., 0]
     y = vec[..., 1]
-    return np.stack((c * x + s * y, -s * x + c * y), axis=-1)
+    return np.stack((cos_t * x + sin_t * y, -sin_t * x + cos_t * y), axis=-1)
 
 
-def _nearest(rel_pos, rel_vel, radius, gap, k: int, in_range):
-    """Rows (N, k, 6) of the k entries with smallest ``gap`` that are ``in_range``."""
-    n, m = gap.shape
-    out = np.zeros((n, k, 6))
+def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range):
+    """Rows ``(..., N, k, 6)`` of the k entries (last axis of ``gap``) with the smallest gap."""
+    lead = gap.shape[:-1]
+    m = gap.shape[-1]
+    out = np.zeros(lead + (k, 6))
     if k == 0 or m == 0:
         return out
     key = np.where(in_range, gap, np.inf)
     kk = min(k, m)
-    order = np.argsort(key, axis=1, kind="stable")[:, :kk]
-    rows = np.arange(n)[:, None]
-    mask = np.isfinite(key[rows, order])
-    out[:, :kk, 0:2] = rel_pos[rows, order]
-    out[:, :kk, 2:4] = rel_vel[rows, order]
-    out[:, :kk, 4] = np.broadcast_to(radius, (n, m))[rows, order]
-    out[:, :kk, 5] = 1.0
-    out[:, :kk] *= mask[..., None]
+    order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
+    mask = np.isfinite(np.take_along_axis(key, order, axis=-1))
+    o2 = order[..., None]
+    out[..., :kk, 0:2] = np.take_along_axis(rel_pos, o2, axis=-2)
+    out[..., :kk, 2:4] = np.take_along_axis(rel_vel, o2, axis=-2)
+    out[..., :kk, 4] = np.take_along_axis(np.broadcast_to(radius, gap.shape), order, axis=-1)
+    out[..., :kk, 5] = 1.0
+    out[..., :kk, :] *= mask[..., None]
     return out
+
+
+def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float):
+    """Rows ``(..., N, k, 6)`` of the k nearest robots within range, by cell lists (large N)."""
+    lead = pos.shape[:-2]
+    n = pos.shape[-2]
+    flat_pos = pos.reshape(-1, 2)
+    flat_vel = vel.reshape(-1, 2)
+    groups = np.repeat(np.arange(flat_pos.shape[0] // n), n)
+    i, j = radius_pairs(flat_pos, robot_range, groups=groups)
+    out = np.zeros((flat_pos.shape[0], k, 6))
+    if i.size and k:
+        rel = flat_pos[j] - flat_pos[i]
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        order = np.lexsort((j, dist, i))  # by owner, then distance (ties by index)
+        i, j, rel, dist = i[order], j[order], rel[order], dist[order]
+        first = np.searchsorted(i, i, side="left")
+        rank = np.arange(i.size) - first
+        keep = rank < k
+        i, j, rel, rank = i[keep], j[keep], rel[keep], rank[keep]
+        c = ct.reshape(-1)[i]
+        s = st.reshape(-1)[i]
+        out[i, rank, 0:2] = _to_body(rel, c, s)
+        out[i, rank, 2:4] = _to_body(flat_vel[j] - flat_vel[i], c, s)
+        out[i, rank, 4] = body_radius
+        out[i, rank, 5] = 1.0
+    return out.reshape(lead + (n, k, 6))
+
+
+DENSE_LIMIT = 256
+"""Above this many robots per env, robot neighbours are found by cell lists, not all pairs."""
 
 
 def observe(
@@ -147,67 +177,88 @@ def observe(
     slot_vel: np.ndarray,
     obstacles: np.ndarray,
     obstacle_vel: np.ndarray,
-    mode: int,
+    mode,
     *,
     body_radius: float,
     wheelbase: float,
     obstacle_range: float,
     robot_range: float,
     base_command_norm: np.ndarray | None = None,
-) -> tuple[np.ndarray, int]:
-    """All robots' observations, ``(N, layout.size)`` float32, and how many entries were clipped.
+) -> tuple[np.ndarray, np.ndarray | int]:
+    """All robots' observations, ``(..., N, layout.size)`` float32, and the clipped-entry count.
+
+    Leading batch axes ``...`` (e.g. B environments) broadcast through every argument.
 
     Args:
-        robots: ``(N, 5)`` reduced states.
-        last_applied_norm: ``(N, 2)`` applied commands divided by the limits.
-        predecessor: ``(N,)`` predecessor index per robot, -1 for the leader.
-        slot_pos, slot_vel: ``(N, 2)`` desired position and velocity (world frame).
-        obstacles: ``(K, 3)`` [x, y, radius]; obstacle_vel ``(K, 2)``.
-        mode: formation mode index.
+        robots: ``(..., N, 5)`` reduced states.
+        last_applied_norm: ``(..., N, 2)`` applied commands divided by the limits.
+        predecessor: ``(..., N)`` predecessor index per robot, -1 for the leader.
+        slot_pos, slot_vel: ``(..., N, 2)`` desired position and velocity (world frame).
+        obstacles: ``(..., K, 3)`` [x, y, radius]; obstacle_vel ``(..., K, 2)``.
+        mode: ``(...)`` formation mode index.
+
+    Returns:
+        ``(obs, n_clipped)``; ``n_clipped`` is an int, or ``(...)`` ints with batch axes.
     """
-    n = robots.shape[0]
-    pos = robots[:, :2]
+    robots = np.asarray(robots, dtype=np.float64)
+    n = robots.shape[-2]
+    lead = robots.shape[:-2]
+    pos = robots[..., :2]
     vel = center_velocity(robots)
-    th = robots[:, THETA]
+    th = robots[..., THETA]
     ct, st = np.cos(th), np.sin(th)
     parts: list[np.ndarray] = [
-        robots[:, U:U + 1],
-        (robots[:, U] * np.sin(robots[:, PHI]) / wheelbase)[:, None],  # theta_dot
-        robots[:, PHI:PHI + 1],
-        last_applied_norm,
+        robots[..., U:U + 1],
+        (robots[..., U] * np.sin(robots[..., PHI]) / wheelbase)[..., None],  # theta_dot
+        robots[..., PHI:PHI + 1],
+        np.broadcast_to(last_applied_norm, lead + (n, 2)),
     ]
-    has_pred = predecessor >= 0
-    pidx = np.where(has_pred, predecessor, 0)
-    hp = has_pred[:, None]
-    parts.append(_to_body(np.where(hp, pos[pidx] - pos, 0.0), ct, st))
-    parts.append(_to_body(np.where(hp, vel[pidx] - vel, 0.0), ct, st))
-    dth = th[pidx] - th
+    predecessor = np.asarray(predecessor)
+    has_pred = np.broadcast_to(predecessor >= 0, lead + (n,))
+    pidx = np.broadcast_to(np.where(predecessor >= 0, predecessor, 0), lead + (n,))
+    hp = has_pred[..., None]
+    p_pos = np.take_along_axis(pos, pidx[..., None], axis=-2)
+    p_vel = np.take_along_axis(vel, pidx[..., None], axis=-2)
+    parts.append(np.where(hp, _to_body(p_pos - pos, ct, st), 0.0))
+    parts.append(np.where(hp, _to_body(p_vel - vel, ct, st), 0.0))
+    dth = np.take_along_axis(th, pidx, axis=-1) - th
     parts.append(np.where(hp, np.stack((np.cos(dth), np.sin(dth)), axis=-1), 0.0))
     parts.append(_to_body(slot_pos - pos, ct, st))
     parts.append(_to_body(slot_vel - vel, ct, st))
+    ct2, st2 = ct[..., None], st[..., None]
     if layout.n_obstacles:
-        rel = obstacles[None, :, :2] - pos[:, None, :]
-        relv = obstacle_vel[None, :, :] - vel[:, None, :]
-        gap = np.hypot(rel[..., 0], rel[..., 1]) - obstacles[None, :, 2]
-        rows = _nearest(_to_body(rel, ct, st), _to_body(relv, ct, st), obstacles[:, 2], gap,
-                        layout.n_obstacles, gap <= obstacle_range)
-        parts.append(rows.reshape(n, -1))
+        obstacles = np.asarray(obstacles, dtype=np.float64)
+        rel = obstacles[..., None, :, :2] - pos[..., :, None, :]
+        relv = np.asarray(obstacle_vel)[..., None, :, :] - vel[..., :, None, :]
+        rad = obstacles[..., None, :, 2]
+        gap = np.hypot(rel[..., 0], rel[..., 1]) - rad
+        rows = _nearest_dense(_to_body(rel, ct2, st2), _to_body(relv, ct2, st2), rad, gap,
+                              layout.n_obstacles, gap <= obstacle_range)
+        parts.append(rows.reshape(lead + (n, -1)))
     if layout.n_robots:
-        rel = pos[None, :, :] - pos[:, None, :]
-        relv = vel[None, :, :] - vel[:, None, :]
-        dist = np.hypot(rel[..., 0], rel[..., 1])
-        in_range = (dist <= robot_range) & ~np.eye(n, dtype=bool)
-        rows = _nearest(_to_body(rel, ct, st), _to_body(relv, ct, st), body_radius, dist,
-                        layout.n_robots, in_range)
-        parts.append(rows.reshape(n, -1))
+        if n > DENSE_LIMIT:
+            rows = _nearest_robots_sparse(pos, vel, ct, st, body_radius, layout.n_robots,
+                                          robot_range)
+        else:
+            rel = pos[..., None, :, :] - pos[..., :, None, :]
+            relv = vel[..., None, :, :] - vel[..., :, None, :]
+            dist = np.hypot(rel[..., 0], rel[..., 1])
+            in_range = (dist <= robot_range) & ~np.eye(n, dtype=bool)
+            rows = _nearest_dense(_to_body(rel, ct2, st2), _to_body(relv, ct2, st2),
+                                  body_radius, dist, layout.n_robots, in_range)
+        parts.append(rows.reshape(lead + (n, -1)))
     if layout.n_modes:
-        onehot = np.zeros((n, layout.n_modes))
-        onehot[:, mode] = 1.0
+        onehot = np.zeros(lead + (n, layout.n_modes))
+        np.put_along_axis(onehot, np.broadcast_to(np.asarray(mode)[..., None, None],
+                                                  lead + (n, 1)), 1.0, axis=-1)
         parts.append(onehot)
     if layout.base_command:
-        parts.append(base_command_norm)
-    obs = np.concatenate(parts, axis=1)
-    # NaN never reaches an observation: it would count as clipped and be reported.
+        parts.append(np.broadcast_to(base_command_norm, lead + (n, 2)))
+    obs = np.concatenate(parts, axis=-1)
+    # NaN never reaches an observation: it is counted as clipped and reported.
     clipped = np.clip(np.nan_to_num(obs, nan=0.0), layout.low, layout.high)
-    n_clipped = int(np.count_nonzero(clipped != obs))
+    changed = clipped != obs
+    n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
+    if not lead:
+        n_clipped = int(n_clipped)
     return clipped.astype(np.float32), n_clipped
