@@ -89,6 +89,16 @@ def _check(cfg: dict[str, Any]) -> None:
     for key in ("timesteps", "n_envs", "torch_threads"):
         if not isinstance(cfg[key], int) or cfg[key] < 1:
             raise ValueError(f"{key} must be an int >= 1, got {cfg[key]!r}")
+    _check_seed(cfg["seed"], cfg["n_envs"])
+
+
+def _check_seed(seed: Any, n_envs: int) -> None:
+    """Training envs are seeded seed + k (k < n_envs): keep them below the evaluation seeds."""
+    from baselines.evaluate import EVAL_SEED_BASE
+
+    if not isinstance(seed, int) or seed < 0 or seed + n_envs > EVAL_SEED_BASE:
+        raise ValueError(f"seed must be an int with 0 <= seed and seed + n_envs <= "
+                         f"{EVAL_SEED_BASE} (evaluation seeds start there), got {seed!r}")
 
 
 def env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
@@ -223,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
         model = algo_cls.load(str(args.resume), env=venv, tensorboard_log=tb,
                               verbose=cfg["verbose"])
         # fresh episodes, not a replay of the first run's: env k is seeded seed + steps + k
+        _check_seed(cfg["seed"] + model.num_timesteps, cfg["n_envs"])
         model.set_random_seed(cfg["seed"] + model.num_timesteps)
         replay = _replay_path_for(args.resume)
         if cfg["algo"] == "sac" and replay.exists():

@@ -123,3 +123,11 @@ def test_shipped_configs_load_and_build():
         env = carformation_env.parallel_env(**train.env_kwargs(cfg))
         env.reset(seed=0)
         assert cfg["torch_threads"] == 1
+
+
+def test_training_seeds_stay_below_the_evaluation_seeds(tmp_path):
+    from baselines.evaluate import EVAL_SEED_BASE
+
+    with pytest.raises(ValueError, match="evaluation seeds"):
+        train.main(["--config", str(_config(tmp_path)), "--out", str(tmp_path),
+                    "--seed", str(EVAL_SEED_BASE - 1)])

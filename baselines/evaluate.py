@@ -1,0 +1,373 @@
+"""Evaluate a policy over a fixed suite of scenarios x seeds.
+
+Usage::
+
+    python -m baselines.evaluate --policy scripted|zero|random|PATH/model.zip \\
+        --suite default --seeds 0-9 --out DIR [--mode residual|torque] [--scenarios a,b]
+        [--max-steps N] [--no-plot]
+
+Writes ``DIR/results.json`` (every episode's metrics and, per scenario and over the whole suite,
+mean and 95% interval), ``DIR/results.md`` (the table) and ``DIR/metrics.png`` (bars with the
+intervals; matplotlib imported only there), and prints the table.
+
+**The suite is data**: :data:`SUITES` maps a name to a list of scenario entries, each
+``{"name", "env": parallel_env keyword arguments, "family": optional name in FAMILIES,
+"family_kwargs"}``. A family draws per-seed obstacle placements from its own generator. The
+default suite: the plain paper run; actuator lag 0.2 s and 0.3 s (``actuator.lag_time_constant``)
+with a small initial perturbation; offsets of the paper's obstacles with and without the flanking
+pair; and an obstacle crossing the formation at 0.5 m/s at a seeded time and side. Model mismatch
+(controller mass/inertia +-30%) and sensor noise are not in the suite: the world has no support for
+them yet.
+
+**Held-out seeds.** Evaluation seed ``s`` resets the env with ``EVAL_SEED_BASE + s`` and draws its
+placement from ``np.random.default_rng([EVAL_SEED_BASE, s, crc32(family name)])`` (so entries
+of one family share their draws: ``placement_flanked`` and ``placement_single`` move the centre
+obstacle identically, and differ only by the flanking pair). The trainer
+refuses seeds that would reach ``EVAL_SEED_BASE`` (its envs use ``seed + k``, and continue those
+generators), so training never sees an evaluation seed; training placements come from the env's
+``random_obstacles`` draws of those training generators, never from these families.
+
+**Metrics** (per episode, over the agents and steps; ``info`` of the ParallelEnv):
+
+============================  ================================================================
+rms_formation_error [m]       sqrt(mean of formation_error^2) over agent-steps
+collision_steps               agent-steps in collision (overlap, too close, or obstacle)
+collision_episode             1 if any agent-step was in collision, else 0
+overlap_steps                 agent-steps with body overlap
+overlap_episode               1 if any body overlap
+min_separation [m]            smallest centre distance from an agent to another robot
+saturated_fraction            fraction of agent-steps where eq (13) scaled the command
+control_effort                mean of (tau1/tau1max)^2 + (tau2/tau2max)^2 of the applied
+                              input, over agent-steps
+leader_tracking_error [m]     RMS distance of the leader to its path point
+max_heading_deviation [deg]   largest |theta_i - theta_leader| (wrapped) of an agent
+turned_past_90                1 if an agent's heading deviated more than 90 deg from the leader's
+============================  ================================================================
+
+The interval is Student's t: mean +- t(0.975, n-1) s / sqrt(n) over the n episodes (seeds) of a
+scenario (over all episodes for the "all" row; scenarios differ, so read that row as a summary).
+Deterministic scenarios (the plain paper run) give n identical episodes and a zero-width interval.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import zlib
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["EVAL_SEED_BASE", "SUITES", "FAMILIES", "METRICS", "run_episode", "evaluate",
+           "summarize", "markdown_table", "plot", "parse_seeds", "t_interval", "main"]
+
+EVAL_SEED_BASE = 1_000_000_000
+"""Evaluation seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below it."""
+
+_PERT = {"position": 0.1, "heading": 0.05}
+_PAPER_OBSTACLES = (((8.4, 0.1), 0.3), ((10.5, 2.3), 0.4), ((10.5, -2.3), 0.4))
+
+
+def paper_offsets(rng: np.random.Generator, flanking: bool = True) -> dict[str, Any]:
+    """The paper's obstacles, each moved by a seeded offset: the centre one by dx in [-2, 2],
+    dy in [-0.6, 0.6] m, the flanking pair (if kept) by dx in [-1.5, 1.5], dy in [-0.6, 0.6] m."""
+    (c, r), *flank = _PAPER_OBSTACLES
+    obstacles = [{"position": [c[0] + rng.uniform(-2.0, 2.0), c[1] + rng.uniform(-0.6, 0.6)],
+                  "radius": r}]
+    for (x, y), rf in flank:
+        dx, dy = rng.uniform(-1.5, 1.5), rng.uniform(-0.6, 0.6)
+        if flanking:
+            obstacles.append({"position": [x + dx, y + dy], "radius": rf})
+    return {"obstacles": obstacles}
+
+
+def crossing(rng: np.random.Generator, speed: float = 0.5, radius: float = 0.3) -> dict[str, Any]:
+    """One obstacle crossing the leader's line (y = 0) at ``speed`` [m/s] at a time t_c drawn in
+    [14, 22] s, from a random side, where the middle of the formation (1.5 m behind the leader,
+    which drives at 0.5 m/s along +x) is at t_c, +- 0.5 m."""
+    t_c = rng.uniform(14.0, 22.0)
+    side = 1.0 if rng.uniform() < 0.5 else -1.0
+    x = 0.5 * t_c - 1.5 + rng.uniform(-0.5, 0.5)
+    return {"obstacles": [{"position": [x, -side * speed * t_c], "radius": radius,
+                           "velocity": [0.0, side * speed]}]}
+
+
+FAMILIES: dict[str, Callable[..., dict[str, Any]]] = {
+    "paper_offsets": paper_offsets,
+    "crossing": crossing,
+}
+"""Seeded placement families: ``family(rng, **family_kwargs) -> env keyword overrides``."""
+
+SUITES: dict[str, list[dict[str, Any]]] = {
+    "default": [
+        {"name": "paper", "env": {}},
+        {"name": "lag_0.2", "env": {"actuator": {"lag_time_constant": 0.2},
+                                    "perturbation": _PERT}},
+        {"name": "lag_0.3", "env": {"actuator": {"lag_time_constant": 0.3},
+                                    "perturbation": _PERT}},
+        {"name": "placement_flanked", "env": {}, "family": "paper_offsets",
+         "family_kwargs": {"flanking": True}},
+        {"name": "placement_single", "env": {}, "family": "paper_offsets",
+         "family_kwargs": {"flanking": False}},
+        {"name": "crossing_0.5", "env": {"duration": 50.0}, "family": "crossing",
+         "family_kwargs": {"speed": 0.5}},
+    ],
+}
+"""Named suites: lists of scenario entries (see the module docstring)."""
+
+METRICS: tuple[str, ...] = (
+    "rms_formation_error", "collision_steps", "collision_episode", "overlap_steps",
+    "overlap_episode", "min_separation", "saturated_fraction", "control_effort",
+    "leader_tracking_error", "max_heading_deviation", "turned_past_90",
+)
+
+_T975 = (12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.306, 2.2622, 2.2281, 2.201,
+         2.1788, 2.1604, 2.1448, 2.1314, 2.1199, 2.1098, 2.1009, 2.093, 2.086, 2.0796, 2.0739,
+         2.0687, 2.0639, 2.0595, 2.0555, 2.0518, 2.0484, 2.0452, 2.0423)
+
+
+def _t975(df: int) -> float:
+    if df <= len(_T975):
+        return _T975[df - 1]
+    z = 1.959964  # Cornish-Fisher: error < 1e-3 for df > 30
+    return z + (z**3 + z) / (4 * df) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * df**2)
+
+
+def t_interval(values: Sequence[float]) -> dict[str, float]:
+    """Mean and 95% Student-t interval; ``low == high == mean`` for one value."""
+    x = np.asarray(values, dtype=np.float64)
+    n = int(x.size)
+    mean = float(x.mean())
+    if n < 2:
+        return {"mean": mean, "low": mean, "high": mean, "n": n}
+    half = _t975(n - 1) * float(x.std(ddof=1)) / math.sqrt(n)
+    return {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
+
+
+def scenario_kwargs(entry: dict[str, Any], seed: int) -> dict[str, Any]:
+    """The env keyword arguments of a suite entry for evaluation seed ``seed``."""
+    kw = dict(entry.get("env", {}))
+    fam = entry.get("family")
+    if fam is not None:
+        rng = np.random.default_rng([EVAL_SEED_BASE, int(seed), zlib.crc32(fam.encode())])
+        kw.update(FAMILIES[fam](rng, **entry.get("family_kwargs", {})))
+    return kw
+
+
+def _wrap(a: np.ndarray) -> np.ndarray:
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def run_episode(policy: Any, env_kwargs: dict[str, Any], seed: int, mode: str = "residual",
+                max_steps: int | None = None) -> dict[str, float]:
+    """One episode of ``policy`` in ``parallel_env(action_mode=mode, **env_kwargs)`` reset with
+    ``seed``; returns the metrics of the module docstring."""
+    import carformation_env
+    from carformation_env import world
+
+    kw = dict(env_kwargs)
+    if max_steps is not None:
+        kw["max_episode_steps"] = int(max_steps)
+    env = carformation_env.parallel_env(action_mode=mode, **kw)
+    obs, _ = env.reset(seed=seed)
+    policy.reset(env, seed)
+    lim = np.asarray(env.scenario.actuator.limits, dtype=np.float64)
+    rows = np.array([env.agent_name_mapping[a] for a in env.possible_agents])
+    err2 = effort = 0.0
+    n = coll = overl = sat = 0
+    any_coll = any_overlap = False
+    min_sep = math.inf
+    leader2 = 0.0
+    steps = 0
+    max_dev = 0.0
+    while env.agents:
+        actions = policy.act(obs)
+        obs, _, _, _, infos = env.step(actions)
+        steps += 1
+        for info in infos.values():
+            err2 += info["formation_error"] ** 2
+            coll += info["collision"]
+            overl += info["body_overlap"]
+            sat += info["saturated"]
+            min_sep = min(min_sep, info["nearest_robot_distance"])
+            effort += float(np.sum((info["applied_command"] / lim) ** 2))
+            n += 1
+        any_coll |= any(i["collision"] for i in infos.values())
+        any_overlap |= any(i["body_overlap"] for i in infos.values())
+        W = env._world  # read only: the leader and headings are not in the agents' infos
+        leader_slot = world.formation_slots(W, env.scenario)[0]
+        leader2 += float(np.sum((W.robots[0, :2] - leader_slot) ** 2))
+        dev = np.abs(_wrap(W.robots[rows, 2] - W.robots[0, 2]))
+        max_dev = max(max_dev, float(np.degrees(dev.max())) if dev.size else 0.0)
+    env.close()
+    n = max(n, 1)
+    return {
+        "rms_formation_error": math.sqrt(err2 / n),
+        "collision_steps": float(coll),
+        "collision_episode": float(any_coll),
+        "overlap_steps": float(overl),
+        "overlap_episode": float(any_overlap),
+        "min_separation": float(min_sep),
+        "saturated_fraction": sat / n,
+        "control_effort": effort / n,
+        "leader_tracking_error": math.sqrt(leader2 / max(steps, 1)),
+        "max_heading_deviation": max_dev,
+        "turned_past_90": float(max_dev > 90.0),
+    }
+
+
+def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
+    """Per scenario (and ``"all"``): metric -> mean, low, high, n."""
+    names = list(dict.fromkeys(e["scenario"] for e in episodes))
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for name in [*names, "all"]:
+        eps = episodes if name == "all" else [e for e in episodes if e["scenario"] == name]
+        out[name] = {m: t_interval([e["metrics"][m] for e in eps]) for m in METRICS}
+    return out
+
+
+def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
+             seeds: Sequence[int] = range(10), mode: str | None = None,
+             max_steps: int | None = None, progress: bool = False) -> dict[str, Any]:
+    """Run ``policy`` over every scenario of ``suite`` x ``seeds``; see the module docstring."""
+    suite_name = suite if isinstance(suite, str) else "custom"
+    entries = SUITES[suite] if isinstance(suite, str) else list(suite)
+    mode = mode or getattr(policy, "action_mode", None) or "residual"
+    episodes = []
+    for entry in entries:
+        for s in seeds:
+            kw = scenario_kwargs(entry, s)
+            m = run_episode(policy, kw, EVAL_SEED_BASE + int(s), mode=mode, max_steps=max_steps)
+            episodes.append({"scenario": entry["name"], "seed": int(s), "metrics": m})
+            if progress:
+                print(f"{entry['name']:>20s} seed {s}: rms {m['rms_formation_error']:.3f} m, "
+                      f"collisions {m['collision_steps']:.0f}", flush=True)
+    return {
+        "policy": getattr(policy, "name", type(policy).__name__),
+        "mode": mode,
+        "suite": suite_name,
+        "seeds": [int(s) for s in seeds],
+        "eval_seed_base": EVAL_SEED_BASE,
+        "max_steps": max_steps,
+        "interval": "95% Student t over episodes (seeds): mean +- t(0.975, n-1) s / sqrt(n)",
+        "summary": summarize(episodes),
+        "episodes": episodes,
+    }
+
+
+_SHOWN = (("rms_formation_error", "RMS form. err [m]", 3),
+          ("collision_steps", "collision steps", 1),
+          ("collision_episode", "episodes w/ collision", 2),
+          ("overlap_steps", "overlap steps", 1),
+          ("min_separation", "min sep. [m]", 3),
+          ("saturated_fraction", "time saturated", 3),
+          ("control_effort", "effort", 3),
+          ("leader_tracking_error", "leader err [m]", 3),
+          ("turned_past_90", "turned > 90 deg", 2))
+
+
+def markdown_table(results: dict[str, Any]) -> str:
+    """The summary as a markdown table: mean [95% interval] per scenario and metric."""
+    head = "| scenario | n | " + " | ".join(t for _, t, _ in _SHOWN) + " |"
+    sep = "|---|---|" + "---|" * len(_SHOWN)
+    lines = [f"Policy `{results['policy']}` ({results['mode']} mode), suite "
+             f"`{results['suite']}`, seeds {results['seeds']}; {results['interval']}.", "",
+             head, sep]
+    for name, row in results["summary"].items():
+        cells = []
+        for key, _, d in _SHOWN:
+            c = row[key]
+            cells.append(f"{c['mean']:.{d}f} [{c['low']:.{d}f}, {c['high']:.{d}f}]")
+        lines.append(f"| {name} | {row[_SHOWN[0][0]]['n']} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(results: dict[str, Any], path: str | Path) -> Path:
+    """Bar plot of the shown metrics per scenario with the 95% intervals (matplotlib, Agg)."""
+    try:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+    except ImportError as e:  # pragma: no cover - depends on the install
+        raise ImportError('the plot needs matplotlib: pip install "carformation-env[plot]"') \
+            from e
+    names = [k for k in results["summary"] if k != "all"]
+    fig = Figure(figsize=(3.2 * 3, 2.6 * 3), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(3, 3)
+    x = np.arange(len(names))
+    for ax, (key, title, _) in zip(axes.ravel(), _SHOWN, strict=True):
+        c = [results["summary"][n][key] for n in names]
+        mean = np.array([v["mean"] for v in c])
+        err = np.array([[v["mean"] - v["low"] for v in c], [v["high"] - v["mean"] for v in c]])
+        ax.bar(x, mean, yerr=err, capsize=3, color="tab:blue")
+        ax.set_title(title, fontsize=9)
+        ax.set_xticks(x, names, rotation=45, ha="right", fontsize=7)
+        ax.tick_params(axis="y", labelsize=7)
+    fig.suptitle(f"{results['policy']} ({results['mode']}): mean and 95% interval", fontsize=10)
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-9"``, ``"0,3,5"`` or ``"0-4,7"`` -> list of ints."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            a, b = (int(v) for v in part.split("-", 1))
+            if b < a:
+                raise ValueError(f"seed range {part!r} is empty")
+            out.extend(range(a, b + 1))
+        elif part:
+            out.append(int(part))
+    if not out:
+        raise ValueError(f"no seeds in {text!r}")
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    from baselines.policies import make_policy
+
+    ap = argparse.ArgumentParser(prog="python -m baselines.evaluate",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--policy", required=True, help="scripted, zero, random or a model .zip")
+    ap.add_argument("--suite", default="default", choices=sorted(SUITES))
+    ap.add_argument("--seeds", default="0-9", type=parse_seeds)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--mode", choices=("residual", "torque", "acceleration"),
+                    help="action mode (default: the policy's, else residual)")
+    ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
+    ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
+    ap.add_argument("--policy-seed", type=int, default=0, help="seed of the random policy")
+    ap.add_argument("--no-plot", action="store_true")
+    args = ap.parse_args(argv)
+    policy = make_policy(args.policy, seed=args.policy_seed)
+    if args.mode and policy.action_mode and args.mode != policy.action_mode:
+        raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")
+    entries = SUITES[args.suite]
+    if args.scenarios:
+        wanted = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+        known = [e["name"] for e in entries]
+        bad = [w for w in wanted if w not in known]
+        if bad:
+            raise SystemExit(f"unknown scenario(s) {bad}; suite {args.suite!r} has {known}")
+        entries = [e for e in entries if e["name"] in wanted]
+    results = evaluate(policy, entries, args.seeds, mode=args.mode, max_steps=args.max_steps,
+                       progress=True)
+    results["suite"] = args.suite if not args.scenarios else f"{args.suite}:{args.scenarios}"
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps(results, indent=2))
+    table = markdown_table(results)
+    (args.out / "results.md").write_text(table)
+    if not args.no_plot:
+        plot(results, args.out / "metrics.png")
+    print(table)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,171 @@
+"""Policies with one interface, for evaluation and comparison.
+
+Every policy has::
+
+    policy.reset(env, seed)                 # at the start of each episode (env: the ParallelEnv)
+    actions = policy.act(observations)      # {agent: obs} -> {agent: (2,) float32 action}
+    policy.action_mode                      # the action mode it needs, or None (any)
+
+* :class:`ScriptedPolicy`: the paper's controller. In residual mode its action is zero (the
+  scripted command is the env's base); in torque mode it is the scripted command divided by the
+  actuator limits and clipped to [-1, 1] (``baselines.scripted.ScriptedPolicy.action``; it
+  matches the scripted run except on steps where eq (13) saturates, since clipping per channel
+  differs from eq (13)'s joint scaling). It reads the env's current world state.
+* :class:`ZeroResidual`: zeros (residual mode: the scripted run, bit for bit).
+* :class:`RandomPolicy`: uniform in [-1, 1]^2, from its own ``np.random.Generator(seed)``.
+* :class:`SB3Policy`: a saved stable-baselines3 model (``model.zip`` or a checkpoint), with the
+  VecNormalize observation statistics saved beside it (``vecnormalize.pkl``, or the checkpoint's
+  ``*_vecnormalize_*_steps.pkl``) applied, and its action mode read from the ``config.yaml``
+  the trainer wrote beside it.
+"""
+
+from __future__ import annotations
+
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Policy", "ScriptedPolicy", "ZeroResidual", "RandomPolicy", "SB3Policy",
+           "make_policy"]
+
+
+class Policy:
+    """Base class: ``reset(env, seed)`` then ``act(observations) -> actions``."""
+
+    action_mode: str | None = None
+    name: str = "policy"
+
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        self.env = env
+
+    def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+
+class ZeroResidual(Policy):
+    """Zero action for every agent (in residual mode: exactly the paper's controller)."""
+
+    action_mode = "residual"
+    name = "zero"
+
+    def act(self, observations):
+        return {a: np.zeros(2, dtype=np.float32) for a in observations}
+
+
+class ScriptedPolicy(Policy):
+    """The paper's controller as an action in the env's mode (see the module docstring)."""
+
+    name = "scripted"
+
+    def act(self, observations):
+        env = self.env
+        mode = env.config.action_mode
+        if mode == "residual":
+            return {a: np.zeros(2, dtype=np.float32) for a in observations}
+        from baselines.scripted import ScriptedPolicy as _Scripted
+
+        # The env's world state is read, never written (it has no public accessor yet).
+        rows = _Scripted().action(env._world, env.scenario, mode)
+        return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
+
+
+class RandomPolicy(Policy):
+    """Uniform random actions in [-1, 1]^2 from a generator seeded once, at construction."""
+
+    name = "random"
+
+    def __init__(self, seed: int = 0):
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, observations):
+        return {a: self.rng.uniform(-1.0, 1.0, size=2).astype(np.float32) for a in observations}
+
+
+class SB3Policy(Policy):
+    """A saved SB3 PPO/SAC model acting for every agent (parameter sharing).
+
+    Args:
+        path: the model ``.zip``.
+        deterministic: use the mean action (default) rather than a sample.
+        algo: ``"ppo"`` or ``"sac"``; default: from ``config.yaml`` beside the model, else tried
+            in that order.
+    """
+
+    def __init__(self, path: str | Path, deterministic: bool = True, algo: str | None = None):
+        from stable_baselines3 import PPO, SAC
+
+        self.path = Path(path)
+        self.name = str(path)
+        self.deterministic = deterministic
+        cfg = self._config()
+        self.config = cfg
+        self.action_mode = cfg.get("mode") if cfg else None
+        algo = algo or (cfg.get("algo") if cfg else None)
+        classes = {"ppo": PPO, "sac": SAC}
+        if algo is not None:
+            self.model = classes[algo].load(str(self.path), device="cpu")
+        else:
+            last: Exception | None = None
+            for cls in (PPO, SAC):
+                try:
+                    self.model = cls.load(str(self.path), device="cpu")
+                    break
+                except Exception as e:  # noqa: BLE001 - wrong algorithm class
+                    last = e
+            else:
+                raise ValueError(f"{path}: not a PPO or SAC model ({last})")
+        self.obs_rms = None
+        self.clip_obs = 10.0
+        self.epsilon = 1e-8
+        from training.train import stats_path_for
+
+        stats = stats_path_for(self.path)
+        if stats.exists():
+            with open(stats, "rb") as f:
+                vn = pickle.load(f)  # VecNormalize without its venv: only the statistics
+            if vn.norm_obs:
+                self.obs_rms = vn.obs_rms
+                self.clip_obs = vn.clip_obs
+                self.epsilon = vn.epsilon
+        self.stats_path = stats if stats.exists() else None
+
+    def _config(self) -> dict[str, Any] | None:
+        for p in (self.path.parent / "config.yaml", self.path.parent.parent / "config.yaml"):
+            if p.exists():
+                import yaml
+
+                return yaml.safe_load(p.read_text())
+        return None
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        if self.obs_rms is None:
+            return obs
+        return np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+                       -self.clip_obs, self.clip_obs).astype(np.float32)
+
+    def act(self, observations):
+        agents = list(observations)
+        if not agents:
+            return {}
+        batch = np.stack([observations[a] for a in agents]).astype(np.float32)
+        expected = self.model.observation_space.shape
+        if batch.shape[1:] != expected:
+            raise ValueError(f"{self.path}: the model expects observations of shape {expected}, "
+                             f"the env gives {batch.shape[1:]} (another env config?)")
+        actions, _ = self.model.predict(self.normalize(batch), deterministic=self.deterministic)
+        return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(agents)}
+
+
+def make_policy(spec: str, seed: int = 0) -> Policy:
+    """``"scripted"``, ``"zero"``, ``"random"`` or the path of a saved SB3 model."""
+    if spec == "scripted":
+        return ScriptedPolicy()
+    if spec == "zero":
+        return ZeroResidual()
+    if spec == "random":
+        return RandomPolicy(seed)
+    if Path(spec).exists():
+        return SB3Policy(spec)
+    raise ValueError(f"policy must be scripted, zero, random or a model path; got {spec!r}")

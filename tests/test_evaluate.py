@@ -1,0 +1,138 @@
+"""The evaluation harness: known answers, intervals, the suite as data, policies, the CLI."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import carformation_env
+from baselines import evaluate as ev
+from baselines.policies import RandomPolicy, SB3Policy, ScriptedPolicy, ZeroResidual, make_policy
+
+IN_FORMATION = {"name": "in_formation", "env": {"n_robots": 3, "obstacles": []}}
+
+
+class Constant:
+    """A policy with a known constant action (and so a known control effort)."""
+
+    action_mode = "torque"
+    name = "constant"
+
+    def __init__(self, a):
+        self.a = np.asarray(a, dtype=np.float32)
+
+    def reset(self, env, seed=None):
+        pass
+
+    def act(self, observations):
+        return {k: self.a for k in observations}
+
+
+def test_in_formation_without_obstacles_zero_residual_is_perfect():
+    m = ev.run_episode(ZeroResidual(), IN_FORMATION["env"], seed=0, max_steps=60)
+    assert m["rms_formation_error"] < 1e-9
+    assert m["collision_steps"] == 0 and m["collision_episode"] == 0 and m["overlap_steps"] == 0
+    assert m["saturated_fraction"] == 0 and m["control_effort"] < 1e-20
+    assert m["leader_tracking_error"] < 1e-9 and m["max_heading_deviation"] < 1e-9
+    # the arrowhead's two wing slots: L = 1.6 m at +-135 deg, 2 L sin(45 deg) apart
+    assert m["min_separation"] == pytest.approx(1.6, abs=1e-9)
+
+
+def test_constant_torque_policy_has_its_known_effort():
+    env = {"n_robots": 3, "obstacles": [], "actuator": {"lag_time_constant": 0.0}}
+    m = ev.run_episode(Constant([0.5, 0.0]), env, seed=0, mode="torque", max_steps=40)
+    assert m["control_effort"] == pytest.approx(0.25, abs=1e-12)
+    assert m["saturated_fraction"] == 0
+    m1 = ev.run_episode(Constant([0.0, 0.0]), env, seed=0, mode="torque", max_steps=40)
+    assert m1["control_effort"] == 0.0 and m1["rms_formation_error"] > 0  # no control: drifts
+
+
+def test_a_collision_is_counted():
+    # robot_1 starts inside an obstacle: every step of it is a collision (it stays alive)
+    env = {"n_robots": 3, "obstacles": [{"position": [-1.13, 1.13], "radius": 0.3}]}
+    m = ev.run_episode(ZeroResidual(), env, seed=0, max_steps=3)
+    assert m["collision_episode"] == 1 and m["collision_steps"] >= 1
+
+
+def test_t_interval_known_values():
+    r = ev.t_interval([1.0, 2.0, 3.0])
+    assert r["mean"] == 2.0 and r["n"] == 3
+    assert r["high"] - 2.0 == pytest.approx(4.3027 / np.sqrt(3), rel=1e-4)
+    assert ev.t_interval([5.0, 5.0])["low"] == 5.0
+    assert ev.t_interval([7.0])["high"] == 7.0
+    assert ev._t975(60) == pytest.approx(2.0003, abs=1e-3)  # beyond the table
+
+
+def test_parse_seeds():
+    assert ev.parse_seeds("0-3,7") == [0, 1, 2, 3, 7]
+    with pytest.raises(ValueError):
+        ev.parse_seeds("5-2")
+
+
+def test_suite_is_data_placements_seeded_and_held_out():
+    names = [e["name"] for e in ev.SUITES["default"]]
+    assert {"paper", "lag_0.2", "lag_0.3", "placement_flanked", "placement_single",
+            "crossing_0.5"} <= set(names)
+    lag = next(e for e in ev.SUITES["default"] if e["name"] == "lag_0.3")
+    assert carformation_env.parallel_env(**lag["env"]).scenario.actuator.lag_time_constant == 0.3
+    fl = next(e for e in ev.SUITES["default"] if e["name"] == "placement_flanked")
+    single = next(e for e in ev.SUITES["default"] if e["name"] == "placement_single")
+    a, b, c = (ev.scenario_kwargs(fl, s)["obstacles"] for s in (0, 0, 1))
+    assert a == b and a != c and len(a) == 3
+    assert ev.scenario_kwargs(single, 0)["obstacles"] == a[:1]  # same centre draw, no flanks
+    cr = next(e for e in ev.SUITES["default"] if e["name"] == "crossing_0.5")
+    ob = ev.scenario_kwargs(cr, 3)["obstacles"][0]
+    assert abs(ob["velocity"][1]) == 0.5
+    t_cross = -ob["position"][1] / ob["velocity"][1]
+    assert 14.0 <= t_cross <= 22.0
+    for entry in ev.SUITES["default"]:  # every entry builds an env
+        carformation_env.parallel_env(**ev.scenario_kwargs(entry, 0))
+    res = ev.evaluate(ZeroResidual(), [IN_FORMATION], seeds=[0, 1], max_steps=2)
+    assert [e["seed"] for e in res["episodes"]] == [0, 1]
+    assert res["eval_seed_base"] == ev.EVAL_SEED_BASE
+
+
+def test_scripted_and_zero_agree_in_residual_mode_and_random_differs():
+    kw = {"n_robots": 4}
+    z = ev.run_episode(ZeroResidual(), kw, seed=0, max_steps=30)
+    s = ev.run_episode(ScriptedPolicy(), kw, seed=0, max_steps=30)
+    r = ev.run_episode(RandomPolicy(0), kw, seed=0, max_steps=30)
+    assert z == s and r != z
+    # torque mode: the scripted command normalised, the same run where nothing saturates
+    t = ev.run_episode(ScriptedPolicy(), IN_FORMATION["env"], seed=0, mode="torque",
+                       max_steps=30)
+    assert t["rms_formation_error"] < 1e-9
+
+
+def test_sb3_policy_of_zero_initialised_model_is_the_zero_residual(tmp_path):
+    from training import train
+
+    cfg = {**train.load_config(None), "n_envs": 1,
+           "env": {"n_robots": 3, "max_episode_steps": 20},
+           "ppo": {"n_steps": 16, "batch_size": 16, "policy_kwargs": {"net_arch": [8]}}}
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    venv = VecNormalize(train.make_env(cfg, seed=0))
+    model = train.build_model(cfg, venv)
+    model.save(tmp_path / "model.zip")
+    venv.save(str(tmp_path / "vecnormalize.pkl"))
+    pol = make_policy(str(tmp_path / "model.zip"))
+    assert isinstance(pol, SB3Policy) and pol.stats_path is not None
+    kw = {"n_robots": 3}
+    assert ev.run_episode(pol, kw, 0, max_steps=25) == ev.run_episode(ZeroResidual(), kw, 0,
+                                                                      max_steps=25)
+
+
+def test_cli_writes_table_json_and_plot(tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "ev"
+    assert ev.main(["--policy", "zero", "--seeds", "0-1", "--scenarios", "paper,crossing_0.5",
+                    "--max-steps", "4", "--out", str(out)]) == 0
+    res = json.loads((out / "results.json").read_text())
+    assert set(res["summary"]) == {"paper", "crossing_0.5", "all"}
+    assert res["summary"]["all"]["rms_formation_error"]["n"] == 4
+    md = (out / "results.md").read_text()
+    assert "| paper | 2 |" in md and "RMS form. err" in md
+    assert (out / "metrics.png").stat().st_size > 1000
