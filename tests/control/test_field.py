@@ -1,0 +1,80 @@
+"""Potential field, eq (21) corrected (erratum 21)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from carformation_env.control.field import field_acceleration, obstacle_signal, repulsion_profile
+from carformation_env.presets import FieldParams
+
+FP = FieldParams()
+M = 6.0
+NO_OBS = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+
+
+def _pair(d, fp=FP):
+    p = np.array([[0.0, 0.0], [d, 0.0]])
+    return field_acceleration(p, np.zeros((2, 2)), *NO_OBS, fp, M)
+
+
+def test_robots_repel_each_other_symmetrically():
+    r = _pair(0.5)
+    assert r.acc[0, 0] < 0 < r.acc[1, 0]  # pushed apart (erratum 21: not attracted)
+    assert r.acc[0] == pytest.approx(-r.acc[1])
+    expect = FP.k_p * (1 / (0.5 - FP.R_R) - 1 / (FP.robot_cutoff - FP.R_R)) / M
+    assert r.acc[1, 0] == pytest.approx(expect)
+
+
+def test_zero_and_continuous_at_cutoff_and_bounded_near_equilibrium():
+    c = FP.robot_cutoff
+    assert np.all(_pair(c + 1e-9).acc == 0)
+    assert np.abs(_pair(c - 1e-9).acc).max() < 1e-6
+    bound = FP.k_p / FP.delta / M
+    for d in (0.0001, 0.05, FP.R_R, FP.R_R + 0.01):
+        a = np.abs(_pair(d).acc).max()
+        assert np.isfinite(a) and a <= bound
+    assert repulsion_profile(np.array([np.inf]), np.inf, 0.05)[0] == 0.0
+
+
+def test_every_pair_counts_so_the_last_robot_avoids_too():
+    p = np.array([[0.0, 0.0], [0.4, 0.0], [0.8, 0.0]])
+    r = field_acceleration(p, np.zeros((3, 2)), *NO_OBS, FP, M)
+    assert r.acc[2, 0] > 0  # the last robot is pushed away by robot 1 (printed j > i misses it)
+
+
+def test_damping_only_in_range_and_tapered():
+    v = np.array([[0.0, 0.0], [1.0, 0.0]])
+    far = field_acceleration(np.array([[0.0, 0.0], [2.0, 0.0]]), v, *NO_OBS, FP, M)
+    assert np.all(far.acc == 0)
+    damping_only = FieldParams(k_p=0.0)
+    near = [field_acceleration(np.array([[0.0, 0.0], [d, 0.0]]), v, *NO_OBS, damping_only,
+                               M).acc[0, 0] for d in (0.3, 0.6, 0.85)]
+    assert near[0] > near[1] > near[2] > 0  # drags robot 0 along, less with distance
+
+
+def test_obstacle_repulsion_and_signal():
+    p = np.array([[0.0, 0.0], [5.0, 5.0]])
+    obs = (np.array([[1.0, 0.0]]), np.zeros((1, 2)), np.array([0.3]))
+    r = field_acceleration(p, np.zeros((2, 2)), *obs, FP, M)
+    clear = 1.0 - 0.3
+    g = 1 / (clear - FP.R_o) - 1 / (FP.obstacle_cutoff - FP.R_o)
+    assert r.obstacle_acc[0] == pytest.approx([-FP.k_po * g / M, 0.0])
+    assert np.all(r.obstacle_acc[1] == 0)
+    assert r.obstacle_force_sum == pytest.approx(g)
+    assert obstacle_signal(p, obs[0], obs[2], FP) == r.obstacle_force_sum
+
+
+def test_batch_equals_single_bit_for_bit():
+    rng = np.random.default_rng(0)
+    B, N, K = 6, 7, 3
+    p = rng.uniform(-2, 2, (B, N, 2))
+    v = rng.normal(size=(B, N, 2))
+    op = rng.uniform(-2, 2, (B, K, 2))
+    ov = rng.normal(size=(B, K, 2))
+    orad = rng.uniform(0.2, 0.4, (B, K))
+    r = field_acceleration(p, v, op, ov, orad, FP, M)
+    for b in range(B):
+        s = field_acceleration(p[b], v[b], op[b], ov[b], orad[b], FP, M)
+        for x, y in zip(r, s, strict=True):
+            assert np.array_equal(x[b], y)

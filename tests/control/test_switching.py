@@ -1,0 +1,98 @@
+"""Formation switching: thresholds, hysteresis, dwell, smooth step, blend continuity, batch."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from carformation_env.control.switching import (
+    SwitchState,
+    blend_rate,
+    blend_targets,
+    next_mode,
+    smooth_step,
+    switch_update,
+)
+from carformation_env.presets import SwitchingParams
+
+SP = SwitchingParams()
+
+
+def test_tighten_at_thresholds_loosen_with_hysteresis_and_dwell():
+    assert next_mode(0, 0.0, 0.2, SP, 3) == 0
+    assert next_mode(0, 0.0, 0.3, SP, 3) == 1
+    assert next_mode(0, 0.0, 1.5, SP, 3) == 2  # both thresholds at once
+    assert next_mode(1, 0.0, 1.1, SP, 3) == 2
+    assert next_mode(2, 10.0, 0.6, SP, 3) == 2  # 0.6 > 0.5 * 1.0: hysteresis holds
+    assert next_mode(2, 10.0, 0.4, SP, 3) == 1
+    assert next_mode(2, 2.9, 0.0, SP, 3) == 2  # dwell 3 s not over
+    assert next_mode(1, 3.0, 0.1, SP, 3) == 0
+    assert next_mode(1, 3.0, 0.2, SP, 3) == 1  # 0.2 > 0.5 * 0.25
+    assert next_mode(0, 0.0, 100.0, SP, 1) == 0  # a single formation never switches
+
+
+def _count_switches(params, sigma=0.03, steps=2000):
+    rng = np.random.default_rng(0)
+    sw = SwitchState(np.asarray(0), np.asarray(0.0), np.zeros((3, 2)), np.asarray(np.inf))
+    switches = 0
+    for _ in range(steps):  # 100 s at 0.05 s
+        sw, ch = switch_update(sw, 0.25 + rng.normal(0, sigma), 0.05, params, 3)
+        switches += int(ch)
+    return switches
+
+
+def test_no_chatter_under_a_noisy_signal_near_a_threshold():
+    assert _count_switches(SP) <= 3
+    literal = SwitchingParams(hysteresis=1.0, dwell_time=0.0)
+    assert _count_switches(literal) > 100  # the paper's rule chatters
+
+
+def test_smooth_step_is_c2():
+    x = np.linspace(-0.5, 1.5, 4001)
+    s, ds, dds = smooth_step(x)
+    assert s[0] == 0 and s[-1] == 1 and np.all(np.diff(s) >= 0)
+    for arr in (ds, dds):
+        assert arr[0] == 0 and arr[-1] == 0
+    h = x[1] - x[0]
+    assert np.max(np.abs(np.gradient(s, h) - ds)[1:-1]) < 1e-3
+
+
+def test_blend_is_continuous_at_the_switch_and_ends_at_the_formation():
+    rng = np.random.default_rng(1)
+    pp, pv, pa = (rng.normal(size=(5, 2)) for _ in range(3))
+    th = rng.normal(size=5)
+    d_from = rng.normal(size=(5, 2))
+    mu_to = rng.normal(size=(5, 2))
+    slot0, v0, a0 = blend_targets(pp, th, pv, pa, d_from, mu_to, 0.0, 12.0)
+    assert np.allclose(slot0, pp + d_from) and np.allclose(v0, pv)
+    slot1, v1, a1 = blend_targets(pp, th, pv, pa, d_from, mu_to, 12.0, 12.0)
+    c, s = np.cos(th), np.sin(th)
+    to = np.stack((c * mu_to[:, 0] - s * mu_to[:, 1], s * mu_to[:, 0] + c * mu_to[:, 1]), -1)
+    assert np.allclose(slot1, pp + to) and np.allclose(v1, pv) and np.allclose(a1, pa)
+    # Exact time derivative of the slot for a still predecessor.
+    z = np.zeros((5, 2))
+    e = 6.0
+    h = 1e-5
+    sp = blend_targets(pp, th, z, z, d_from, mu_to, e + h, 12.0)[0]
+    sm = blend_targets(pp, th, z, z, d_from, mu_to, e - h, 12.0)[0]
+    v = blend_targets(pp, th, z, z, d_from, mu_to, e, 12.0)[1]
+    assert np.allclose((sp - sm) / (2 * h), v, atol=1e-8)
+
+
+def test_blend_rate_follows_the_leader_progress():
+    pv = np.array([0.5, 0.0])
+    assert blend_rate(np.array([0.5, 0.0]), pv, SP) == 1.0
+    assert blend_rate(np.array([0.25, 0.3]), pv, SP) == pytest.approx(0.5)
+    assert blend_rate(np.array([-0.1, 0.0]), pv, SP) == SP.min_blend_rate
+    timed = SwitchingParams(blend_clock="time")
+    assert blend_rate(np.array([0.0, 0.0]), pv, timed) == 1.0
+
+
+def test_batch_equals_single():
+    rng = np.random.default_rng(2)
+    B = 8
+    mode = rng.integers(0, 3, B)
+    mt = rng.uniform(0, 6, B)
+    sig = rng.uniform(0, 2, B)
+    batch = next_mode(mode, mt, sig, SP, 3)
+    assert [int(next_mode(mode[b], mt[b], sig[b], SP, 3)) for b in range(B)] == batch.tolist()
