@@ -40,8 +40,9 @@ saturated_fraction            fraction of agent-steps where eq (13) scaled the c
 control_effort                mean of (tau1/tau1max)^2 + (tau2/tau2max)^2 of the applied
                               input, over agent-steps
 leader_tracking_error [m]     RMS distance of the leader to its path point
-max_heading_deviation [deg]   largest |theta_i - theta_leader| (wrapped) of an agent
-turned_past_90                1 if an agent's heading deviated more than 90 deg from the leader's
+max_heading_deviation [deg]   largest |theta_i - heading of the leader's path| (wrapped) of an
+                              agent
+turned_past_90                1 if an agent turned more than 90 deg from the path's direction
 ============================  ================================================================
 
 The interval is Student's t: mean +- t(0.975, n-1) s / sqrt(n) over the n episodes (seeds) of a
@@ -167,6 +168,7 @@ def run_episode(policy: Any, env_kwargs: dict[str, Any], seed: int, mode: str = 
     ``seed``; returns the metrics of the module docstring."""
     import carformation_env
     from carformation_env import world
+    from carformation_env.control.paths import path_eval
 
     kw = dict(env_kwargs)
     if max_steps is not None:
@@ -200,7 +202,8 @@ def run_episode(policy: Any, env_kwargs: dict[str, Any], seed: int, mode: str = 
         W = env._world  # read only: the leader and headings are not in the agents' infos
         leader_slot = world.formation_slots(W, env.scenario)[0]
         leader2 += float(np.sum((W.robots[0, :2] - leader_slot) ** 2))
-        dev = np.abs(_wrap(W.robots[rows, 2] - W.robots[0, 2]))
+        v = path_eval(env.scenario.leader_path, W.t)[1]
+        dev = np.abs(_wrap(W.robots[rows, 2] - math.atan2(v[1], v[0])))
         max_dev = max(max_dev, float(np.degrees(dev.max())) if dev.size else 0.0)
     env.close()
     n = max(n, 1)
