@@ -158,11 +158,14 @@ class SwitchingParams:
     blend, turn robots past 90 deg); 0 = jump (the paper)."""
     blend_clock: str = "leader_progress"
     """What advances the blend: ``"time"``, or ``"leader_progress"`` (default): the leader's
-    progress along its path in seconds of nominal travel, so the blend pauses while an obstacle
-    holds the group up and no robot is asked to move sideways while the group stands still
-    (this project's addition; docs/paper-reproduction.md)."""
+    measured progress along its path, in seconds of nominal travel, so the blend slows while an
+    obstacle holds the group up and robots are not asked to move sideways faster than the group
+    moves forward (this project's addition; in the paper run a blend in time turns robots to
+    107 deg and overlaps bodies; docs/paper-reproduction.md)."""
     min_blend_rate: float = 0.4
-    """[-], floor of the leader-progress blend clock's rate (0..1)."""
+    """[-], floor of the leader-progress clock's rate, in [0, 1]: the blend always completes
+    (with 0 it can stall in front of the flanking obstacles: chatter and collisions in the paper
+    run)."""
 
     def __post_init__(self) -> None:
         th = self.thresholds

@@ -12,12 +12,22 @@ controller: an environment may pass any command (torque mode), the scripted one 
 (residual mode), or the scripted one alone (the paper's run).
 
 The scripted command for every robot at time t (paper sections 3-7, with spec section 7's
-findings): the leader tracks its path; each follower tracks its slot, computed from its
-predecessor's *current* measured pose (one gather by predecessor index), blended between
-formations after a switch; desired velocity and acceleration are the predecessor's measured ones
-(no theta-dot feed-forward); the field of eq (21) is added to the desired acceleration; eq (8)-(10)
-give the command. The measured acceleration of a robot is that of its current state under the
-input applied over the last step (what an accelerometer reads).
+findings; every deviation is listed in docs/paper-reproduction.md):
+
+- the leader tracks its path (position, velocity, acceleration of ``scenario.leader_path``);
+- each follower tracks its slot, computed from its predecessor's *current* measured pose (one
+  gather by predecessor index, no loop along the chain): ``slot = p_pred + R(theta_pred) mu``;
+  after a switch the slot moves from where it was to the new formation's along a smooth step
+  (:mod:`carformation_env.control.switching`);
+- desired velocity and acceleration are the predecessor's measured ones, plus the blend's terms
+  (no theta-dot feed-forward, errata 18 and 20); the measured acceleration of a robot is that of
+  its current state under the input it applied over the last step (what an accelerometer reads);
+- the field of eq (21), corrected (erratum 21), is added to the desired acceleration of every
+  robot, the leader included;
+- eq (8)-(10) in closed form give the command (before the actuators).
+
+``step`` then applies the actuator chain, integrates, moves the obstacles and decides the
+formation for the next step from the switching signal (section 7).
 """
 
 from __future__ import annotations
@@ -96,7 +106,8 @@ class WorldState(NamedTuple):
     """``(N, 2)`` [m], each slot's offset from its (new) predecessor at the last switch, held in
     the world frame during the blend (row 0 unused; see :func:`scripted_command`)."""
     blend_elapsed: float
-    """[s], time since the last switch's blend began (inf: no blend since reset)."""
+    """[s], the blend clock since the last switch: seconds of the leader's nominal progress along
+    its path (``SwitchingParams.blend_clock``); inf: no switch since reset."""
     switch_signal: float
     """[1/m], the last switching signal sum |F_obstacle| / k_po (section 7)."""
 

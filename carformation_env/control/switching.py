@@ -51,7 +51,8 @@ class SwitchState(NamedTuple):
     """[m] ``(..., N, 2)``, d_from: each slot's world-frame offset from its predecessor (in the
     current formation) at the moment of the last switch."""
     blend_elapsed: np.ndarray
-    """[s] ``(...)``, time since the blend started (>= blend_time, or inf: finished)."""
+    """[s] ``(...)``, the blend clock since the switch (advances by ``rate * dt``, see
+    :func:`blend_rate`); >= blend_time or inf: finished."""
 
 
 def smooth_step(x):
