@@ -242,7 +242,7 @@ def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
     episodes = []
     for entry in entries:
         for s in seeds:
-            kw = scenario_kwargs(entry, s)
+            kw = {**scenario_kwargs(entry, s), **getattr(policy, "env_overrides", {})}
             m = run_episode(policy, kw, EVAL_SEED_BASE + int(s), mode=mode, max_steps=max_steps)
             episodes.append({"scenario": entry["name"], "seed": int(s), "metrics": m})
             if progress:

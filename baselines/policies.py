@@ -15,8 +15,9 @@ Every policy has::
 * :class:`RandomPolicy`: uniform in [-1, 1]^2, from its own ``np.random.Generator(seed)``.
 * :class:`SB3Policy`: a saved stable-baselines3 model (``model.zip`` or a checkpoint), with the
   VecNormalize observation statistics saved beside it (``vecnormalize.pkl``, or the checkpoint's
-  ``*_vecnormalize_*_steps.pkl``) applied, and its action mode read from the ``config.yaml``
-  the trainer wrote beside it.
+  ``*_vecnormalize_*_steps.pkl``) applied, and its action mode and agent interface (residual
+  scale, observed obstacles/robots, sensing ranges: :data:`INTERFACE_KEYS`) read from the
+  ``config.yaml`` the trainer wrote beside it (``env_overrides``, applied by the evaluator).
 """
 
 from __future__ import annotations
@@ -27,8 +28,15 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Policy", "ScriptedPolicy", "ZeroResidual", "RandomPolicy", "SB3Policy",
-           "make_policy"]
+__all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "RandomPolicy",
+           "SB3Policy", "make_policy"]
+
+
+INTERFACE_KEYS = ("residual_scale", "acceleration_scale", "leader_is_agent",
+                  "n_obstacles_observed", "n_robots_observed", "obstacle_sensing_range",
+                  "robot_sensing_range")
+"""Env fields that define what an agent sees and does (not the world): a trained policy is
+evaluated with the values it was trained with."""
 
 
 class Policy:
@@ -36,6 +44,8 @@ class Policy:
 
     action_mode: str | None = None
     name: str = "policy"
+    env_overrides: dict[str, Any] = {}
+    """Env keyword arguments the policy needs (e.g. its training observation layout)."""
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         self.env = env
@@ -102,6 +112,8 @@ class SB3Policy(Policy):
         cfg = self._config()
         self.config = cfg
         self.action_mode = cfg.get("mode") if cfg else None
+        train_env = (cfg.get("env") or {}) if cfg else {}
+        self.env_overrides = {k: v for k, v in train_env.items() if k in INTERFACE_KEYS}
         algo = algo or (cfg.get("algo") if cfg else None)
         classes = {"ppo": PPO, "sac": SAC}
         if algo is not None:

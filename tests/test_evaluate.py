@@ -136,3 +136,24 @@ def test_cli_writes_table_json_and_plot(tmp_path):
     md = (out / "results.md").read_text()
     assert "| paper | 2 |" in md and "RMS form. err" in md
     assert (out / "metrics.png").stat().st_size > 1000
+
+
+def test_sb3_policy_is_evaluated_with_its_training_interface(tmp_path):
+    import yaml
+
+    from training import train
+
+    cfg = {**train.load_config(None), "n_envs": 1, "vec_normalize": None,
+           "env": {"n_robots": 3, "n_obstacles_observed": 2, "residual_scale": [1.0, 0.25]},
+           "ppo": {"n_steps": 16, "batch_size": 16, "policy_kwargs": {"net_arch": [8]}}}
+    model = train.build_model(cfg, train.make_env(cfg, seed=0))
+    model.save(tmp_path / "model.zip")
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(cfg))
+    pol = make_policy(str(tmp_path / "model.zip"))
+    assert pol.action_mode == "residual" and pol.stats_path is None
+    assert pol.env_overrides == {"n_obstacles_observed": 2, "residual_scale": [1.0, 0.25]}
+    # the suite's env has the default 4 observed obstacles; the overrides make the shapes agree
+    res = ev.evaluate(pol, [{"name": "paper", "env": {"n_robots": 3}}], seeds=[0], max_steps=3)
+    assert res["summary"]["paper"]["collision_steps"]["n"] == 1
+    with pytest.raises(ValueError, match="expects observations"):
+        ev.run_episode(pol, {"n_robots": 3}, 0, max_steps=2)
