@@ -104,3 +104,35 @@ def test_random_obstacles_use_only_the_passed_generator():
     assert np.all((speed >= 0.1 - 1e-12) & (speed <= 0.3 + 1e-12))
     clear = np.hypot(*(a.robots[:, None, :2] - a.obstacle_positions[None, 3:]).transpose(2, 0, 1))
     assert np.all(clear - r >= 1.0)
+
+
+def test_presets_named_and_validated():
+    import math
+
+    from carformation_env.presets import (
+        ControllerParams,
+        FieldParams,
+        SwitchingParams,
+        get_preset,
+    )
+
+    cal = get_preset()
+    assert cal.name == "paper-calibrated"
+    assert (cal.field.k_po, cal.field.k_do, cal.field.obstacle_cutoff) == (40.0, 0.04, 1.5)
+    assert (cal.field.k_p, cal.field.k_d, cal.field.robot_cutoff, cal.field.delta) == \
+        (3.0, 26.0, 0.9, 0.05)
+    assert cal.switching.thresholds == (0.25, 1.0)
+    lit = get_preset("paper-literal")
+    assert lit.field.k_po == 0.04
+    assert lit.switching.thresholds == pytest.approx((60 / 0.04, 150 / 0.04))
+    assert math.isinf(lit.controller.position_error_bound)
+    with pytest.raises(ValueError, match="paper-calibrated"):
+        get_preset("paper")
+    with pytest.raises(ValueError, match="k2"):
+        ControllerParams(k2=-1.0)
+    with pytest.raises(ValueError, match="robot_cutoff"):
+        FieldParams(robot_cutoff=0.05)
+    with pytest.raises(ValueError, match="thresholds"):
+        SwitchingParams(thresholds=(1.0, 0.5))
+    with pytest.raises(ValueError, match="blend_clock"):
+        SwitchingParams(blend_clock="distance")

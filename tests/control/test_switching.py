@@ -96,3 +96,18 @@ def test_batch_equals_single():
     sig = rng.uniform(0, 2, B)
     batch = next_mode(mode, mt, sig, SP, 3)
     assert [int(next_mode(mode[b], mt[b], sig[b], SP, 3)) for b in range(B)] == batch.tolist()
+
+
+def test_blend_targets_batch_equals_single():
+    rng = np.random.default_rng(3)
+    B, N = 4, 6
+    pp, pv, pa, d_from, mu = (rng.normal(size=(B, N, 2)) for _ in range(5))
+    th = rng.normal(size=(B, N))
+    el = rng.uniform(0, 15, B)
+    rate = rng.uniform(0.4, 1, B)
+    out = blend_targets(pp, th, pv, pa, d_from, mu, el, 12.0, rate)
+    for b in range(B):
+        single = blend_targets(pp[b], th[b], pv[b], pa[b], d_from[b], mu[b], el[b], 12.0,
+                               rate[b])
+        for x, y in zip(out, single, strict=True):
+            assert np.array_equal(x[b], y)
