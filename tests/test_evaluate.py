@@ -107,6 +107,7 @@ def test_scripted_and_zero_agree_in_residual_mode_and_random_differs():
 
 
 def test_sb3_policy_of_zero_initialised_model_is_the_zero_residual(tmp_path):
+    pytest.importorskip("stable_baselines3")
     from training import train
 
     cfg = {**train.load_config(None), "n_envs": 1,
@@ -139,6 +140,7 @@ def test_cli_writes_table_json_and_plot(tmp_path):
 
 
 def test_sb3_policy_is_evaluated_with_its_training_interface(tmp_path):
+    pytest.importorskip("stable_baselines3")
     import yaml
 
     from training import train

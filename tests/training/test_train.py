@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+pytest.importorskip("stable_baselines3")
 import yaml
 from stable_baselines3 import PPO
 

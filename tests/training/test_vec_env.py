@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
+pytest.importorskip("stable_baselines3")
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
@@ -137,6 +139,7 @@ def test_adapter_episode_info_is_raw_under_vecnormalize():
 
 
 def test_attr_method_wrapper_and_render():
+    pytest.importorskip("pygame")
     venv = make_vec_env(2, dict(n_robots=3, obstacles=[], max_episode_steps=3),
                         render_mode="rgb_array")
     venv.reset()
