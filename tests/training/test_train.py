@@ -133,3 +133,16 @@ def test_training_seeds_stay_below_the_evaluation_seeds(tmp_path):
     with pytest.raises(ValueError, match="evaluation seeds"):
         train.main(["--config", str(_config(tmp_path)), "--out", str(tmp_path),
                     "--seed", str(EVAL_SEED_BASE - 1)])
+
+
+def test_two_seeded_training_runs_are_identical():
+    import torch
+
+    params = []
+    for _ in range(2):
+        cfg = {**train.load_config(None), **TINY, "seed": 3,
+               "env": {**TINY["env"], "perturbation": {"position": 0.2}}}
+        model = train.build_model(cfg, train.make_env(cfg, seed=3))
+        model.learn(64)
+        params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()))
+    assert torch.equal(params[0], params[1])
