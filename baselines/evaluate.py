@@ -5,6 +5,7 @@ Usage::
     python -m baselines.evaluate --policy scripted|zero|random|PATH/model.zip \\
         --suite default --seeds 0-9 --out DIR [--mode residual|torque] [--scenarios a,b]
         [--max-steps N] [--no-plot]
+    python -m baselines.evaluate --compare DIR_A DIR_B --out DIR   # B against A, paired
 
 Writes ``DIR/results.json`` (every episode's metrics and, per scenario and over the whole suite,
 mean and 95% interval), ``DIR/results.md`` (the table) and ``DIR/metrics.png`` (bars with the
@@ -63,7 +64,7 @@ from typing import Any
 import numpy as np
 
 __all__ = ["EVAL_SEED_BASE", "SUITES", "FAMILIES", "METRICS", "run_episode", "evaluate",
-           "summarize", "markdown_table", "plot", "parse_seeds", "t_interval", "main"]
+           "summarize", "markdown_table", "plot", "compare", "parse_seeds", "t_interval", "main"]
 
 EVAL_SEED_BASE = 1_000_000_000
 """Evaluation seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below it."""
@@ -315,6 +316,38 @@ def plot(results: dict[str, Any], path: str | Path) -> Path:
     return path
 
 
+def compare(a: dict[str, Any], b: dict[str, Any],
+            metrics: Sequence[str] = ("rms_formation_error", "collision_steps",
+                                      "overlap_steps", "min_separation")) -> str:
+    """Markdown table of policy ``b`` against ``a`` on the episodes both ran (same scenario and
+    seed, so the same placements): means, the change b - a with its paired 95% t interval, and
+    the relative change. Read the JSON of two runs of :func:`evaluate`."""
+    key = {(e["scenario"], e["seed"]): e["metrics"] for e in a["episodes"]}
+    pairs: dict[str, list[tuple[dict, dict]]] = {}
+    for e in b["episodes"]:
+        k = (e["scenario"], e["seed"])
+        if k in key:
+            pairs.setdefault(e["scenario"], []).append((key[k], e["metrics"]))
+    if not pairs:
+        raise ValueError("the two results share no (scenario, seed) episode")
+    pairs["all"] = [p for v in list(pairs.values()) for p in v]
+    lines = [f"`{b['policy']}` against `{a['policy']}`: mean of each, and the paired change "
+             f"(b - a) with its 95% Student t interval over the shared episodes.", "",
+             "| scenario | n | " + " | ".join(metrics) + " |",
+             "|---|---|" + "---|" * len(metrics)]
+    for name, ps in pairs.items():
+        cells = []
+        for m in metrics:
+            va = np.array([p[0][m] for p in ps])
+            vb = np.array([p[1][m] for p in ps])
+            d = t_interval(vb - va)
+            rel = (f"{100 * d['mean'] / va.mean():+.0f}%" if va.mean() != 0 else "n/a")
+            cells.append(f"{va.mean():.3g} -> {vb.mean():.3g} ({rel}; "
+                         f"[{d['low']:+.3g}, {d['high']:+.3g}])")
+        lines.append(f"| {name} | {len(ps)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def parse_seeds(text: str) -> list[int]:
     """``"0-9"``, ``"0,3,5"`` or ``"0-4,7"`` -> list of ints."""
     out: list[int] = []
@@ -337,7 +370,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m baselines.evaluate",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", required=True, help="scripted, zero, random or a model .zip")
+    ap.add_argument("--policy", help="scripted, zero, random or a model .zip")
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--seeds", default="0-9", type=parse_seeds)
     ap.add_argument("--out", type=Path, required=True)
@@ -347,7 +380,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
     ap.add_argument("--policy-seed", type=int, default=0, help="seed of the random policy")
     ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--compare", nargs=2, metavar=("DIR_A", "DIR_B"),
+                    help="instead of running: compare two result directories (B against A)")
     args = ap.parse_args(argv)
+    if args.compare:
+        a, b = (json.loads((Path(d) / "results.json").read_text()) for d in args.compare)
+        table = compare(a, b)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "compare.md").write_text(table)
+        print(table)
+        return 0
+    if args.policy is None:
+        ap.error("--policy is required (unless --compare)")
     policy = make_policy(args.policy, seed=args.policy_seed)
     if args.mode and policy.action_mode and args.mode != policy.action_mode:
         raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")

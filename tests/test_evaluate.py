@@ -159,3 +159,19 @@ def test_sb3_policy_is_evaluated_with_its_training_interface(tmp_path):
     assert res["summary"]["paper"]["collision_steps"]["n"] == 1
     with pytest.raises(ValueError, match="expects observations"):
         ev.run_episode(pol, {"n_robots": 3}, 0, max_steps=2)
+
+
+def test_compare_pairs_episodes_and_reports_the_change(tmp_path):
+    suite = [{"name": "drift", "env": {"n_robots": 3, "obstacles": [],
+                                       "perturbation": {"position": 0.3}}}]
+    a = ev.evaluate(ZeroResidual(), suite, seeds=[0, 1, 2], max_steps=10)
+    b = ev.evaluate(RandomPolicy(1), suite, seeds=[1, 2, 3], max_steps=10)
+    table = ev.compare(a, a)
+    assert "| drift | 3 |" in table and "(+0%; [+0, +0])" in table
+    assert "| drift | 2 |" in ev.compare(a, b)  # only seeds 1 and 2 are shared
+    for name, res in (("a", a), ("b", b)):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "results.json").write_text(json.dumps(res))
+    assert ev.main(["--compare", str(tmp_path / "a"), str(tmp_path / "b"),
+                    "--out", str(tmp_path / "c")]) == 0
+    assert "random" in (tmp_path / "c" / "compare.md").read_text()
