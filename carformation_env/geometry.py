@@ -2,20 +2,36 @@
 
 Each robot is a ``length x width`` rectangle (Table 1: d = 0.3 m, w = 0.2 m) centred on c and
 aligned with its body angle theta. Pairwise overlap uses the separating-axis theorem on the four
-edge normals of each pair; all functions take leading batch axes ``(..., N, ...)``.
+edge normals of each pair, in closed form (the projection of a rectangle with half sides (a, b) on
+a unit axis u is ``a |u . e| + b |u . n|``); all functions take leading batch axes
+``(..., N, ...)``.
+
+Two ways to get the per-robot contact reports (any overlap, nearest centre distance):
+
+* dense, :func:`body_overlap` / :func:`center_distances`: ``(..., N, N)`` tables, for small N;
+* by cut-off, :func:`robot_contacts` with ``pairs`` from
+  :func:`carformation_env.neighbors.radius_pairs`: only pairs within the search radius are
+  evaluated (O(N) at bounded density); the nearest distance of a robot with no neighbour in the
+  radius falls back to all robots of its environment, so the result is exact. Both use the same
+  per-pair formulas, so they agree bit for bit.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 __all__ = [
     "body_corners",
     "body_overlap",
+    "pair_overlap",
     "center_distances",
     "nearest_robot_distance",
     "obstacle_clearance",
     "nearest_obstacle_clearance",
+    "robot_contacts",
+    "overlap_radius",
 ]
 
 
@@ -31,6 +47,30 @@ def body_corners(positions, headings, length: float, width: float) -> np.ndarray
     return np.stack((x, y), axis=-1)
 
 
+def overlap_radius(length: float, width: float) -> float:
+    """Centre distance [m] beyond which two bodies cannot overlap (the body diagonal)."""
+    return math.hypot(length, width)
+
+
+def pair_overlap(dx, dy, ci, si, cj, sj, length: float, width: float) -> np.ndarray:
+    """Overlap (bool, broadcast shape) of body i and body j with ``(dx, dy) = p_j - p_i``.
+
+    ``ci, si`` (``cj, sj``) are cos and sin of body i's (j's) heading. Separating-axis theorem on
+    the two edge normals of each body; touching rectangles (zero gap) count as overlapping. The
+    result is symmetric in (i, j) exactly (every term changes at most its sign).
+    """
+    a, b = 0.5 * length, 0.5 * width
+    C = np.abs(ci * cj + si * sj)  # |cos(th_j - th_i)|
+    S = np.abs(ci * sj - si * cj)  # |sin(th_j - th_i)|
+    ext_e = a + (a * C + b * S)  # on a body's long axis: own a, the other's projection
+    ext_n = b + (a * S + b * C)
+    sep = np.abs(ci * dx + si * dy) > ext_e
+    sep |= np.abs(ci * dy - si * dx) > ext_n
+    sep |= np.abs(cj * dx + sj * dy) > ext_e
+    sep |= np.abs(cj * dy - sj * dx) > ext_n
+    return ~sep
+
+
 def body_overlap(positions, headings, length: float, width: float) -> np.ndarray:
     """Pairwise body overlap ``(..., N, N)`` bool (separating axis theorem; diagonal False).
 
@@ -39,21 +79,10 @@ def body_overlap(positions, headings, length: float, width: float) -> np.ndarray
     p = np.asarray(positions, dtype=np.float64)
     th = np.asarray(headings, dtype=np.float64)
     n = p.shape[-2]
-    corners = body_corners(p, th, length, width)  # (..., N, 4, 2)
     c, s = np.cos(th), np.sin(th)
-    axes = np.stack((np.stack((c, s), -1), np.stack((-s, c), -1)), axis=-2)  # (..., N, 2, 2)
-    half = np.array([0.5 * length, 0.5 * width])
-    # Projections of robot j's corners on robot i's axes: (..., i, a, j, 4).
-    proj = np.einsum("...iad,...jcd->...iajc", axes, corners)
-    centre = np.einsum("...iad,...id->...ia", axes, p)  # (..., i, a)
-    lo_i = centre - half
-    hi_i = centre + half
-    lo_j = proj.min(-1)
-    hi_j = proj.max(-1)
-    sep_on_i = (lo_j > hi_i[..., None]) | (hi_j < lo_i[..., None])  # (..., i, a, j)
-    sep_i = sep_on_i.any(axis=-2)  # (..., i, j): separated along one of i's axes
-    separated = sep_i | np.swapaxes(sep_i, -1, -2)
-    out = ~separated
+    d = p[..., None, :, :] - p[..., :, None, :]  # [i, j] = p_j - p_i
+    out = pair_overlap(d[..., 0], d[..., 1], c[..., :, None], s[..., :, None],
+                       c[..., None, :], s[..., None, :], length, width)
     out &= ~np.eye(n, dtype=bool)
     return out
 
@@ -70,6 +99,52 @@ def center_distances(positions) -> np.ndarray:
 def nearest_robot_distance(positions) -> np.ndarray:
     """Distance ``(..., N)`` [m] from each robot's centre to the nearest other robot's."""
     return center_distances(positions).min(-1)
+
+
+def robot_contacts(positions, headings, length: float, width: float, pairs=None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Per robot: any body overlap ``(..., N)`` bool and nearest centre distance ``(..., N)`` [m].
+
+    Args:
+        positions, headings: ``(..., N, 2)``, ``(..., N)``.
+        pairs: None (dense ``(N, N)`` tables), or ``(i, j)`` ordered pairs over the flattened
+            robots (row-major over ``(..., N)``; only pairs of one environment), e.g. from
+            :func:`carformation_env.neighbors.radius_pairs` with a radius of at least
+            :func:`overlap_radius`.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    th = np.asarray(headings, dtype=np.float64)
+    if pairs is None:
+        overlap = body_overlap(p, th, length, width).any(-1)
+        return overlap, center_distances(p).min(-1)
+    lead, n = p.shape[:-2], p.shape[-2]
+    fp = p.reshape(-1, 2)
+    m = fp.shape[0]
+    i, j = pairs
+    d = fp[i] - fp[j]
+    R = np.sqrt(d[:, 0] ** 2 + d[:, 1] ** 2)
+    near = np.full(m, np.inf)
+    if i.size:
+        np.minimum.at(near, i, R)
+    cand = R <= overlap_radius(length, width)
+    ci_, cj_ = i[cand], j[cand]
+    fth = th.reshape(-1)
+    c, s = np.cos(fth), np.sin(fth)
+    dd = fp[cj_] - fp[ci_]
+    ov = pair_overlap(dd[:, 0], dd[:, 1], c[ci_], s[ci_], c[cj_], s[cj_], length, width)
+    overlap = np.zeros(m, dtype=bool)
+    overlap[ci_[ov]] = True
+    missing = np.flatnonzero(np.isinf(near))
+    if missing.size and n > 1:
+        env = missing // n
+        for lo in range(0, missing.size, 512):  # chunks bound the (chunk, N) temporaries
+            mi, eb = missing[lo:lo + 512], env[lo:lo + 512]
+            others = fp.reshape(-1, n, 2)[eb]  # (chunk, N, 2)
+            dm = fp[mi][:, None, :] - others
+            Rm = np.sqrt(dm[..., 0] ** 2 + dm[..., 1] ** 2)
+            Rm[np.arange(mi.size), mi - eb * n] = np.inf
+            near[mi] = Rm.min(-1)
+    return overlap.reshape(lead + (n,)), near.reshape(lead + (n,))
 
 
 def obstacle_clearance(positions, obstacle_positions, obstacle_radii) -> np.ndarray:

@@ -16,5 +16,6 @@ def register_envs() -> None:
         gymnasium.register(
             id="CarFormation-v0",
             entry_point="carformation_env.envs.single:CarFormationEnv",
+            vector_entry_point="carformation_env.envs.vector:make_vector_env",
             max_episode_steps=PAPER_EPISODE_STEPS,
         )

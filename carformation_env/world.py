@@ -28,6 +28,20 @@ findings; every deviation is listed in docs/paper-reproduction.md):
 
 ``step`` then applies the actuator chain, integrates, moves the obstacles and decides the
 formation for the next step from the switching signal (section 7).
+
+**Batches.** Every function also takes a state of B environments of the same scenario: arrays
+with one leading batch axis (``robots (B, N, 5)``, ``obstacle_positions (B, K, 2)``...) and
+``(B,)`` arrays in place of the scalars (``t``, ``step_count``, ``mode``, ``mode_time``,
+``blend_elapsed``, ``switch_signal``). The same physics and control functions run on the
+batch, so environment b of a batch equals the single environment bit for bit
+(``tests/test_batched.py``); :mod:`carformation_env.batched` stacks single states and resets
+selected environments.
+
+**Large formations.** Above :data:`SPARSE_ABOVE` robots per environment, robot-robot pairs are
+found once per step by cell lists (:func:`neighbor_pairs`, radius :func:`pair_radius`) and shared
+by the potential field (``scripted_command(..., neighbors=...)``) and the collision and
+nearest-distance reports, so the cost grows about linearly in N; ``StepInfo.neighbors`` hands the
+pairs of the new state to the next ``scripted_command`` (and to the observations).
 """
 
 from __future__ import annotations
@@ -55,6 +69,7 @@ from carformation_env.control.switching import (
     switch_update,
 )
 from carformation_env.control.tracking import tracking_command
+from carformation_env.neighbors import radius_pairs
 from carformation_env.presets import Preset, get_preset
 from carformation_env.scenario import Scenario
 
@@ -69,7 +84,18 @@ __all__ = [
     "relative_errors",
     "measured_acceleration",
     "mode_names",
+    "neighbor_pairs",
+    "pair_radius",
+    "SPARSE_ABOVE",
+    "NEAREST_SEARCH_RADIUS",
 ]
+
+SPARSE_ABOVE = 64
+"""Robots per environment above which neighbour pairs come from cell lists, not (N, N) tables."""
+NEAREST_SEARCH_RADIUS = 2.0
+"""[m], least cell-list radius of the shared neighbour search (nearest-robot reports and the
+observations' robot sensing usually fit in it; farther nearest robots are found exactly by a
+fallback over the environment's robots)."""
 
 
 class WorldState(NamedTuple):
@@ -178,6 +204,9 @@ class StepInfo(NamedTuple):
     """The formation changed in this step."""
     switch_signal: float
     """[1/m], the switching signal the decision used."""
+    neighbors: tuple | None = None
+    """Ordered robot pairs ``(i, j)`` within :func:`pair_radius` at the new state, over the
+    flattened ``(..., N)`` robots (None below :data:`SPARSE_ABOVE` robots: dense tables)."""
 
 
 class _Context(NamedTuple):
@@ -188,6 +217,9 @@ class _Context(NamedTuple):
     schedule_t: np.ndarray
     schedule_mode: np.ndarray
     path_obstacles: tuple  # ((k, PathSpec), ...)
+    init_mode: int
+    radius: float  # neighbour search radius (pair_radius)
+    sparse_field: bool  # the field may use the pairs (finite robot cut-off)
 
 
 _CTX: dict[int, tuple[Scenario, _Context]] = {}
@@ -208,7 +240,13 @@ def _context(scenario: Scenario) -> _Context:
     L = np.where(tables.predecessor < 0, 0.0, tables.distance)
     offs = np.stack((L * np.cos(tables.bearing), L * np.sin(tables.bearing)), axis=-1)
     offs.setflags(write=False)
-    ctx = _Context(preset, tables, offs, len(scenario.formations), st, sm, paths)
+    fp = preset.field
+    veh = scenario.vehicle
+    radius = max(NEAREST_SEARCH_RADIUS, geometry.overlap_radius(veh.length, veh.width), fp.R_R,
+                 fp.robot_cutoff if math.isfinite(fp.robot_cutoff) else 0.0)
+    ctx = _Context(preset, tables, offs, len(scenario.formations), st, sm, paths,
+                   scenario.formations.index(scenario.initial_formation), radius,
+                   math.isfinite(fp.robot_cutoff))
     if len(_CTX) > 256:
         _CTX.clear()
     _CTX[id(scenario)] = (scenario, ctx)
@@ -220,22 +258,58 @@ def mode_names(scenario: Scenario) -> tuple[str, ...]:
     return scenario.formations
 
 
-def _obstacles_at(ctx: _Context, state_like, t: float):
-    pos = state_like.obstacle_origin + state_like.obstacle_velocities * 0.0
+def pair_radius(scenario: Scenario, extra: float = 0.0) -> float:
+    """[m], radius of the shared neighbour search: at least the robot cut-off of the field (when
+    finite), the body diagonal (overlap), :data:`NEAREST_SEARCH_RADIUS` and ``extra``."""
+    return max(_context(scenario).radius, float(extra))
+
+
+def neighbor_pairs(positions, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ordered pairs ``(i, j)`` of robots of one environment within ``radius``, over the
+    flattened ``(..., N)`` robots of ``positions (..., N, 2)`` (cell lists)."""
+    p = np.asarray(positions, dtype=np.float64)
+    n = p.shape[-2]
+    flat = p.reshape(-1, 2)
+    groups = None if p.ndim == 2 else np.repeat(np.arange(flat.shape[0] // n), n)
+    return radius_pairs(flat, radius, groups=groups)
+
+
+def _rows(arr, idx):
+    """``arr[..., idx, :]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
+    if idx.ndim == 1:
+        return arr[..., idx, :]
+    return np.take_along_axis(arr, idx[..., None], axis=-2)
+
+
+def _cols(arr, idx):
+    """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
+    if idx.ndim == 1:
+        return arr[..., idx]
+    return np.take_along_axis(arr, idx, axis=-1)
+
+
+def _scalar(x, batched: bool):
+    """A Python float of a 0-d result (single environment), else the ``(B,)`` array."""
+    return x if batched else float(x)
+
+
+def _obstacles_at(ctx: _Context, state_like, t):
     vel = state_like.obstacle_velocities.copy()
     const = state_like.obstacle_path < 0
-    pos = np.where(const[:, None], state_like.obstacle_origin + vel * t, pos)
+    tt = t if np.ndim(t) == 0 else np.asarray(t)[..., None, None]
+    pos = np.where(const[..., None], state_like.obstacle_origin + vel * tt,
+                   state_like.obstacle_origin + state_like.obstacle_velocities * 0.0)
     for k, spec in ctx.path_obstacles:
         p, v, _ = path_eval(spec, t)
-        pos[k] = p
-        vel[k] = v
+        pos[..., k, :] = p
+        vel[..., k, :] = v
     return pos, vel
 
 
-def _world_offsets(ctx: _Context, robots, mode: int) -> np.ndarray:
-    """The formation's slot offsets from each predecessor, in the world frame, ``(N, 2)``."""
+def _world_offsets(ctx: _Context, robots, mode) -> np.ndarray:
+    """The formation's slot offsets from each predecessor, in the world frame, ``(..., N, 2)``."""
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
-    th = robots[pi, 2]
+    th = _cols(robots[..., 2], pi)
     mu = ctx.offsets[mode]
     c, s = np.cos(th), np.sin(th)
     return np.stack((c * mu[:, 0] - s * mu[:, 1], s * mu[:, 0] + c * mu[:, 1]), axis=-1)
@@ -319,55 +393,85 @@ def _switch_state(state: WorldState) -> SwitchState:
                        np.asarray(state.blend_elapsed))
 
 
-def _slot_targets(ctx: _Context, robots, mode: int, blend_offset, blend_elapsed: float,
-                  vel=None, acc=None, rate: float = 1.0):
-    """Slots (and, given vel/acc, desired velocity and acceleration), ``(N, 2)`` each."""
+def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
+                  vel=None, acc=None, rate=1.0):
+    """Slots (and, given vel/acc, desired velocity and acceleration), ``(..., N, 2)`` each."""
+    if robots.ndim == 2:
+        # One environment: evaluated as a batch of one and the axis dropped, because numpy
+        # scalars take other code paths than arrays (x ** 2 on a float64 scalar calls pow and
+        # can differ in the last bit), and a batch must equal its single environments exactly.
+        out = _slot_targets(ctx, robots[None], mode, blend_offset[None],
+                            np.asarray([blend_elapsed], dtype=np.float64),
+                            None if vel is None else vel[None],
+                            None if acc is None else acc[None], np.asarray([rate]))
+        return out[0] if vel is None else tuple(a[0] for a in out)
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
-    pv = vel[pi] if vel is not None else np.zeros((pi.shape[0], 2))
-    pa = acc[pi] if acc is not None else pv
-    slot, vd, ad = blend_targets(robots[pi, :2], robots[pi, 2], pv, pa, blend_offset,
+    pr = _rows(robots, pi)
+    pv = _rows(vel, pi) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
+    pa = _rows(acc, pi) if acc is not None else pv
+    slot, vd, ad = blend_targets(pr[..., :2], pr[..., 2], pv, pa, blend_offset,
                                  ctx.offsets[mode], blend_elapsed,
                                  ctx.preset.switching.blend_time, rate)
     return slot if vel is None else (slot, vd, ad)
 
 
-def scripted_command(state: WorldState, scenario: Scenario) -> tuple[np.ndarray, ControlInfo]:
-    """The paper's controller for every robot: command ``(N, 2)`` before actuators, and info."""
+def _pairs_for(ctx: _Context, robots, neighbors):
+    """The neighbour pairs to use at ``robots`` (None: dense tables)."""
+    if robots.shape[-2] <= SPARSE_ABOVE:
+        return None
+    if neighbors is None:
+        neighbors = neighbor_pairs(robots[..., :2], ctx.radius)
+    return neighbors
+
+
+def scripted_command(state: WorldState, scenario: Scenario, neighbors=None
+                     ) -> tuple[np.ndarray, ControlInfo]:
+    """The paper's controller for every robot: command ``(..., N, 2)`` before actuators, and info.
+
+    ``neighbors``: the ``StepInfo.neighbors`` of the step that produced ``state``, if at hand
+    (large formations: saves the neighbour search; the result is the same either way).
+    """
     ctx = _context(scenario)
     pre = ctx.preset
     veh = scenario.vehicle
     robots = state.robots
-    pos = robots[:, :2]
+    batched = robots.ndim == 3
+    pos = robots[..., :2]
     vel = dynamics.center_velocity(robots)
     acc = measured_acceleration(robots, state.applied, veh)
     lp, lv, la = path_eval(scenario.leader_path, state.t)
-    rate = float(blend_rate(vel[0], lv, pre.switching))
+    rate = _scalar(blend_rate(vel[..., 0, :], lv, pre.switching), batched)
     slot, vd, ad = _slot_targets(ctx, robots, state.mode, state.blend_offset,
                                  state.blend_elapsed, vel, acc, rate)
-    slot[0] = lp
-    vd[0] = lv
-    ad[0] = la
+    slot[..., 0, :] = lp
+    vd[..., 0, :] = lv
+    ad[..., 0, :] = la
+    pairs = _pairs_for(ctx, robots, neighbors) if ctx.sparse_field else None
     fr = field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
-                            state.obstacle_radii, pre.field, veh.mass)
+                            state.obstacle_radii, pre.field, veh.mass, pairs=pairs)
     total = ad + fr.acc
     command, V = tracking_command(robots, slot, vd, total, pre.controller, veh)
     bt = pre.switching.blend_time
+    if bt > 0:
+        q = smooth_step(np.atleast_1d(np.asarray(state.blend_elapsed, dtype=np.float64)) / bt)[0]
+        blend = q if batched else float(q[0])
+    else:
+        blend = np.ones(robots.shape[0]) if batched else 1.0
     info = ControlInfo(
         slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=fr.acc, desired_acc=total,
         V=V, predecessor=ctx.tables.predecessor[state.mode],
-        obstacle_force=fr.obstacle_force, obstacle_force_sum=float(fr.obstacle_force_sum),
-        velocity=vel, acceleration=acc,
-        blend=float(smooth_step(state.blend_elapsed / bt)[0]) if bt > 0 else 1.0,
-        command=command,
+        obstacle_force=fr.obstacle_force,
+        obstacle_force_sum=_scalar(fr.obstacle_force_sum, batched),
+        velocity=vel, acceleration=acc, blend=blend, command=command,
     )
     return command, info
 
 
 def formation_slots(state: WorldState, scenario: Scenario) -> np.ndarray:
-    """The (blended) slots ``(N, 2)`` at ``state`` (leader row: its path position)."""
+    """The (blended) slots ``(..., N, 2)`` at ``state`` (leader row: its path position)."""
     ctx = _context(scenario)
     slot = _slot_targets(ctx, state.robots, state.mode, state.blend_offset, state.blend_elapsed)
-    slot[0] = path_eval(scenario.leader_path, state.t)[0]
+    slot[..., 0, :] = path_eval(scenario.leader_path, state.t)[0]
     return slot
 
 
@@ -382,34 +486,35 @@ def relative_errors(state: WorldState, scenario: Scenario, slot=None):
         slot = formation_slots(state, scenario)
     pred = ctx.tables.predecessor[state.mode]
     pi = np.maximum(pred, 0)
-    pos = state.robots[:, :2]
-    pp = pos[pi]
-    thp = state.robots[pi, 2]
+    pos = state.robots[..., :2]
+    pp = _rows(pos, pi)
+    thp = _cols(state.robots[..., 2], pi)
     c, s = np.cos(thp), np.sin(thp)
 
     def polar(v):
-        xb = c * v[:, 0] + s * v[:, 1]
-        yb = -s * v[:, 0] + c * v[:, 1]
+        xb = c * v[..., 0] + s * v[..., 1]
+        yb = -s * v[..., 0] + c * v[..., 1]
         return np.hypot(xb, yb), np.arctan2(yb, xb)
 
     Lm, am = polar(pos - pp)
     Ld, ad = polar(slot - pp)
     de = Lm - Ld
     ae = (am - ad + np.pi) % (2 * np.pi) - np.pi
-    de[pred < 0] = 0.0
-    ae[pred < 0] = 0.0
+    lead = np.broadcast_to(pred < 0, de.shape)
+    de[lead] = 0.0
+    ae[lead] = 0.0
     return de, ae
 
 
-def _check_command(command, n: int) -> np.ndarray:
+def _check_command(command, shape: tuple) -> np.ndarray:
     try:
         cmd = np.asarray(command, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"command must be a numeric array of shape ({n}, 2)") from None
-    if cmd.shape != (n, 2):
-        raise ValueError(f"command must have shape ({n}, 2), got {cmd.shape}")
+        raise ValueError(f"command must be a numeric array of shape {shape}") from None
+    if cmd.shape != shape:
+        raise ValueError(f"command must have shape {shape}, got {cmd.shape}")
     if not np.isfinite(cmd).all():
-        bad = sorted(set(np.argwhere(~np.isfinite(cmd))[:, 0].tolist()))
+        bad = sorted(set(np.argwhere(~np.isfinite(cmd))[:, -2].tolist()))
         raise ValueError(f"command must be finite (no NaN or inf); bad rows (robots) {bad}")
     return cmd
 
@@ -431,40 +536,42 @@ def step(state: WorldState, command, scenario: Scenario,
     decides the formation at t + dt (or ``scenario.schedule`` does, when given).
     """
     ctx = _context(scenario)
-    n = scenario.n_robots
-    cmd = _check_command(command, n)
-    dt = scenario.dt
     robots = state.robots
-    applied, lag, rep = actuators.actuate(cmd, state.lag, robots[:, 3], dt, scenario.actuator)
+    batched = robots.ndim == 3
+    cmd = _check_command(command, robots.shape[:-1] + (2,))
+    dt = scenario.dt
+    applied, lag, rep = actuators.actuate(cmd, state.lag, robots[..., 3], dt, scenario.actuator)
     new_robots = integrators.step(robots, applied, dt, scenario.vehicle,
                                   method=scenario.integrator, substeps=scenario.substeps)
     new_robots = actuators.clamp_steering(new_robots, scenario.actuator.phi_max)
     t_new = (state.step_count + 1) * dt
     # Switching: decided on the signal at the pre-step state.
     if control_info is not None:
-        signal = float(control_info.obstacle_force_sum)
+        signal = _scalar(control_info.obstacle_force_sum, batched)
     else:
-        signal = float(obstacle_signal(robots[:, :2], state.obstacle_positions,
-                                       state.obstacle_radii, ctx.preset.field))
+        signal = _scalar(obstacle_signal(robots[..., :2], state.obstacle_positions,
+                                         state.obstacle_radii, ctx.preset.field), batched)
     forced = None
     if ctx.schedule_t.size:
-        i = int(np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right")) - 1
-        forced = ctx.schedule_mode[i] if i >= 0 else scenario.formations.index(
-            scenario.initial_formation)
-    rate = float(blend_rate(dynamics.center_velocity(robots[0]),
-                            path_eval(scenario.leader_path, state.t)[1], ctx.preset.switching))
+        i = np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right") - 1
+        forced = np.where(i >= 0, ctx.schedule_mode[np.maximum(i, 0)], ctx.init_mode)
+    rate = _scalar(blend_rate(dynamics.center_velocity(robots[..., 0, :]),
+                              path_eval(scenario.leader_path, state.t)[1],
+                              ctx.preset.switching), batched)
     sw, changed = switch_update(_switch_state(state), signal, dt, ctx.preset.switching,
                                 ctx.n_modes, forced, rate)
-    new_mode = int(sw.mode)
+    new_mode = sw.mode if batched else int(sw.mode)
     blend_offset = state.blend_offset
-    if bool(changed):
+    if np.any(changed):
         # Re-anchor the slots (as they are at t + dt under the old formation) on the new
         # predecessors, so that the slots are continuous across the switch.
         old_slot = _slot_targets(ctx, new_robots, state.mode, state.blend_offset,
                                  state.blend_elapsed + dt * rate)
         pi = np.maximum(ctx.tables.predecessor[new_mode], 0)
-        blend_offset = reanchor(old_slot, new_robots[pi, :2])
-        blend_offset[0] = 0.0
+        blend_offset = reanchor(old_slot, _rows(new_robots, pi)[..., :2])
+        blend_offset[..., 0, :] = 0.0
+        if batched:
+            blend_offset = np.where(changed[:, None, None], blend_offset, state.blend_offset)
     obs_pos, obs_vel = _obstacles_at(ctx, state, t_new)
     new_state = WorldState(
         t=t_new, step_count=state.step_count + 1, robots=new_robots, lag=lag,
@@ -472,27 +579,28 @@ def step(state: WorldState, command, scenario: Scenario,
         obstacle_positions=obs_pos, obstacle_velocities=obs_vel,
         obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
         obstacle_path=state.obstacle_path,
-        mode=new_mode, mode_time=float(sw.mode_time), blend_offset=blend_offset,
-        blend_elapsed=float(sw.blend_elapsed), switch_signal=signal,
+        mode=new_mode, mode_time=_scalar(sw.mode_time, batched), blend_offset=blend_offset,
+        blend_elapsed=_scalar(sw.blend_elapsed, batched), switch_signal=signal,
     )
     # Reports at the new state.
-    pos = new_robots[:, :2]
-    th = new_robots[:, 2]
+    pos = new_robots[..., :2]
+    th = new_robots[..., 2]
     veh = scenario.vehicle
     fp = ctx.preset.field
-    dist = geometry.center_distances(pos)
-    overlap = geometry.body_overlap(pos, th, veh.length, veh.width).any(-1)
-    near = dist.min(-1)
+    pairs = _pairs_for(ctx, new_robots, None)
+    overlap, near = geometry.robot_contacts(pos, th, veh.length, veh.width, pairs)
     clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
     too_close = near < fp.R_R
     obs_hit = clear < fp.R_o
     slot = formation_slots(new_state, scenario)
-    ferr = np.hypot(pos[:, 0] - slot[:, 0], pos[:, 1] - slot[:, 1])
+    ferr = np.hypot(pos[..., 0] - slot[..., 0], pos[..., 1] - slot[..., 1])
+    switched = new_mode != state.mode
     info = StepInfo(
         command=cmd, applied=applied, saturated=rep.saturated, lagged=rep.lagged,
         steering_limited=rep.steering_limited, body_overlap=overlap, too_close=too_close,
         obstacle_collision=obs_hit, collision=overlap | too_close | obs_hit,
         nearest_robot_distance=near, nearest_obstacle_clearance=clear, formation_error=ferr,
-        slot=slot, mode=new_mode, switched=new_mode != state.mode, switch_signal=signal,
+        slot=slot, mode=new_mode, switched=switched if batched else bool(switched),
+        switch_signal=signal, neighbors=pairs,
     )
     return new_state, info

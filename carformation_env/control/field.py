@@ -20,7 +20,11 @@ acceleration is already fed forward by eq (19)/(20).
 
 The switching signal of section 7 is ``sum_i sum_k |F_ik spring| / k_po`` [1/m].
 
-Cost is O(N^2 + N K) per environment (dense pairs); fine to a few hundred robots.
+Cost: the robot-robot term is O(N^2) per environment with dense ``(N, N)`` tables; given
+``pairs`` (ordered neighbour pairs within at least the robot cut-off, from
+:func:`carformation_env.neighbors.radius_pairs`) it is O(number of pairs), i.e. O(N) at bounded
+density, with the same per-pair formulas (sums over neighbours in another order: equal to the
+dense result to rounding). The obstacle term is O(N K).
 """
 
 from __future__ import annotations
@@ -62,6 +66,51 @@ def _taper(gap, cutoff_gap):
     return np.clip(1.0 - gap / cutoff_gap, 0.0, 1.0)
 
 
+def _robot_forces_dense(p, v, params: FieldParams):
+    """Agent forces ``(..., N, 2)`` [N] from all pairs (``(N, N)`` tables)."""
+    n = p.shape[-2]
+    diff = p[..., :, None, :] - p[..., None, :, :]  # (..., N, N, 2): p_i - p_j
+    R = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
+    eye = np.eye(n, dtype=bool)
+    gap = R - params.R_R
+    cut = params.robot_cutoff - params.R_R
+    inrange = (R < params.robot_cutoff) & ~eye
+    spring = params.k_p * repulsion_profile(gap, cut, params.delta)
+    Rs = np.where(R > 1e-12, R, 1.0)
+    coef = np.where(inrange, spring / Rs, 0.0)
+    f_robot = np.einsum("...ij,...ijk->...ik", coef, diff)
+    if params.k_d > 0:
+        w = np.where(inrange, params.k_d * _taper(np.maximum(gap, 0.0), cut), 0.0)
+        # sum_j w_ij (v_j - v_i)
+        f_robot = f_robot + np.einsum("...ij,...jk->...ik", w, v) - w.sum(-1)[..., None] * v
+    return f_robot
+
+
+def _robot_forces_pairs(p, v, pairs, params: FieldParams):
+    """Agent forces ``(..., N, 2)`` [N] summed over the given neighbour pairs only."""
+    shape = p.shape
+    fp = p.reshape(-1, 2)
+    fv = v.reshape(-1, 2)
+    m = fp.shape[0]
+    i, j = pairs
+    diff = fp[i] - fp[j]
+    R = np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2)
+    gap = R - params.R_R
+    cut = params.robot_cutoff - params.R_R
+    inrange = R < params.robot_cutoff
+    spring = params.k_p * repulsion_profile(gap, cut, params.delta)
+    Rs = np.where(R > 1e-12, R, 1.0)
+    coef = np.where(inrange, spring / Rs, 0.0)
+    fx = np.bincount(i, coef * diff[:, 0], minlength=m)
+    fy = np.bincount(i, coef * diff[:, 1], minlength=m)
+    if params.k_d > 0:
+        w = np.where(inrange, params.k_d * _taper(np.maximum(gap, 0.0), cut), 0.0)
+        ws = np.bincount(i, w, minlength=m)
+        fx = fx + np.bincount(i, w * fv[j, 0], minlength=m) - ws * fv[:, 0]
+        fy = fy + np.bincount(i, w * fv[j, 1], minlength=m) - ws * fv[:, 1]
+    return np.stack((fx, fy), axis=-1).reshape(shape)
+
+
 def _obstacle_terms(p, obstacle_positions, obstacle_radii, params: FieldParams):
     op = np.asarray(obstacle_positions, dtype=np.float64)
     orad = np.asarray(obstacle_radii, dtype=np.float64)
@@ -93,6 +142,7 @@ def field_acceleration(
     obstacle_radii,
     params: FieldParams,
     mass: float,
+    pairs=None,
 ) -> FieldResult:
     """Eq (21) corrected, for all robots at once.
 
@@ -102,25 +152,16 @@ def field_acceleration(
         obstacle_radii: ``(..., K)`` [m].
         params: field parameters.
         mass: M [kg], force to acceleration.
+        pairs: None (dense), or ordered pairs ``(i, j)`` over the flattened robots (row-major
+            over ``(..., N)``, only pairs of one environment) containing every pair closer than
+            ``params.robot_cutoff`` (finite); pairs beyond it are ignored.
     """
     p = np.asarray(positions, dtype=np.float64)
     v = np.asarray(velocities, dtype=np.float64)
-    n = p.shape[-2]
-    # Robot-robot.
-    diff = p[..., :, None, :] - p[..., None, :, :]  # (..., N, N, 2): p_i - p_j
-    R = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
-    eye = np.eye(n, dtype=bool)
-    gap = R - params.R_R
-    cut = params.robot_cutoff - params.R_R
-    inrange = (R < params.robot_cutoff) & ~eye
-    spring = params.k_p * repulsion_profile(gap, cut, params.delta)
-    Rs = np.where(R > 1e-12, R, 1.0)
-    coef = np.where(inrange, spring / Rs, 0.0)
-    f_robot = np.einsum("...ij,...ijk->...ik", coef, diff)
-    if params.k_d > 0:
-        w = np.where(inrange, params.k_d * _taper(np.maximum(gap, 0.0), cut), 0.0)
-        # sum_j w_ij (v_j - v_i)
-        f_robot = f_robot + np.einsum("...ij,...jk->...ik", w, v) - w.sum(-1)[..., None] * v
+    if pairs is not None:
+        f_robot = _robot_forces_pairs(p, v, pairs, params)
+    else:
+        f_robot = _robot_forces_dense(p, v, params)
     # Robot-obstacle.
     ov = np.asarray(obstacle_velocities, dtype=np.float64)
     od, D, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params)

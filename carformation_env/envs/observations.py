@@ -137,18 +137,25 @@ def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range):
     return out
 
 
-def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float):
+def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float,
+                           pairs=None):
     """Rows ``(..., N, k, 6)`` of the k nearest robots within range, by cell lists (large N)."""
     lead = pos.shape[:-2]
     n = pos.shape[-2]
     flat_pos = pos.reshape(-1, 2)
     flat_vel = vel.reshape(-1, 2)
-    groups = np.repeat(np.arange(flat_pos.shape[0] // n), n)
-    i, j = radius_pairs(flat_pos, robot_range, groups=groups)
+    if pairs is None:
+        groups = np.repeat(np.arange(flat_pos.shape[0] // n), n)
+        i, j = radius_pairs(flat_pos, robot_range, groups=groups)
+    else:
+        i, j = pairs
     out = np.zeros((flat_pos.shape[0], k, 6))
     if i.size and k:
         rel = flat_pos[j] - flat_pos[i]
         dist = np.hypot(rel[:, 0], rel[:, 1])
+        if pairs is not None:  # a wider search: keep the pairs within the sensing range
+            near = dist <= robot_range
+            i, j, rel, dist = i[near], j[near], rel[near], dist[near]
         order = np.lexsort((j, dist, i))  # by owner, then distance (ties by index)
         i, j, rel, dist = i[order], j[order], rel[order], dist[order]
         first = np.searchsorted(i, i, side="left")
@@ -164,7 +171,7 @@ def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: f
     return out.reshape(lead + (n, k, 6))
 
 
-DENSE_LIMIT = 256
+DENSE_LIMIT = 64
 """Above this many robots per env, robot neighbours are found by cell lists, not all pairs."""
 
 
@@ -184,6 +191,7 @@ def observe(
     obstacle_range: float,
     robot_range: float,
     base_command_norm: np.ndarray | None = None,
+    pairs=None,
 ) -> tuple[np.ndarray, np.ndarray | int]:
     """All robots' observations, ``(..., N, layout.size)`` float32, and the clipped-entry count.
 
@@ -196,6 +204,9 @@ def observe(
         slot_pos, slot_vel: ``(..., N, 2)`` desired position and velocity (world frame).
         obstacles: ``(..., K, 3)`` [x, y, radius]; obstacle_vel ``(..., K, 2)``.
         mode: ``(...)`` formation mode index.
+        pairs: optional ordered robot pairs ``(i, j)`` over the flattened ``(..., N)`` robots
+            containing every pair within ``robot_range`` (e.g. ``world.StepInfo.neighbors``);
+            used above :data:`DENSE_LIMIT` robots instead of a new search.
 
     Returns:
         ``(obs, n_clipped)``; ``n_clipped`` is an int, or ``(...)`` ints with batch axes.
@@ -238,7 +249,7 @@ def observe(
     if layout.n_robots:
         if n > DENSE_LIMIT:
             rows = _nearest_robots_sparse(pos, vel, ct, st, body_radius, layout.n_robots,
-                                          robot_range)
+                                          robot_range, pairs)
         else:
             rel = pos[..., None, :, :] - pos[..., :, None, :]
             relv = vel[..., None, :, :] - vel[..., :, None, :]

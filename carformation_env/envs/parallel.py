@@ -91,7 +91,8 @@ from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
 from carformation_env.presets import get_preset
 
-__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config"]
+__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "actions_to_command",
+           "step_rewards", "observe_world"]
 
 _TRAIL = 200
 _STATE_BOUND = 100.0
@@ -100,6 +101,46 @@ _STATE_BOUND = 100.0
 def _obstacle_array(W: world.WorldState) -> np.ndarray:
     """``(K, 3)`` [x, y, radius] of the obstacles at the state's time."""
     return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
+
+
+def actions_to_command(base, robots, rows, clipped_a, cfg: EnvConfig, limits, residual_scale,
+                       vehicle, u_min: float) -> np.ndarray:
+    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
+    ``(..., A, 2)`` (rows ``rows`` of the robots), the scripted ``base`` ``(..., N, 2)`` and the
+    action mode (see *Action modes*); non-agent robots keep the scripted command."""
+    command = base.copy()
+    mode = cfg.action_mode
+    if mode == "residual":
+        command[..., rows, :] += clipped_a * residual_scale
+    elif mode == "torque":
+        command[..., rows, :] = clipped_a * limits
+    else:  # "acceleration"
+        V = clipped_a * cfg.acceleration_scale
+        command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
+                                                             u_min)
+    return command
+
+
+def step_rewards(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a) -> np.ndarray:
+    """Every robot's reward ``(..., N)`` of one step (see *Rewards*); effort only for agents."""
+    w = cfg.rewards
+    err = sinfo.formation_error
+    effort = np.zeros(err.shape)
+    effort[..., rows] = np.sum(clipped_a * clipped_a, axis=-1)
+    return (-w.formation * err * err - w.collision * sinfo.collision
+            - w.effort * effort - w.saturation * sinfo.saturated)
+
+
+def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, limits,
+                  cfg: EnvConfig, body_radius: float, pairs=None):
+    """Every robot's observation ``(..., N, D)`` float32 and the clipped-entry count."""
+    base_norm = base / limits if layout.base_command else None
+    obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
+    return observe(
+        layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
+        obstacles, W.obstacle_velocities, W.mode, body_radius=body_radius,
+        wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
+        robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs)
 
 
 def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
@@ -246,33 +287,23 @@ class CarFormationParallelEnv(ParallelEnv):
         clipped_a = np.clip(a, -1.0, 1.0)
         action_clipped = np.any(clipped_a != a, axis=1)
         cfg = self.config
-        command = self._base.copy()
-        mode = cfg.action_mode
-        if mode == "residual":
-            command[rows] += clipped_a * self._residual_scale
-        elif mode == "torque":
-            command[rows] = clipped_a * self._limits
-        else:  # "acceleration"
-            V = clipped_a * cfg.acceleration_scale
-            command[rows] = tracking.linearizing_command(
-                self._world.robots[rows], V, self.scenario.vehicle, self._u_min)
+        command = actions_to_command(self._base, self._world.robots, rows, clipped_a, cfg,
+                                     self._limits, self._residual_scale, self.scenario.vehicle,
+                                     self._u_min)
         base_cmd = self._base
         self._world, sinfo = world.step(self._world, command, self.scenario, self._ctl)
         self._steps += 1
         self._collided = sinfo.collision
-        self._base, self._ctl = world.scripted_command(self._world, self.scenario)
+        self._base, self._ctl = world.scripted_command(self._world, self.scenario,
+                                                       sinfo.neighbors)
         if self._trail is not None:
             self._trail = np.concatenate((self._trail[-(_TRAIL - 1):],
                                           self._world.robots[None, :, :2]))
-        obs, n_clipped = self._observe()
+        obs, n_clipped = self._observe(sinfo.neighbors)
 
-        w = cfg.rewards
         err = sinfo.formation_error
         collision = sinfo.collision
-        effort = np.zeros(self.n_robots)
-        effort[rows] = np.sum(clipped_a * clipped_a, axis=1)
-        reward_all = (-w.formation * err * err - w.collision * collision
-                      - w.effort * effort - w.saturation * sinfo.saturated)
+        reward_all = step_rewards(cfg, sinfo, rows, clipped_a)
 
         truncate = self._steps >= cfg.episode_steps
         terminated_rows = collision if cfg.terminate_on_collision else np.zeros(
@@ -313,27 +344,15 @@ class CarFormationParallelEnv(ParallelEnv):
         return obs_d, rew_d, term_d, trunc_d, info_d
 
     # ---------------------------------------------------------------- observations / state
-    def _observe(self) -> tuple[np.ndarray, int]:
-        W = self._world
-        ctl = self._ctl
-        base_norm = self._base / self._limits if self._layout.base_command else None
-        obstacles = _obstacle_array(W)
-        return observe(
-            self._layout,
-            W.robots,
-            W.applied / self._limits,
-            ctl.predecessor,
-            ctl.slot,
-            ctl.desired_vel,
-            obstacles,
-            W.obstacle_velocities,
-            int(W.mode),
-            body_radius=self._body_radius,
-            wheelbase=self.scenario.vehicle.wheelbase,
-            obstacle_range=self.config.obstacle_sensing_range,
-            robot_range=self.config.robot_sensing_range,
-            base_command_norm=base_norm,
-        )
+    def _observe(self, pairs=None) -> tuple[np.ndarray, int]:
+        return observe_world(self._layout, self._world, self._ctl, self._base, self._limits,
+                             self.config, self._body_radius, self._pairs_ok(pairs))
+
+    def _pairs_ok(self, pairs):
+        """The world's neighbour pairs, if they cover the observations' robot sensing range."""
+        if pairs is None or self.config.robot_sensing_range > world.pair_radius(self.scenario):
+            return None
+        return pairs
 
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         return {a: obs[self.agent_name_mapping[a]] for a in self.agents}

@@ -1,0 +1,127 @@
+"""The batched core equals B independent environments bit for bit (world and env level)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import carformation_env
+from carformation_env import batched, world
+from carformation_env.envs.vector import INFO_KEYS, BatchedCore
+from carformation_env.scenario import PerturbationSpec, RandomObstacleSpec, paper_scenario
+
+# Random (moving) obstacles and a perturbation make every environment different; the blend,
+# the switching and the field all act within the first 120 steps.
+SCEN = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1),
+                      random_obstacles=RandomObstacleSpec(count=2, region=(2, 8, -2, 2),
+                                                          speed_range=(0.0, 0.3)))
+
+
+def _same_state(a: world.WorldState, b: world.WorldState) -> None:
+    for name in world.WorldState._fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if name == "lag":
+            assert np.array_equal(x.output, y.output) and np.array_equal(
+                x.previous_input, y.previous_input)
+        else:
+            assert type(x) is type(y) or isinstance(x, np.ndarray), name
+            assert np.array_equal(x, y), name
+
+
+def test_world_batch_equals_single_runs_with_partial_reset():
+    B = 3
+    rngs = [np.random.default_rng(s) for s in range(B)]
+    ref_rngs = [np.random.default_rng(s) for s in range(B)]
+    bs = batched.reset(SCEN, rngs)
+    singles = [world.reset(SCEN, r) for r in ref_rngs]
+    switched = np.zeros(B, dtype=bool)
+    for k in range(140):
+        if k == 70:  # env 1 restarts from its own generator; the others go on
+            bs = batched.reset_envs(bs, SCEN, rngs, [1])
+            singles[1] = world.reset(SCEN, ref_rngs[1])
+        cmd, ci = world.scripted_command(bs, SCEN)
+        bs, si = world.step(bs, cmd, SCEN, ci)
+        switched |= si.switched
+        for b in range(B):
+            c1, ci1 = world.scripted_command(singles[b], SCEN)
+            assert np.array_equal(c1, cmd[b])
+            singles[b], si1 = world.step(singles[b], c1, SCEN, ci1)
+            _same_state(batched.unstack(bs, b), singles[b])
+            for name in world.StepInfo._fields:
+                if name != "neighbors":
+                    assert np.array_equal(getattr(si, name)[b], getattr(si1, name)), name
+    assert bs.step_count.tolist() == [140, 70, 140]
+    assert len({tuple(s.obstacle_origin.ravel()) for s in singles}) == B
+
+
+def _rollout_pair(kw, B, steps, reset_at=(), seed=0):
+    core = BatchedCore(B, **kw)
+    envs = [carformation_env.parallel_env(**kw) for _ in range(B)]
+    obs, _ = core.reset([seed + b for b in range(B)])
+    for b, e in enumerate(envs):
+        o, _ = e.reset(seed=seed + b)
+        assert np.array_equal(obs[b], np.stack([o[a] for a in e.possible_agents]))
+    rng = np.random.default_rng(1)
+    for k in range(steps):
+        for b, s in reset_at:
+            if k == s:
+                ro, _ = core.reset([100 + b], [b])
+                o, _ = envs[b].reset(seed=100 + b)
+                assert np.array_equal(ro[0], np.stack([o[a] for a in envs[b].possible_agents]))
+        act = rng.uniform(-1.2, 1.2, (B, core.n_agents, 2))
+        obs, rew, term, trunc, info = core.step(act)
+        for b, e in enumerate(envs):
+            o, r, te, tr, inf = e.step({a: act[b, j] for j, a in enumerate(e.possible_agents)})
+            for j, a in enumerate(e.possible_agents):
+                assert np.array_equal(obs[b, j], o[a]) and obs.dtype == o[a].dtype
+                assert rew[b, j] == r[a] and term[b, j] == te[a] and trunc[b] == tr[a]
+                mine = core.agent_info(info, b, j)
+                assert mine.keys() == inf[a].keys() == set(INFO_KEYS)
+                for key in INFO_KEYS:
+                    assert np.array_equal(mine[key], inf[a][key]), key
+        _same_state(batched.unstack(core.world, 0), envs[0]._world)
+    return core, envs
+
+
+@pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
+def test_env_core_equals_parallel_envs_bit_for_bit(mode):
+    kw = dict(action_mode=mode, perturbation={"position": 0.2, "heading": 0.1},
+              random_obstacles={"count": 2, "region": [2, 8, -2, 2], "speed_range": [0, 0.3]},
+              max_episode_steps=1000)
+    _rollout_pair(kw, 3, 40 if mode != "residual" else 90, reset_at=((2, 25),))
+
+
+def test_env_core_large_formation_sparse_path_equals_parallel_env():
+    kw = dict(n_robots=80, perturbation={"position": 0.3}, max_episode_steps=100)
+    core, _ = _rollout_pair(kw, 2, 6, reset_at=((0, 3),))
+    assert core.world.robots.shape == (2, 80, 5)
+
+
+def test_batched_core_never_touches_the_global_rng():
+    np.random.seed(5)  # noqa: NPY002 - the legacy global RNG is what we check
+    before = np.random.get_state()[1].copy()  # noqa: NPY002
+    core = BatchedCore(2, random_obstacles={"count": 2}, max_episode_steps=5)
+    core.reset([1, 2])
+    for _ in range(6):
+        core.step(np.zeros((2, core.n_agents, 2)))
+    core.reset(None, [0])
+    assert np.array_equal(np.random.get_state()[1], before)  # noqa: NPY002
+
+
+def test_bad_actions_and_reset_order():
+    core = BatchedCore(2, max_episode_steps=5)
+    with pytest.raises(RuntimeError, match="reset"):
+        core.step(np.zeros((2, 6, 2)))
+    with pytest.raises(RuntimeError, match="every environment"):
+        core.reset(None, [0])
+    core.reset([0, 1])
+    with pytest.raises(ValueError, match="shape"):
+        core.step(np.zeros((3, 6, 2)))
+    bad = np.zeros((2, 6, 2))
+    bad[1, 2, 0] = np.nan
+    with pytest.raises(ValueError, match="finite"):
+        core.step(bad)
+    with pytest.raises(ValueError, match="num_envs"):
+        BatchedCore(0)
+    with pytest.raises(ValueError, match="acton_mode"):
+        BatchedCore(1, acton_mode="torque")
