@@ -115,8 +115,18 @@ def robot_contacts(positions, headings, length: float, width: float, pairs=None
     p = np.asarray(positions, dtype=np.float64)
     th = np.asarray(headings, dtype=np.float64)
     if pairs is None:
-        overlap = body_overlap(p, th, length, width).any(-1)
-        return overlap, center_distances(p).min(-1)
+        n = p.shape[-2]
+        x, y = p[..., 0], p[..., 1]
+        dx = x[..., :, None] - x[..., None, :]  # p_i - p_j, as center_distances
+        dy = y[..., :, None] - y[..., None, :]
+        eye = np.eye(n, dtype=bool)
+        R = np.where(eye, np.inf, np.sqrt(dx ** 2 + dy ** 2))
+        c, s = np.cos(th), np.sin(th)
+        # pair_overlap only uses |u . d|: d = p_i - p_j gives body_overlap's result exactly
+        ov = pair_overlap(dx, dy, c[..., :, None], s[..., :, None], c[..., None, :],
+                          s[..., None, :], length, width)
+        ov &= ~eye
+        return ov.any(-1), R.min(-1)
     lead, n = p.shape[:-2], p.shape[-2]
     fp = p.reshape(-1, 2)
     m = fp.shape[0]

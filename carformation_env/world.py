@@ -274,18 +274,24 @@ def neighbor_pairs(positions, radius: float) -> tuple[np.ndarray, np.ndarray]:
     return radius_pairs(flat, radius, groups=groups)
 
 
+def _flat_index(idx, n: int):
+    """Indices ``(B, N)`` into each environment's N robots, as indices into B * N rows."""
+    return idx + (np.arange(idx.shape[0]) * n)[:, None]
+
+
 def _rows(arr, idx):
     """``arr[..., idx, :]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
     if idx.ndim == 1:
         return arr[..., idx, :]
-    return np.take_along_axis(arr, idx[..., None], axis=-2)
+    n = arr.shape[-2]
+    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1])[_flat_index(idx, n)]
 
 
 def _cols(arr, idx):
     """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
     if idx.ndim == 1:
         return arr[..., idx]
-    return np.take_along_axis(arr, idx, axis=-1)
+    return np.ascontiguousarray(arr).reshape(-1)[_flat_index(idx, arr.shape[-1])]
 
 
 def _scalar(x, batched: bool):
@@ -541,8 +547,11 @@ def step(state: WorldState, command, scenario: Scenario,
     cmd = _check_command(command, robots.shape[:-1] + (2,))
     dt = scenario.dt
     applied, lag, rep = actuators.actuate(cmd, state.lag, robots[..., 3], dt, scenario.actuator)
-    new_robots = integrators.step(robots, applied, dt, scenario.vehicle,
-                                  method=scenario.integrator, substeps=scenario.substeps)
+    # The state was checked when it was made and ``applied`` comes out of the checked actuator
+    # chain: integrate without re-validating (same scheme as ``integrators.step``).
+    new_robots = integrators.integrate(dynamics._reduced_derivative, robots, applied, dt,
+                                       scenario.vehicle, method=scenario.integrator,
+                                       substeps=scenario.substeps)
     new_robots = actuators.clamp_steering(new_robots, scenario.actuator.phi_max)
     t_new = (state.step_count + 1) * dt
     # Switching: decided on the signal at the pre-step state.

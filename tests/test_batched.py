@@ -125,3 +125,63 @@ def test_bad_actions_and_reset_order():
         BatchedCore(0)
     with pytest.raises(ValueError, match="acton_mode"):
         BatchedCore(1, acton_mode="torque")
+
+
+# ------------------------------------------------------------------ large formations: sparse
+def _crowd(n, seed=0):
+    rng = np.random.default_rng(seed)
+    side = np.sqrt(n) * 0.8  # ~0.6 robots per m^2: many pairs inside every cut-off
+    pos = rng.uniform(0, side, (2, n, 2))
+    th = rng.uniform(-np.pi, np.pi, (2, n))
+    pos[1, 5] = pos[1, 4] + [0.05, 0.02]  # a touching pair
+    pos[0, 7] = [side + 30.0, side + 30.0]  # an isolated robot: nearest found by the fallback
+    return pos, th, rng.normal(0, 0.5, (2, n, 2))
+
+
+def test_field_from_pairs_equals_dense():
+    from carformation_env.control.field import field_acceleration
+    from carformation_env.presets import get_preset
+
+    fp = get_preset("paper-calibrated").field
+    pos, _, vel = _crowd(300)
+    obst = (np.array([[3.0, 3.0]]), np.zeros((1, 2)), np.array([0.4]))
+    dense = field_acceleration(pos, vel, *obst, fp, 6.0)
+    sparse = field_acceleration(pos, vel, *obst, fp, 6.0,
+                                pairs=world.neighbor_pairs(pos, fp.robot_cutoff))
+    assert np.abs(dense.robot_acc).max() > 1.0  # the crowd pushes
+    np.testing.assert_allclose(sparse.acc, dense.acc, rtol=0, atol=1e-10)
+    assert np.array_equal(sparse.obstacle_force, dense.obstacle_force)
+
+
+def test_contacts_from_pairs_equal_dense_bit_for_bit():
+    from carformation_env import geometry
+
+    pos, th, _ = _crowd(300)
+    dense = geometry.robot_contacts(pos, th, 0.3, 0.2)
+    sparse = geometry.robot_contacts(pos, th, 0.3, 0.2, world.neighbor_pairs(pos, 0.4))
+    assert dense[0].any() and np.isfinite(dense[1]).all()
+    assert np.array_equal(dense[0], sparse[0]) and np.array_equal(dense[1], sparse[1])
+    ov = geometry.body_overlap(pos, th, 0.3, 0.2)
+    assert np.array_equal(ov.any(-1), dense[0])
+
+
+def test_world_step_sparse_equals_dense(monkeypatch):
+    sc = paper_scenario(n_robots=90, perturbation=PerturbationSpec(0.3, 0.1))
+    runs = []
+    for limit in (10**6, 8):
+        monkeypatch.setattr(world, "SPARSE_ABOVE", limit)
+        st = world.reset(sc, np.random.default_rng(0))
+        out = []
+        for _ in range(5):
+            cmd, ci = world.scripted_command(st, sc)
+            st, si = world.step(st, cmd, sc, ci)
+            out.append((cmd, st.robots, si))
+        runs.append(out)
+    assert runs[0][0][2].neighbors is None and runs[1][0][2].neighbors is not None
+    for (c0, r0, s0), (c1, r1, s1) in zip(*runs, strict=True):
+        np.testing.assert_allclose(c1, c0, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(r1, r0, rtol=0, atol=1e-12)
+        for name in ("body_overlap", "too_close", "collision", "obstacle_collision"):
+            assert np.array_equal(getattr(s0, name), getattr(s1, name)), name
+        np.testing.assert_allclose(s1.nearest_robot_distance, s0.nearest_robot_distance,
+                                   rtol=0, atol=1e-12)

@@ -127,11 +127,11 @@ def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range):
     key = np.where(in_range, gap, np.inf)
     kk = min(k, m)
     order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
-    mask = np.isfinite(np.take_along_axis(key, order, axis=-1))
-    o2 = order[..., None]
-    out[..., :kk, 0:2] = np.take_along_axis(rel_pos, o2, axis=-2)
-    out[..., :kk, 2:4] = np.take_along_axis(rel_vel, o2, axis=-2)
-    out[..., :kk, 4] = np.take_along_axis(np.broadcast_to(radius, gap.shape), order, axis=-1)
+    nl = order.ndim - 1  # gather along the entries axis, per (..., N)
+    mask = np.isfinite(_take(key, order, nl))
+    out[..., :kk, 0:2] = _take(rel_pos, order, nl)
+    out[..., :kk, 2:4] = _take(rel_vel, order, nl)
+    out[..., :kk, 4] = _take(np.broadcast_to(radius, gap.shape), order, nl)
     out[..., :kk, 5] = 1.0
     out[..., :kk, :] *= mask[..., None]
     return out
@@ -171,6 +171,64 @@ def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: f
     return out.reshape(lead + (n, k, 6))
 
 
+def _slices(layout: ObservationLayout) -> dict[str, slice]:
+    hit = _SLICES.get(layout.entries)
+    if hit is None:
+        hit = _SLICES[layout.entries] = layout.slices()
+    return hit
+
+
+_SLICES: dict[tuple, dict[str, slice]] = {}
+
+
+def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
+    """``arr[l, idx[l, ...]]`` per leading index l along the robot axis: ``arr (L..., N, T...)``
+    with ``nlead = len(L)`` and ``idx (L..., S...)`` indices into N; returns ``(L..., S...,
+    T...)``. One flat gather (``take_along_axis`` builds broadcast index grids)."""
+    if nlead == 0:
+        return arr[idx]
+    lead = arr.shape[:nlead]
+    nb = int(np.prod(lead))
+    off = (np.arange(nb) * arr.shape[nlead]).reshape(lead + (1,) * (idx.ndim - nlead))
+    flat = np.ascontiguousarray(arr).reshape((-1,) + arr.shape[nlead + 1:])
+    return flat[idx + off]
+
+
+def _body_into(dst: np.ndarray, vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> None:
+    """``dst[..., 0:2] = _to_body(vec, cos_t, sin_t)`` without the temporary stack."""
+    x = vec[..., 0]
+    y = vec[..., 1]
+    dst[..., 0] = cos_t * x + sin_t * y
+    dst[..., 1] = -sin_t * x + cos_t * y
+
+
+def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: float):
+    """Rows ``(..., N, k, 6)`` of the k nearest robots within range, from ``(N, N)`` tables.
+
+    Only the k selected neighbours are rotated into the body frame (same values as rotating
+    every pair and selecting after)."""
+    n = pos.shape[-2]
+    lead = pos.shape[:-2]
+    out = np.zeros(lead + (n, k, 6))
+    if k == 0 or n == 0:
+        return out
+    x, y = pos[..., 0], pos[..., 1]
+    dist = np.hypot(x[..., None, :] - x[..., :, None], y[..., None, :] - y[..., :, None])
+    key = np.where(np.eye(n, dtype=bool), np.inf, np.where(dist <= robot_range, dist, np.inf))
+    kk = min(k, n)
+    order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
+    rel = _take(pos, order, len(lead)) - pos[..., :, None, :]
+    relv = _take(vel, order, len(lead)) - vel[..., :, None, :]
+    mask = np.isfinite(np.take_along_axis(key, order, axis=-1))
+    c, s = ct[..., None], st[..., None]
+    _body_into(out[..., :kk, 0:2], rel, c, s)
+    _body_into(out[..., :kk, 2:4], relv, c, s)
+    out[..., :kk, 4] = body_radius
+    out[..., :kk, 5] = 1.0
+    out[..., :kk, :] *= mask[..., None]
+    return out
+
+
 DENSE_LIMIT = 64
 """Above this many robots per env, robot neighbours are found by cell lists, not all pairs."""
 
@@ -192,6 +250,7 @@ def observe(
     robot_range: float,
     base_command_norm: np.ndarray | None = None,
     pairs=None,
+    velocity: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | int]:
     """All robots' observations, ``(..., N, layout.size)`` float32, and the clipped-entry count.
 
@@ -207,6 +266,8 @@ def observe(
         pairs: optional ordered robot pairs ``(i, j)`` over the flattened ``(..., N)`` robots
             containing every pair within ``robot_range`` (e.g. ``world.StepInfo.neighbors``);
             used above :data:`DENSE_LIMIT` robots instead of a new search.
+        velocity: optional ``(..., N, 2)`` centre velocities of ``robots``
+            (``center_velocity(robots)``, e.g. ``ControlInfo.velocity``), to save recomputing.
 
     Returns:
         ``(obs, n_clipped)``; ``n_clipped`` is an int, or ``(...)`` ints with batch axes.
@@ -214,28 +275,32 @@ def observe(
     robots = np.asarray(robots, dtype=np.float64)
     n = robots.shape[-2]
     lead = robots.shape[:-2]
+    sl = _slices(layout)
+    out = np.empty(lead + (n, layout.size))
     pos = robots[..., :2]
-    vel = center_velocity(robots)
+    vel = center_velocity(robots) if velocity is None else velocity
     th = robots[..., THETA]
     ct, st = np.cos(th), np.sin(th)
-    parts: list[np.ndarray] = [
-        robots[..., U:U + 1],
-        (robots[..., U] * np.sin(robots[..., PHI]) / wheelbase)[..., None],  # theta_dot
-        robots[..., PHI:PHI + 1],
-        np.broadcast_to(last_applied_norm, lead + (n, 2)),
-    ]
+    out[..., 0] = robots[..., U]
+    out[..., 1] = robots[..., U] * np.sin(robots[..., PHI]) / wheelbase  # theta_dot
+    out[..., 2] = robots[..., PHI]
+    out[..., 3:5] = last_applied_norm
     predecessor = np.asarray(predecessor)
     has_pred = np.broadcast_to(predecessor >= 0, lead + (n,))
     pidx = np.broadcast_to(np.where(predecessor >= 0, predecessor, 0), lead + (n,))
     hp = has_pred[..., None]
-    p_pos = np.take_along_axis(pos, pidx[..., None], axis=-2)
-    p_vel = np.take_along_axis(vel, pidx[..., None], axis=-2)
-    parts.append(np.where(hp, _to_body(p_pos - pos, ct, st), 0.0))
-    parts.append(np.where(hp, _to_body(p_vel - vel, ct, st), 0.0))
-    dth = np.take_along_axis(th, pidx, axis=-1) - th
-    parts.append(np.where(hp, np.stack((np.cos(dth), np.sin(dth)), axis=-1), 0.0))
-    parts.append(_to_body(slot_pos - pos, ct, st))
-    parts.append(_to_body(slot_vel - vel, ct, st))
+    nl = len(lead)
+    p_pos = _take(pos, pidx, nl)
+    p_vel = _take(vel, pidx, nl)
+    _body_into(out[..., sl["pred_position"]], p_pos - pos, ct, st)
+    _body_into(out[..., sl["pred_velocity"]], p_vel - vel, ct, st)
+    dth = _take(th, pidx, nl) - th
+    out[..., sl["pred_heading"].start] = np.cos(dth)
+    out[..., sl["pred_heading"].start + 1] = np.sin(dth)
+    if not has_pred.all():
+        out[..., 5:11] *= hp  # no predecessor: zeros (as 0 * value)
+    _body_into(out[..., sl["slot_position"]], slot_pos - pos, ct, st)
+    _body_into(out[..., sl["slot_velocity"]], slot_vel - vel, ct, st)
     ct2, st2 = ct[..., None], st[..., None]
     if layout.n_obstacles:
         obstacles = np.asarray(obstacles, dtype=np.float64)
@@ -245,31 +310,25 @@ def observe(
         gap = np.hypot(rel[..., 0], rel[..., 1]) - rad
         rows = _nearest_dense(_to_body(rel, ct2, st2), _to_body(relv, ct2, st2), rad, gap,
                               layout.n_obstacles, gap <= obstacle_range)
-        parts.append(rows.reshape(lead + (n, -1)))
+        out[..., sl["obstacles"]] = rows.reshape(lead + (n, -1))
     if layout.n_robots:
         if n > DENSE_LIMIT:
             rows = _nearest_robots_sparse(pos, vel, ct, st, body_radius, layout.n_robots,
                                           robot_range, pairs)
         else:
-            rel = pos[..., None, :, :] - pos[..., :, None, :]
-            relv = vel[..., None, :, :] - vel[..., :, None, :]
-            dist = np.hypot(rel[..., 0], rel[..., 1])
-            in_range = (dist <= robot_range) & ~np.eye(n, dtype=bool)
-            rows = _nearest_dense(_to_body(rel, ct2, st2), _to_body(relv, ct2, st2),
-                                  body_radius, dist, layout.n_robots, in_range)
-        parts.append(rows.reshape(lead + (n, -1)))
+            rows = _nearest_robots_dense(pos, vel, ct, st, body_radius, layout.n_robots,
+                                         robot_range)
+        out[..., sl["robots"]] = rows.reshape(lead + (n, -1))
     if layout.n_modes:
-        onehot = np.zeros(lead + (n, layout.n_modes))
-        np.put_along_axis(onehot, np.broadcast_to(np.asarray(mode)[..., None, None],
-                                                  lead + (n, 1)), 1.0, axis=-1)
-        parts.append(onehot)
+        out[..., sl["mode"]] = np.arange(layout.n_modes) == np.asarray(mode)[..., None, None]
     if layout.base_command:
-        parts.append(np.broadcast_to(base_command_norm, lead + (n, 2)))
-    obs = np.concatenate(parts, axis=-1)
-    # NaN never reaches an observation: it is counted as clipped and reported.
-    clipped = np.clip(np.nan_to_num(obs, nan=0.0), layout.low, layout.high)
-    changed = clipped != obs
+        out[..., sl["base_command"]] = base_command_norm
+    # NaN never reaches an observation: it is counted as clipped and reported (set to 0).
+    clipped = np.clip(out, layout.low, layout.high)
+    changed = clipped != out
     n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
+    if np.any(n_clipped):
+        clipped[np.isnan(clipped)] = 0.0
     if not lead:
         n_clipped = int(n_clipped)
     return clipped.astype(np.float32), n_clipped

@@ -140,7 +140,8 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, lim
         layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
         obstacles, W.obstacle_velocities, W.mode, body_radius=body_radius,
         wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
-        robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs)
+        robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
+        velocity=ctl.velocity)
 
 
 def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
