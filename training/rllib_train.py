@@ -172,8 +172,10 @@ def _apply_zero_init(algo: Any, log_std_init: float) -> None:
         zero_init_action_head(learner.module[MODULE_ID], log_std_init)
 
     algo.learner_group.foreach_learner(fn)
+    # wait for the remote env runners to hold the new weights (the default, timeout 0, is
+    # fire-and-forget: the first sample could then race the sync and use the random init)
     algo.env_runner_group.sync_weights(from_worker_or_learner_group=algo.learner_group,
-                                       inference_only=True)
+                                       inference_only=True, timeout_seconds=120.0)
 
 
 def _scalars(d: Any, prefix: str = "") -> dict[str, Any]:

@@ -65,3 +65,23 @@ def test_zero_init_gives_a_zero_mean_action(tmp_path):
         algo.stop()
     finally:
         ray.shutdown()
+
+
+def test_zero_init_with_tiny_noise_samples_the_scripted_run(tmp_path):
+    """A remote env runner with the zero-initialised module and log-std -20 drives the paper's
+    controller: its episode return is the zero-action run's, to float32 rounding."""
+    import carformation_env
+
+    env = carformation_env.parallel_env(n_robots=4, max_episode_steps=100)
+    env.reset(seed=1)
+    expected = 0.0
+    while env.agents:
+        _, rew, *_ = env.step({a: np.zeros(2, dtype=np.float32) for a in env.agents})
+        expected += sum(rew.values())
+    out = tmp_path / "det"
+    small = [*SMALL[:4], "--train-batch-size", "100", "--minibatch-size", "100",
+             "--num-epochs", "1", "--seed", "0"]
+    assert rllib_train.main(["--num-env-runners", "1", "--iterations", "1", *small,
+                             "--log-std-init", "-20", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episode_return_mean"] == pytest.approx(expected, rel=1e-5, abs=1e-6)
