@@ -121,12 +121,22 @@ def robot_contacts(positions, headings, length: float, width: float, pairs=None
         dy = y[..., :, None] - y[..., None, :]
         eye = np.eye(n, dtype=bool)
         R = np.where(eye, np.inf, np.sqrt(dx ** 2 + dy ** 2))
-        c, s = np.cos(th), np.sin(th)
-        # pair_overlap only uses |u . d|: d = p_i - p_j gives body_overlap's result exactly
-        ov = pair_overlap(dx, dy, c[..., :, None], s[..., :, None], c[..., None, :],
-                          s[..., None, :], length, width)
-        ov &= ~eye
-        return ov.any(-1), R.min(-1)
+        # Only pairs within the body diagonal can overlap; pair_overlap only uses |u . d|, so
+        # d = p_i - p_j gives body_overlap's result exactly.
+        cand = R <= overlap_radius(length, width)
+        overlap = np.zeros(R.shape[:-1], dtype=bool)
+        if cand.any():
+            c, s = np.cos(th), np.sin(th)
+            shape = R.shape
+
+            def sel(a):  # the candidate entries of a broadcast (..., N, N) table
+                return np.broadcast_to(a, shape)[cand]
+
+            ov = np.zeros(shape, dtype=bool)
+            ov[cand] = pair_overlap(dx[cand], dy[cand], sel(c[..., :, None]), sel(s[..., :, None]),
+                                    sel(c[..., None, :]), sel(s[..., None, :]), length, width)
+            overlap = ov.any(-1)
+        return overlap, R.min(-1)
     lead, n = p.shape[:-2], p.shape[-2]
     fp = p.reshape(-1, 2)
     m = fp.shape[0]

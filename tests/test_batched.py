@@ -149,8 +149,9 @@ def test_field_from_pairs_equals_dense():
     sparse = field_acceleration(pos, vel, *obst, fp, 6.0,
                                 pairs=world.neighbor_pairs(pos, fp.robot_cutoff))
     assert np.abs(dense.robot_acc).max() > 1.0  # the crowd pushes
-    np.testing.assert_allclose(sparse.acc, dense.acc, rtol=0, atol=1e-10)
-    assert np.array_equal(sparse.obstacle_force, dense.obstacle_force)
+    # the same pairs summed in the same order (zero terms of pairs at the cut-off aside)
+    for x, y in zip(sparse, dense, strict=True):
+        assert np.array_equal(x, y)
 
 
 def test_contacts_from_pairs_equal_dense_bit_for_bit():
@@ -178,10 +179,8 @@ def test_world_step_sparse_equals_dense(monkeypatch):
             out.append((cmd, st.robots, si))
         runs.append(out)
     assert runs[0][0][2].neighbors is None and runs[1][0][2].neighbors is not None
-    for (c0, r0, s0), (c1, r1, s1) in zip(*runs, strict=True):
-        np.testing.assert_allclose(c1, c0, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(r1, r0, rtol=0, atol=1e-12)
-        for name in ("body_overlap", "too_close", "collision", "obstacle_collision"):
-            assert np.array_equal(getattr(s0, name), getattr(s1, name)), name
-        np.testing.assert_allclose(s1.nearest_robot_distance, s0.nearest_robot_distance,
-                                   rtol=0, atol=1e-12)
+    for (c0, r0, s0), (c1, r1, s1) in zip(*runs, strict=True):  # bit for bit
+        assert np.array_equal(c1, c0) and np.array_equal(r1, r0)
+        for name in world.StepInfo._fields:
+            if name != "neighbors":
+                assert np.array_equal(getattr(s0, name), getattr(s1, name)), name

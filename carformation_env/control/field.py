@@ -67,23 +67,20 @@ def _taper(gap, cutoff_gap):
 
 
 def _robot_forces_dense(p, v, params: FieldParams):
-    """Agent forces ``(..., N, 2)`` [N] from all pairs (``(N, N)`` tables)."""
+    """Agent forces ``(..., N, 2)`` [N]: the pairs in range found from ``(N, N)`` distance
+    tables, then summed as :func:`_robot_forces_pairs` (the same pairs in the same order as a
+    cell-list search gives, so both agree bit for bit)."""
     n = p.shape[-2]
-    diff = p[..., :, None, :] - p[..., None, :, :]  # (..., N, N, 2): p_i - p_j
-    R = np.sqrt(diff[..., 0] ** 2 + diff[..., 1] ** 2)
-    eye = np.eye(n, dtype=bool)
-    gap = R - params.R_R
-    cut = params.robot_cutoff - params.R_R
-    inrange = (R < params.robot_cutoff) & ~eye
-    spring = params.k_p * repulsion_profile(gap, cut, params.delta)
-    Rs = np.where(R > 1e-12, R, 1.0)
-    coef = np.where(inrange, spring / Rs, 0.0)
-    f_robot = np.einsum("...ij,...ijk->...ik", coef, diff)
-    if params.k_d > 0:
-        w = np.where(inrange, params.k_d * _taper(np.maximum(gap, 0.0), cut), 0.0)
-        # sum_j w_ij (v_j - v_i)
-        f_robot = f_robot + np.einsum("...ij,...jk->...ik", w, v) - w.sum(-1)[..., None] * v
-    return f_robot
+    x, y = p[..., 0], p[..., 1]
+    dx = x[..., :, None] - x[..., None, :]  # p_i - p_j
+    dy = y[..., :, None] - y[..., None, :]
+    R = np.sqrt(dx ** 2 + dy ** 2)
+    inrange = R < params.robot_cutoff
+    inrange &= ~np.eye(n, dtype=bool)
+    idx = np.nonzero(inrange.reshape(-1, n, n))
+    i = idx[0] * n + idx[1]
+    j = idx[0] * n + idx[2]
+    return _robot_forces_pairs(p, v, (i, j), params)
 
 
 def _robot_forces_pairs(p, v, pairs, params: FieldParams):

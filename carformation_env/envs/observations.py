@@ -276,7 +276,8 @@ def observe(
     n = robots.shape[-2]
     lead = robots.shape[:-2]
     sl = _slices(layout)
-    out = np.empty(lead + (n, layout.size))
+    # Entries are computed in float64 and rounded once, on assignment, into the float32 buffer.
+    out = np.empty(lead + (n, layout.size), dtype=np.float32)
     pos = robots[..., :2]
     vel = center_velocity(robots) if velocity is None else velocity
     th = robots[..., THETA]
@@ -324,6 +325,8 @@ def observe(
     if layout.base_command:
         out[..., sl["base_command"]] = base_command_norm
     # NaN never reaches an observation: it is counted as clipped and reported (set to 0).
+    # Clipping the rounded values gives the same observation as rounding the clipped ones (the
+    # bounds are float32 numbers); an entry is counted as clipped if its float32 value is out.
     clipped = np.clip(out, layout.low, layout.high)
     changed = clipped != out
     n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
@@ -331,4 +334,4 @@ def observe(
         clipped[np.isnan(clipped)] = 0.0
     if not lead:
         n_clipped = int(n_clipped)
-    return clipped.astype(np.float32), n_clipped
+    return clipped, n_clipped

@@ -1,0 +1,185 @@
+"""Batched throughput and large-formation scaling, side by side in one process with peers.
+
+Usage::
+
+    python -m benchmarks.bench_batched [--seconds 1] [--batches 1,16,256,1024,4096]
+        [--sizes 7,100,1000,3000,10000] [--no-peers] [--json out.json] [--plot out.png]
+
+Prints three markdown tables (wall-clock rates, measured in this process one after another, so
+read the ratios rather than the absolute numbers on a shared machine):
+
+1. **one environment, 7 robots**: the bare numpy RK4 step of 7 cars (``integrators.step``, the
+   dynamics alone), our PettingZoo ParallelEnv (zero residual, full pipeline), MPE2
+   ``simple_spread`` (N = 7) and VMAS with 7 ``KinematicBicycle`` agents at batch 1;
+2. **B environments x 7 robots**: our batched core (:class:`carformation_env.envs.vector.
+   BatchedCore`: dynamics, actuators, controller, field, switching, observations, rewards, infos)
+   against the bare RK4 step on ``(B, 7, 5)`` and VMAS at the same batch size;
+3. **one environment, N robots**: ms per ParallelEnv step and peak memory of a reset plus three
+   steps (``tracemalloc``; numpy reports its buffers to it).
+
+``--json`` writes the numbers; ``--plot`` draws cost against B and N (matplotlib, Agg).
+Timings never go into tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import tracemalloc
+from collections.abc import Callable
+
+import numpy as np
+
+from benchmarks.bench_env import _rate, bench_bare_rk4, bench_mpe2, bench_ours, bench_vmas
+
+
+def bench_core(seconds: float, batch: int, n_robots: int = 7) -> float:
+    """Batched env-steps (calls) per second of :class:`BatchedCore` with zero residuals."""
+    from carformation_env.envs.vector import BatchedCore
+
+    core = BatchedCore(batch, n_robots=n_robots, max_episode_steps=10**9)
+    core.reset(list(range(batch)))
+    a = np.zeros((batch, core.n_agents, 2))
+    return _rate(lambda: core.step(a), seconds, warmup=2)
+
+
+def bench_bare_rk4_batch(seconds: float, batch: int) -> float:
+    from carformation_env import integrators
+
+    state = np.zeros((batch, 7, 5))
+    state[..., 4] = 0.5
+    control = np.full((batch, 7, 2), 0.1)
+    return _rate(lambda: integrators.step(state, control, 0.05), seconds)
+
+
+def peak_memory_mb(n_robots: int) -> float:
+    """Peak traced memory [MB] of making, resetting and stepping a ParallelEnv 3 times."""
+    import carformation_env
+
+    tracemalloc.start()
+    env = carformation_env.parallel_env(n_robots=n_robots, max_episode_steps=10**9)
+    env.reset(seed=0)
+    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+    for _ in range(3):
+        env.step(zeros)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def _rate_timed(fn: Callable[[], float]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    parser.add_argument("--batches", default="1,4,16,64,256,1024,4096")
+    parser.add_argument("--sizes", default="7,100,1000,3000,10000")
+    parser.add_argument("--no-peers", action="store_true", help="skip MPE2 and VMAS")
+    parser.add_argument("--json", default=None, help="write the results to this file")
+    parser.add_argument("--plot", default=None, help="draw cost against B and N (PNG)")
+    args = parser.parse_args(argv)
+    s = args.seconds
+    res: dict = {"seconds": s, "single": {}, "batched": [], "sizes": []}
+
+    # 1. one environment, 7 robots
+    single = res["single"]
+    single["bare RK4 step, 7 cars (dynamics only)"] = bench_bare_rk4(s)
+    single["ours: ParallelEnv, 7 robots (full pipeline)"] = bench_ours(s)
+    single["ours: BatchedCore B=1, 7 robots"] = bench_core(s, 1)
+    if not args.no_peers:
+        mpe = bench_mpe2(s)
+        if mpe is not None:
+            single["MPE2 simple_spread, 7 agents"] = mpe
+        v = bench_vmas(s, 1)
+        if v is not None:
+            single["VMAS 7 kinematic bicycles, batch 1"] = v
+    print("## One environment, 7 robots\n")
+    print("| what | steps/s | ms/step |")
+    print("|---|---:|---:|")
+    for name, r in single.items():
+        print(f"| {name} | {r:,.0f} | {1e3 / r:.3f} |")
+    ours7 = single["ours: ParallelEnv, 7 robots (full pipeline)"]
+    print()
+    for name in ("MPE2 simple_spread, 7 agents", "VMAS 7 kinematic bicycles, batch 1",
+                 "bare RK4 step, 7 cars (dynamics only)"):
+        if name in single:
+            print(f"* ours ParallelEnv N=7 / {name}: {ours7 / single[name]:.2f}")
+
+    # 2. B environments x 7 robots
+    print("\n## B environments x 7 robots (env-steps/s = B x batched calls/s)\n")
+    print("| B | ours: calls/s | ours: env-steps/s | ours: robot-steps/s | bare RK4 "
+          "env-steps/s | VMAS env-steps/s | ours / VMAS |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for b in (int(x) for x in args.batches.split(",")):
+        ours = bench_core(s, b)
+        bare = bench_bare_rk4_batch(s, b)
+        vm = None if args.no_peers else bench_vmas(s, b)
+        row = {"B": b, "ours_calls": ours, "bare_calls": bare, "vmas_calls": vm}
+        res["batched"].append(row)
+        vm_s = "-" if vm is None else f"{vm * b:,.0f}"
+        ratio = "-" if vm is None else f"{ours / vm:.2f}"
+        print(f"| {b} | {ours:,.1f} | {ours * b:,.0f} | {ours * b * 7:,.0f} | {bare * b:,.0f} "
+              f"| {vm_s} | {ratio} |", flush=True)
+
+    # 3. one environment, N robots
+    print("\n## One environment, N robots (ParallelEnv, full pipeline)\n")
+    print("| N | ms/step | robot-steps/s | peak memory [MB] |")
+    print("|---:|---:|---:|---:|")
+    for n in (int(x) for x in args.sizes.split(",")):
+        r = bench_ours(max(s, 0.5), n_robots=n)
+        mem = peak_memory_mb(n)
+        res["sizes"].append({"N": n, "calls": r, "peak_mb": mem})
+        print(f"| {n:,} | {1e3 / r:.2f} | {n * r:,.0f} | {mem:.1f} |", flush=True)
+
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(res, f, indent=1)
+    if args.plot:
+        plot(res, args.plot)
+    return 0
+
+
+def plot(res: dict, path: str) -> None:
+    """Cost per step against B (7 robots each) and against N (one environment)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 4))
+    FigureCanvasAgg(fig)
+    ax1, ax2 = fig.subplots(1, 2)
+    rows = res["batched"]
+    B = np.array([r["B"] for r in rows])
+    ax1.loglog(B, [1e3 / r["ours_calls"] for r in rows], "o-", label="ours (full env)")
+    ax1.loglog(B, [1e3 / r["bare_calls"] for r in rows], "s--", label="bare RK4 (dynamics)")
+    if all(r["vmas_calls"] for r in rows):
+        ax1.loglog(B, [1e3 / r["vmas_calls"] for r in rows], "^-", label="VMAS bicycles")
+    ax1.set_xlabel("B environments (7 robots each)")
+    ax1.set_ylabel("ms per batched step")
+    ax1.set_title("cost against batch size")
+    ax1.grid(True, which="both", alpha=0.3)
+    ax1.legend()
+    sz = res["sizes"]
+    N = np.array([r["N"] for r in sz])
+    ms = np.array([1e3 / r["calls"] for r in sz])
+    ax2.loglog(N, ms, "o-", label="ours: ms per step")
+    ax2.loglog(N, ms[0] * N / N[0], ":", color="grey", label="linear in N")
+    ax2b = ax2.twinx()
+    ax2b.loglog(N, [r["peak_mb"] for r in sz], "s--", color="C3", label="peak memory [MB]")
+    ax2b.set_ylabel("peak memory [MB]")
+    ax2.set_xlabel("N robots in one environment")
+    ax2.set_ylabel("ms per step")
+    ax2.set_title("cost against formation size")
+    ax2.grid(True, which="both", alpha=0.3)
+    ax2.legend(loc="upper left")
+    ax2b.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
