@@ -117,15 +117,16 @@ def _to_body(vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> np.ndarra
     return np.stack((cos_t * x + sin_t * y, -sin_t * x + cos_t * y), axis=-1)
 
 
-def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range):
-    """Rows ``(..., N, k, 6)`` of the k entries (last axis of ``gap``) with the smallest gap."""
+def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range, out=None):
+    """Rows ``(..., N, k, 6)`` of the k entries (last axis of ``gap``) with the smallest gap
+    (written into ``out`` if given)."""
     lead = gap.shape[:-1]
     m = gap.shape[-1]
-    out = np.zeros(lead + (k, 6))
+    kk = min(k, m)
+    out = _rows_buffer(out, lead + (k, 6), kk)
     if k == 0 or m == 0:
         return out
     key = np.where(in_range, gap, np.inf)
-    kk = min(k, m)
     order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
     nl = order.ndim - 1  # gather along the entries axis, per (..., N)
     mask = np.isfinite(_take(key, order, nl))
@@ -202,14 +203,24 @@ def _body_into(dst: np.ndarray, vec: np.ndarray, cos_t: np.ndarray, sin_t: np.nd
     dst[..., 1] = -sin_t * x + cos_t * y
 
 
-def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: float):
-    """Rows ``(..., N, k, 6)`` of the k nearest robots within range, from ``(N, N)`` tables.
+def _rows_buffer(out, shape, kk: int):
+    """``out`` (or new zeros) of ``shape (..., k, 6)``, rows ``kk:`` (padding) set to 0."""
+    if out is None:
+        return np.zeros(shape)
+    out[..., kk:, :] = 0.0
+    return out
+
+
+def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: float,
+                          out=None):
+    """Rows ``(..., N, k, 6)`` of the k nearest robots within range, from ``(N, N)`` tables
+    (written into ``out`` if given).
 
     Only the k selected neighbours are rotated into the body frame (same values as rotating
     every pair and selecting after)."""
     n = pos.shape[-2]
     lead = pos.shape[:-2]
-    out = np.zeros(lead + (n, k, 6))
+    out = _rows_buffer(out, lead + (n, k, 6), min(k, n))
     if k == 0 or n == 0:
         return out
     x, y = pos[..., 0], pos[..., 1]
@@ -219,7 +230,7 @@ def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: fl
     order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
     rel = _take(pos, order, len(lead)) - pos[..., :, None, :]
     relv = _take(vel, order, len(lead)) - vel[..., :, None, :]
-    mask = np.isfinite(np.take_along_axis(key, order, axis=-1))
+    mask = np.isfinite(_take(key, order, len(lead) + 1))
     c, s = ct[..., None], st[..., None]
     _body_into(out[..., :kk, 0:2], rel, c, s)
     _body_into(out[..., :kk, 2:4], relv, c, s)
@@ -309,17 +320,21 @@ def observe(
         relv = np.asarray(obstacle_vel)[..., None, :, :] - vel[..., :, None, :]
         rad = obstacles[..., None, :, 2]
         gap = np.hypot(rel[..., 0], rel[..., 1]) - rad
+        dst = out[..., sl["obstacles"]].reshape(lead + (n, layout.n_obstacles, 6))
         rows = _nearest_dense(_to_body(rel, ct2, st2), _to_body(relv, ct2, st2), rad, gap,
-                              layout.n_obstacles, gap <= obstacle_range)
-        out[..., sl["obstacles"]] = rows.reshape(lead + (n, -1))
+                              layout.n_obstacles, gap <= obstacle_range, dst)
+        if not np.shares_memory(rows, out):
+            out[..., sl["obstacles"]] = rows.reshape(lead + (n, -1))
     if layout.n_robots:
         if n > DENSE_LIMIT:
             rows = _nearest_robots_sparse(pos, vel, ct, st, body_radius, layout.n_robots,
                                           robot_range, pairs)
         else:
+            dst = out[..., sl["robots"]].reshape(lead + (n, layout.n_robots, 6))
             rows = _nearest_robots_dense(pos, vel, ct, st, body_radius, layout.n_robots,
-                                         robot_range)
-        out[..., sl["robots"]] = rows.reshape(lead + (n, -1))
+                                         robot_range, dst)
+        if not np.shares_memory(rows, out):
+            out[..., sl["robots"]] = rows.reshape(lead + (n, -1))
     if layout.n_modes:
         out[..., sl["mode"]] = np.arange(layout.n_modes) == np.asarray(mode)[..., None, None]
     if layout.base_command:
