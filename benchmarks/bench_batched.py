@@ -4,6 +4,7 @@ Usage::
 
     python -m benchmarks.bench_batched [--seconds 1] [--batches 1,16,256,1024,4096]
         [--sizes 7,100,1000,3000,10000] [--no-peers] [--json out.json] [--plot out.png]
+    python -m benchmarks.bench_batched --replot out.json --plot out.png
 
 Prints three markdown tables (wall-clock rates, measured in this process one after another, so
 read the ratios rather than the absolute numbers on a shared machine):
@@ -25,9 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 import tracemalloc
-from collections.abc import Callable
 
 import numpy as np
 
@@ -68,12 +67,6 @@ def peak_memory_mb(n_robots: int) -> float:
     return peak / 2**20
 
 
-def _rate_timed(fn: Callable[[], float]) -> float:
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
@@ -82,7 +75,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-peers", action="store_true", help="skip MPE2 and VMAS")
     parser.add_argument("--json", default=None, help="write the results to this file")
     parser.add_argument("--plot", default=None, help="draw cost against B and N (PNG)")
+    parser.add_argument("--replot", default=None, metavar="JSON",
+                        help="only draw --plot from the results of an earlier --json run")
     args = parser.parse_args(argv)
+    if args.replot:
+        with open(args.replot) as f:
+            plot(json.load(f), args.plot or "performance.png")
+        return 0
     s = args.seconds
     res: dict = {"seconds": s, "single": {}, "batched": [], "sizes": []}
 
@@ -167,7 +166,7 @@ def plot(res: dict, path: str) -> None:
     N = np.array([r["N"] for r in sz])
     ms = np.array([1e3 / r["calls"] for r in sz])
     ax2.loglog(N, ms, "o-", label="ours: ms per step")
-    ax2.loglog(N, ms[0] * N / N[0], ":", color="grey", label="linear in N")
+    ax2.loglog(N, ms[-1] * N / N[-1], ":", color="grey", label="linear in N (through the last)")
     ax2b = ax2.twinx()
     ax2b.loglog(N, [r["peak_mb"] for r in sz], "s--", color="C3", label="peak memory [MB]")
     ax2b.set_ylabel("peak memory [MB]")
