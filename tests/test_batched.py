@@ -184,3 +184,37 @@ def test_world_step_sparse_equals_dense(monkeypatch):
         for name in world.StepInfo._fields:
             if name != "neighbors":
                 assert np.array_equal(getattr(s0, name), getattr(s1, name)), name
+
+
+@pytest.mark.parametrize("changes", [
+    dict(preset="paper-literal", integrator="euler"),  # no cut-offs: dense field at any N
+    dict(schedule=((0.5, "convoy"), (2.0, "double_line")), substeps=2),  # forced switching
+    dict(obstacles=(), leader_path=__import__(
+        "carformation_env.control.paths", fromlist=["PathSpec"]).PathSpec(
+        "sinusoid", amplitude=1.0, period=8.0)),
+])
+def test_world_batch_equals_single_for_other_scenarios(changes):
+    sc = SCEN.replace(**changes)
+    bs = batched.reset(sc, [np.random.default_rng(s) for s in range(2)])
+    singles = [world.reset(sc, np.random.default_rng(s)) for s in range(2)]
+    for _ in range(60):
+        cmd, ci = world.scripted_command(bs, sc)
+        bs, _ = world.step(bs, cmd, sc, ci)
+        for b in range(2):
+            c1, ci1 = world.scripted_command(singles[b], sc)
+            singles[b], _ = world.step(singles[b], c1, sc, ci1)
+            _same_state(batched.unstack(bs, b), singles[b])
+    if sc.schedule:
+        assert bs.mode.tolist() == [1, 1]  # double_line, the schedule's last, by t = 3 s
+
+
+def test_stable_baselines3_ppo_runs_on_the_batched_vecenv():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from carformation_env.envs.vector import sb3_backend
+
+    venv = sb3_backend(2, dict(n_robots=3, max_episode_steps=10), 0, None, True)
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0)
+    model.learn(32)
+    assert model.num_timesteps >= 32
