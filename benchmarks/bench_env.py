@@ -13,7 +13,9 @@ Prints a markdown table of steps per second (and robot-steps per second) for
 * VMAS with 7 kinematic-bicycle agents at each batch size (if ``vmas`` is installed);
 
 and the ratios of ours to the peers. Timings drift on a shared machine: quote ratios from one run.
-Timings never go into tests.
+Timings never go into tests. The batched simulator (B environments in one call), the batch sweep
+against VMAS up to B = 4,096 and the N = 7 ... 10,000 scaling table with peak memory are in
+``python -m benchmarks.bench_batched`` (``docs/performance.md``).
 """
 
 from __future__ import annotations
