@@ -215,6 +215,8 @@ class CarFormationParallelEnv(ParallelEnv):
         self._trail: np.ndarray | None = None
         self._collided: np.ndarray | None = None
         self._renderer: Any = None
+        self._rows_of: list[str] | None = None
+        self._live_rows = np.zeros(0, dtype=np.int64)
 
     # ---------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -263,8 +265,11 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"actions must have exactly one entry per live agent; missing: {missing}, "
                 f"unknown or not live: {unknown}; live agents: {self.agents}"
             )
-        rows = np.fromiter((self.agent_name_mapping[a] for a in self.agents), dtype=np.int64,
-                           count=len(self.agents))
+        if self._rows_of is not self.agents or self._live_rows.size != len(self.agents):
+            self._rows_of = self.agents
+            self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in self.agents),
+                                          dtype=np.int64, count=len(self.agents))
+        rows = self._live_rows
         try:
             a = np.asarray([actions[k] for k in self.agents], dtype=np.float64)
         except (ValueError, TypeError) as e:
@@ -310,36 +315,49 @@ class CarFormationParallelEnv(ParallelEnv):
         terminated_rows = collision if cfg.terminate_on_collision else np.zeros(
             self.n_robots, dtype=bool)
         live = self.agents
-        obs_d, rew_d, term_d, trunc_d, info_d = {}, {}, {}, {}, {}
+        # Per-agent dicts from whole-array conversions (tolist, one fancy index per entry);
+        # ``rows`` are the live agents' robot rows, in ``self.agents`` order.
         clipped_by_row = np.zeros(self.n_robots, dtype=bool)
         clipped_by_row[rows] = action_clipped
         mode_name = self._mode_names[self._world.mode]
         t = float(self._world.t)
-        for agent in live:
-            i = self.agent_name_mapping[agent]
-            obs_d[agent] = obs[i]
-            rew_d[agent] = float(reward_all[i])
-            term_d[agent] = bool(terminated_rows[i])
-            trunc_d[agent] = bool(truncate)
-            info_d[agent] = {
-                "formation_error": float(err[i]),
-                "nearest_robot_distance": float(sinfo.nearest_robot_distance[i]),
-                "nearest_obstacle_clearance": float(sinfo.nearest_obstacle_clearance[i]),
-                "collision": bool(collision[i]),
-                "body_overlap": bool(sinfo.body_overlap[i]),
-                "too_close": bool(sinfo.too_close[i]),
-                "obstacle_collision": bool(sinfo.obstacle_collision[i]),
-                "base_command": base_cmd[i].copy(),
-                "applied_command": sinfo.applied[i].copy(),
-                "saturated": bool(sinfo.saturated[i]),
-                "lagged": bool(sinfo.lagged[i]),
-                "steering_limited": bool(sinfo.steering_limited[i]),
-                "action_clipped": bool(clipped_by_row[i]),
+        obs_d = dict(zip(live, obs[rows], strict=True))
+        rew_d = dict(zip(live, reward_all[rows].tolist(), strict=True))
+        term_l = terminated_rows[rows].tolist()
+        term_d = dict(zip(live, term_l, strict=True))
+        trunc_d = dict.fromkeys(live, bool(truncate))
+        cols = (err[rows].tolist(), sinfo.nearest_robot_distance[rows].tolist(),
+                sinfo.nearest_obstacle_clearance[rows].tolist(), collision[rows].tolist(),
+                sinfo.body_overlap[rows].tolist(), sinfo.too_close[rows].tolist(),
+                sinfo.obstacle_collision[rows].tolist(), base_cmd[rows], sinfo.applied[rows],
+                sinfo.saturated[rows].tolist(), sinfo.lagged[rows].tolist(),
+                sinfo.steering_limited[rows].tolist(), clipped_by_row[rows].tolist())
+        info_d = {
+            agent: {
+                "formation_error": fe,
+                "nearest_robot_distance": nr,
+                "nearest_obstacle_clearance": no,
+                "collision": co,
+                "body_overlap": bo,
+                "too_close": tc,
+                "obstacle_collision": oc,
+                "base_command": bc,
+                "applied_command": ac,
+                "saturated": sa,
+                "lagged": la,
+                "steering_limited": sl,
+                "action_clipped": acl,
                 "obs_clipped": n_clipped,
                 "formation_mode": mode_name,
                 "time": t,
             }
-        self.agents = [a for a in live if not (term_d[a] or trunc_d[a])]
+            for agent, fe, nr, no, co, bo, tc, oc, bc, ac, sa, la, sl, acl in zip(
+                live, *cols, strict=True)
+        }
+        if truncate:
+            self.agents = []
+        elif any(term_l):
+            self.agents = [a for a, te in zip(live, term_l, strict=True) if not te]
         if self.render_mode == "human":
             self.render()
         return obs_d, rew_d, term_d, trunc_d, info_d
