@@ -3,7 +3,8 @@
 Usage::
 
     python -m benchmarks.bench_batched [--seconds 1] [--batches 1,16,256,1024,4096]
-        [--sizes 7,100,1000,3000,10000] [--no-peers] [--json out.json] [--plot out.png]
+        [--sizes 7,100,1000,3000,10000] [--no-peers] [--clock wall|cpu] [--json out.json]
+        [--plot out.png]
     python -m benchmarks.bench_batched --replot out.json --plot out.png
 
 Prints three markdown tables (wall-clock rates, measured in this process one after another, so
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 import tracemalloc
 
 import numpy as np
@@ -73,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--batches", default="1,4,16,64,256,1024,4096")
     parser.add_argument("--sizes", default="7,100,1000,3000,10000")
     parser.add_argument("--no-peers", action="store_true", help="skip MPE2 and VMAS")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="wall time, or this process's CPU time (less disturbed by other "
+                             "jobs on a shared machine; torch runs with one thread)")
     parser.add_argument("--json", default=None, help="write the results to this file")
     parser.add_argument("--plot", default=None, help="draw cost against B and N (PNG)")
     parser.add_argument("--replot", default=None, metavar="JSON",
@@ -83,7 +88,11 @@ def main(argv: list[str] | None = None) -> int:
             plot(json.load(f), args.plot or "performance.png")
         return 0
     s = args.seconds
-    res: dict = {"seconds": s, "single": {}, "batched": [], "sizes": []}
+    import benchmarks.bench_env as bench_env
+
+    bench_env.CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
+    res: dict = {"seconds": s, "clock": args.clock, "single": {}, "batched": [], "sizes": []}
+    print(f"clock: {args.clock}\n")
 
     # 1. one environment, 7 robots
     single = res["single"]

@@ -26,16 +26,21 @@ from collections.abc import Callable
 
 import numpy as np
 
+CLOCK: Callable[[], float] = time.perf_counter
+"""The clock of :func:`_rate`: wall time (default); ``time.process_time`` counts this process's
+CPU time only, which other jobs on a shared machine disturb less."""
+
 
 def _rate(fn: Callable[[], object], seconds: float, warmup: int = 5) -> float:
-    """Calls per second of ``fn`` over about ``seconds`` (after ``warmup`` calls)."""
+    """Calls per second of ``fn`` over about ``seconds`` of :data:`CLOCK` (after ``warmup``)."""
+    clock = CLOCK
     for _ in range(warmup):
         fn()
-    n, t0 = 0, time.perf_counter()
+    n, t0 = 0, clock()
     while True:
         fn()
         n += 1
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         if dt >= seconds:
             return n / dt
 
