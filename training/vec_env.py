@@ -259,8 +259,19 @@ def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
     return venv
 
 
-BACKENDS: dict[str, Callable[..., VecEnv]] = {"python": _python_backend}
-"""VecEnv factories by name; ``"python"``: :class:`ParallelVecEnv` over ``n_envs`` ParallelEnvs."""
+def _batched_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
+                     render_mode: str | None, monitor: bool) -> VecEnv:
+    from carformation_env.envs.vector import sb3_backend
+
+    return sb3_backend(n_envs, env_kwargs, seed, render_mode, monitor)
+
+
+BACKENDS: dict[str, Callable[..., VecEnv]] = {"python": _python_backend,
+                                             "batched": _batched_backend}
+"""VecEnv factories by name. ``"python"``: :class:`ParallelVecEnv` over ``n_envs`` ParallelEnvs
+(renders); ``"batched"``: :class:`carformation_env.envs.vector.CarFormationVecEnv`, all envs and
+robots in one array step (same slots, infos and episode ends, tested step for step equal; no
+rendering)."""
 
 
 def register_backend(name: str, factory: Callable[..., VecEnv]) -> None:

@@ -5,6 +5,7 @@ algo: sac
 mode: residual
 seed: 0
 timesteps: 500000
+backend: batched   # all envs and robots in one array step (carformation_env.envs.vector)
 n_envs: 2
 torch_threads: 1
 zero_init: true
