@@ -76,8 +76,7 @@ class ScriptedPolicy(Policy):
             return {a: np.zeros(2, dtype=np.float32) for a in observations}
         from baselines.scripted import ScriptedPolicy as _Scripted
 
-        # The env's world state is read, never written (it has no public accessor yet).
-        rows = _Scripted().action(env._world, env.scenario, mode)
+        rows = _Scripted().action(env.world_state, env.scenario, mode)
         return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
 
 

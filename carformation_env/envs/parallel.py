@@ -376,6 +376,15 @@ class CarFormationParallelEnv(ParallelEnv):
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         return {a: obs[self.agent_name_mapping[a]] for a in self.agents}
 
+    @property
+    def world_state(self) -> world.WorldState:
+        """The current :class:`~carformation_env.world.WorldState` (read it, do not modify it):
+        every robot's reduced state, the leader included, obstacles and the formation mode; for
+        scripted policies, evaluation and plots."""
+        if self._world is None:
+            raise RuntimeError("call reset() before reading world_state")
+        return self._world
+
     def state(self) -> np.ndarray:
         """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
         applied tau1/tau1max... see the manual; float32 in the state_space Box."""

@@ -210,3 +210,14 @@ def test_render_rgb_array():
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.std() > 0  # something is drawn
     env.close()
+
+
+def test_world_state_is_the_simulated_state():
+    env = carformation_env.parallel_env(**SHORT)
+    with pytest.raises(RuntimeError, match="reset"):
+        _ = env.world_state
+    env.reset(seed=0)
+    env.step({a: np.zeros(2) for a in env.agents})
+    W = env.world_state
+    assert W.robots.shape == (env.scenario.n_robots, 5)
+    assert float(W.t) == pytest.approx(env.scenario.dt)
