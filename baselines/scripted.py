@@ -64,7 +64,8 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
     :class:`~carformation_env.world.StepInfo` of the step t_k -> t_k+1.
     """
     steps = scenario.n_steps if max_steps is None else int(max_steps)
-    st = world.reset(scenario, np.random.default_rng(seed))
+    rng = np.random.default_rng(seed)  # the run's one generator: reset, then sensor noise
+    st = world.reset(scenario, rng)
     n, k = scenario.n_robots, st.obstacle_radii.shape[0]
     log: dict[str, Any] = {
         "t": np.zeros(steps), "robots": np.zeros((steps, n, 5)), "slot": np.zeros((steps, n, 2)),
@@ -80,7 +81,7 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         "nearest_obstacle_clearance": np.zeros((steps, n)),
     }
     for i in range(steps):
-        cmd_s, ci = world.scripted_command(st, scenario)
+        cmd_s, ci = world.scripted_command(st, scenario, rng=rng)
         cmd = cmd_s if policy is None else np.asarray(policy(st, scenario), dtype=np.float64)
         de, ae = world.relative_errors(st, scenario, ci.slot)
         log["t"][i] = st.t

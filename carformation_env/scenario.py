@@ -1,8 +1,10 @@
 """``Scenario``: a frozen, validated description of one run, with a dict round trip.
 
 A scenario says what is simulated (robots, formations, leader path, obstacles, parameter preset,
-time step, duration, vehicle and actuator parameters, integrator, initial perturbation); how it is
-exposed to learners (which robots are agents, rewards) belongs to the environment's config.
+time step, duration, vehicle and actuator parameters, integrator, initial perturbation, and the
+evaluation suite's additions to the paper: the vehicle parameters the controller assumes, which
+may differ from the true ones, and noise on what each follower measures of its predecessor); how
+it is exposed to learners (which robots are agents, rewards) belongs to the environment's config.
 
 ``Scenario.from_dict(d)`` accepts the nested plain-data dict produced by ``to_dict()`` (so JSON or
 YAML files work); unknown keys raise ``ValueError`` naming the key and listing the allowed ones,
@@ -26,6 +28,7 @@ __all__ = [
     "ObstacleSpec",
     "RandomObstacleSpec",
     "PerturbationSpec",
+    "SensorNoiseSpec",
     "Scenario",
     "paper_scenario",
 ]
@@ -169,6 +172,45 @@ class PerturbationSpec:
 
 
 @dataclass(frozen=True)
+class SensorNoiseSpec:
+    """Additive Gaussian noise on what each follower measures of its predecessor (not in the
+    paper; an addition for the evaluation suite).
+
+    At every call of :func:`carformation_env.world.scripted_command`, each follower's measurement
+    of its predecessor's centre position, heading, centre velocity and measured acceleration gets
+    independent zero-mean Gaussian noise with these standard deviations, drawn from the
+    environment's ``np.random.Generator`` (one ``standard_normal((N, 7))`` draw per environment
+    and call; the leader's row is not used). The controller builds the slot and its feed-forward
+    from the noisy measurement; the plant, the collision reports and the formation error stay
+    exact. All zeros means no noise (and no draws).
+    """
+
+    position: float = 0.0
+    """[m], std of each of the x and y components of the predecessor's measured position."""
+    velocity: float = 0.0
+    """[m/s], std of each component of the predecessor's measured velocity."""
+    heading: float = 0.0
+    """[rad], std of the predecessor's measured heading theta."""
+    acceleration: float = 0.0
+    """[m/s^2], std of each component of the predecessor's measured acceleration (the
+    feed-forward of the slot's desired acceleration)."""
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity", "heading", "acceleration"):
+            _set(self, name, _real("SensorNoiseSpec", name, getattr(self, name), nonneg=True))
+
+    @property
+    def active(self) -> bool:
+        """True if any standard deviation is > 0."""
+        return any(v > 0 for v in (self.position, self.velocity, self.heading,
+                                   self.acceleration))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data dict."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One run: robots, formations, leader path, obstacles, parameters, timing."""
 
@@ -194,7 +236,13 @@ class Scenario:
     duration: float = 70.0
     """[s], run length (the formation needs 65-70 s to settle after the obstacles, spec 6-7)."""
     vehicle: VehicleParams = field(default_factory=VehicleParams)
-    """Rigid-body parameters of every robot."""
+    """Rigid-body parameters of every robot: the true ones, used by the dynamics (the plant),
+    the body-overlap checks and the observations."""
+    controller_vehicle: VehicleParams | None = None
+    """The vehicle parameters the scripted controller assumes (model mismatch; not in the
+    paper): the feedback linearization of eq (10) (and the ``"acceleration"`` action mode's), the
+    predecessors' measured accelerations computed from state and applied input, and the field's
+    force-to-acceleration 1/M of eq (21). None: the true ``vehicle`` (no mismatch)."""
     actuator: ActuatorParams = field(default_factory=ActuatorParams)
     """Actuator limits and lag."""
     integrator: str = "rk4"
@@ -206,6 +254,10 @@ class Scenario:
     schedule: tuple[tuple[float, str], ...] = ()
     """Forced formation changes ((time [s], formation name), ...), sorted by time. When non-empty
     it replaces the automatic switching."""
+    sensor_noise: SensorNoiseSpec | None = None
+    """Noise on each follower's measurement of its predecessor (not in the paper; see
+    :class:`SensorNoiseSpec`). None (or all zeros): exact measurements. When active,
+    ``world.scripted_command`` needs the environment's generator (``rng=``)."""
 
     def __post_init__(self) -> None:
         o = "Scenario"
@@ -250,6 +302,13 @@ class Scenario:
         _set(self, "duration", _real(o, "duration", self.duration, positive=True))
         if not isinstance(self.vehicle, VehicleParams):
             raise ValueError(f"{o}.vehicle must be a VehicleParams")
+        if self.controller_vehicle is not None and not isinstance(self.controller_vehicle,
+                                                                  VehicleParams):
+            raise ValueError(f"{o}.controller_vehicle must be a VehicleParams or None, got "
+                             f"{self.controller_vehicle!r}")
+        if self.sensor_noise is not None and not isinstance(self.sensor_noise, SensorNoiseSpec):
+            raise ValueError(f"{o}.sensor_noise must be a SensorNoiseSpec or None, got "
+                             f"{self.sensor_noise!r}")
         if not isinstance(self.actuator, ActuatorParams):
             raise ValueError(f"{o}.actuator must be an ActuatorParams")
         if self.integrator not in METHODS:
@@ -275,6 +334,16 @@ class Scenario:
         if any(b[0] < a[0] for a, b in zip(sched, sched[1:], strict=False)):
             raise ValueError(f"{o}.schedule must be sorted by time, got {sched}")
         _set(self, "schedule", tuple(sched))
+
+    @property
+    def assumed_vehicle(self) -> VehicleParams:
+        """The vehicle parameters the controller uses: ``controller_vehicle``, else ``vehicle``."""
+        return self.vehicle if self.controller_vehicle is None else self.controller_vehicle
+
+    @property
+    def noisy(self) -> bool:
+        """True if ``sensor_noise`` is set with a standard deviation > 0."""
+        return self.sensor_noise is not None and self.sensor_noise.active
 
     @property
     def n_steps(self) -> int:
@@ -309,6 +378,9 @@ class Scenario:
             "substeps": self.substeps,
             "perturbation": self.perturbation.to_dict(),
             "schedule": [[t, nm] for t, nm in self.schedule],
+            "controller_vehicle": None if self.controller_vehicle is None
+            else dataclasses.asdict(self.controller_vehicle),
+            "sensor_noise": None if self.sensor_noise is None else self.sensor_noise.to_dict(),
         }
 
     @classmethod
@@ -329,6 +401,12 @@ class Scenario:
                     RandomObstacleSpec, kw["random_obstacles"], "random_obstacles")
             if "vehicle" in kw:
                 kw["vehicle"] = _simple_from_dict(VehicleParams, kw["vehicle"], "vehicle")
+            if kw.get("controller_vehicle") is not None:
+                kw["controller_vehicle"] = _simple_from_dict(
+                    VehicleParams, kw["controller_vehicle"], "controller_vehicle")
+            if kw.get("sensor_noise") is not None:
+                kw["sensor_noise"] = _simple_from_dict(SensorNoiseSpec, kw["sensor_noise"],
+                                                       "sensor_noise")
             if "actuator" in kw:
                 kw["actuator"] = _simple_from_dict(ActuatorParams, kw["actuator"], "actuator")
             if "perturbation" in kw:

@@ -21,10 +21,16 @@ findings; every deviation is listed in docs/paper-reproduction.md):
   (:mod:`carformation_env.control.switching`);
 - desired velocity and acceleration are the predecessor's measured ones, plus the blend's terms
   (no theta-dot feed-forward, errata 18 and 20); the measured acceleration of a robot is that of
-  its current state under the input it applied over the last step (what an accelerometer reads);
+  its current state under the input it applied over the last step, computed with the vehicle
+  parameters the controller assumes (``scenario.assumed_vehicle``; the true ones unless
+  ``scenario.controller_vehicle`` sets a model mismatch);
+- with ``scenario.sensor_noise``, each follower's measurement of its predecessor (position,
+  heading, velocity, acceleration) carries Gaussian noise drawn from the generator passed as
+  ``rng`` (the environment's own; never the global RNG); the plant and the reports stay exact;
 - the field of eq (21), corrected (erratum 21), is added to the desired acceleration of every
   robot, the leader included;
-- eq (8)-(10) in closed form give the command (before the actuators).
+- eq (8)-(10) in closed form give the command (before the actuators), with the assumed vehicle
+  parameters (as is the field's 1/M).
 
 ``step`` then applies the actuator chain, integrates, moves the obstacles and decides the
 formation for the next step from the switching signal (section 7).
@@ -83,6 +89,7 @@ __all__ = [
     "formation_slots",
     "relative_errors",
     "measured_acceleration",
+    "sensor_noise",
     "mode_names",
     "neighbor_pairs",
     "pair_radius",
@@ -162,11 +169,16 @@ class ControlInfo(NamedTuple):
     velocity: np.ndarray
     """``(N, 2)`` [m/s], measured centre velocities."""
     acceleration: np.ndarray
-    """``(N, 2)`` [m/s^2], measured centre accelerations (current state, last applied input)."""
+    """``(N, 2)`` [m/s^2], measured centre accelerations (current state, last applied input,
+    the controller's ``scenario.assumed_vehicle``; without the sensor noise)."""
     blend: float
     """Blend progress q in [0, 1] since the last switch (1: the slots are the formation's)."""
     command: np.ndarray
     """``(N, 2)`` [N, rad/s], the scripted command (before the actuators)."""
+    measured_predecessor: np.ndarray
+    """``(N, 7)`` what each follower measured of its predecessor [x m, y m, theta rad, vx m/s,
+    vy m/s, ax m/s^2, ay m/s^2] (with ``scenario.sensor_noise``, noisy; the leader's row is its
+    own exact state, unused)."""
 
 
 class StepInfo(NamedTuple):
@@ -400,8 +412,10 @@ def _switch_state(state: WorldState) -> SwitchState:
 
 
 def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
-                  vel=None, acc=None, rate=1.0):
-    """Slots (and, given vel/acc, desired velocity and acceleration), ``(..., N, 2)`` each."""
+                  vel=None, acc=None, rate=1.0, noise=None):
+    """Slots ``(..., N, 2)``; given vel/acc, ``(slot, desired velocity, desired acceleration,
+    measured predecessor (..., N, 7))``, the predecessor's measurement plus ``noise``
+    ``(..., N, 7)`` if given (columns as ``ControlInfo.measured_predecessor``)."""
     if robots.ndim == 2:
         # One environment: evaluated as a batch of one and the axis dropped, because numpy
         # scalars take other code paths than arrays (x ** 2 on a float64 scalar calls pow and
@@ -409,16 +423,60 @@ def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
         out = _slot_targets(ctx, robots[None], mode, blend_offset[None],
                             np.asarray([blend_elapsed], dtype=np.float64),
                             None if vel is None else vel[None],
-                            None if acc is None else acc[None], np.asarray([rate]))
+                            None if acc is None else acc[None], np.asarray([rate]),
+                            None if noise is None else noise[None])
         return out[0] if vel is None else tuple(a[0] for a in out)
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
     pr = _rows(robots, pi)
     pv = _rows(vel, pi) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
     pa = _rows(acc, pi) if acc is not None else pv
-    slot, vd, ad = blend_targets(pr[..., :2], pr[..., 2], pv, pa, blend_offset,
+    pp, pth = pr[..., :2], pr[..., 2]
+    if noise is not None:  # what the follower measures of its predecessor
+        pp = pp + noise[..., 0:2]
+        pth = pth + noise[..., 2]
+        pv = pv + noise[..., 3:5]
+        pa = pa + noise[..., 5:7]
+    slot, vd, ad = blend_targets(pp, pth, pv, pa, blend_offset,
                                  ctx.offsets[mode], blend_elapsed,
                                  ctx.preset.switching.blend_time, rate)
-    return slot if vel is None else (slot, vd, ad)
+    if vel is None:
+        return slot
+    return slot, vd, ad, np.concatenate((pp, pth[..., None], pv, pa), axis=-1)
+
+
+def _check_rng(rng) -> np.random.Generator:
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    return rng
+
+
+def sensor_noise(state: WorldState, scenario: Scenario, rng) -> np.ndarray | None:
+    """The noise ``(..., N, 7)`` on each follower's measurement of its predecessor (columns as
+    ``ControlInfo.measured_predecessor``; zero rows for the leader), or None without noise.
+
+    One ``standard_normal((N, 7))`` draw from ``rng`` per environment, scaled by the stds of
+    ``scenario.sensor_noise``; for a batch ``rng`` is a sequence of B generators, environment b
+    drawing from ``rng[b]`` (so a batch equals its single environments bit for bit).
+    """
+    if not scenario.noisy:
+        return None
+    if rng is None:
+        raise ValueError("scenario.sensor_noise is set: pass rng= (the environment's "
+                         "np.random.Generator; for a batch, a sequence of one per environment)")
+    robots = state.robots
+    n = robots.shape[-2]
+    if robots.ndim == 3:
+        if isinstance(rng, np.random.Generator) or len(rng) != robots.shape[0]:
+            raise ValueError(f"rng must be a sequence of {robots.shape[0]} generators (one per "
+                             f"environment of the batch), got {rng!r}")
+        z = np.stack([_check_rng(r).standard_normal((n, 7)) for r in rng])
+    else:
+        z = _check_rng(rng).standard_normal((n, 7))
+    sn = scenario.sensor_noise
+    std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
+                    sn.acceleration, sn.acceleration])
+    follower = _context(scenario).tables.predecessor[state.mode] >= 0
+    return z * std * follower[..., None]
 
 
 def _pairs_for(ctx: _Context, robots, neighbors):
@@ -430,16 +488,20 @@ def _pairs_for(ctx: _Context, robots, neighbors):
     return neighbors
 
 
-def scripted_command(state: WorldState, scenario: Scenario, neighbors=None
+def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=None
                      ) -> tuple[np.ndarray, ControlInfo]:
     """The paper's controller for every robot: command ``(..., N, 2)`` before actuators, and info.
 
     ``neighbors``: the ``StepInfo.neighbors`` of the step that produced ``state``, if at hand
     (large formations: saves the neighbour search; the result is the same either way).
+    ``rng``: the environment's ``np.random.Generator`` (a sequence of B for a batch), from which
+    the sensor noise is drawn; required when ``scenario.sensor_noise`` is active (else unused).
+    The controller uses ``scenario.assumed_vehicle`` (eq 10, measured accelerations, the field's
+    1/M).
     """
     ctx = _context(scenario)
     pre = ctx.preset
-    veh = scenario.vehicle
+    veh = scenario.assumed_vehicle
     robots = state.robots
     batched = robots.ndim == 3
     pos = robots[..., :2]
@@ -447,8 +509,9 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None
     acc = measured_acceleration(robots, state.applied, veh)
     lp, lv, la = path_eval(scenario.leader_path, state.t)
     rate = _scalar(blend_rate(vel[..., 0, :], lv, pre.switching), batched)
-    slot, vd, ad = _slot_targets(ctx, robots, state.mode, state.blend_offset,
-                                 state.blend_elapsed, vel, acc, rate)
+    noise = sensor_noise(state, scenario, rng)
+    slot, vd, ad, meas = _slot_targets(ctx, robots, state.mode, state.blend_offset,
+                                       state.blend_elapsed, vel, acc, rate, noise)
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
@@ -469,6 +532,7 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None
         obstacle_force=fr.obstacle_force,
         obstacle_force_sum=_scalar(fr.obstacle_force_sum, batched),
         velocity=vel, acceleration=acc, blend=blend, command=command,
+        measured_predecessor=meas,
     )
     return command, info
 

@@ -8,13 +8,27 @@ import pytest
 import carformation_env
 from carformation_env import batched, world
 from carformation_env.envs.vector import INFO_KEYS, BatchedCore
-from carformation_env.scenario import PerturbationSpec, RandomObstacleSpec, paper_scenario
+from carformation_env.params import VehicleParams
+from carformation_env.scenario import (
+    PerturbationSpec,
+    RandomObstacleSpec,
+    SensorNoiseSpec,
+    paper_scenario,
+)
 
 # Random (moving) obstacles and a perturbation make every environment different; the blend,
 # the switching and the field all act within the first 120 steps.
 SCEN = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1),
                       random_obstacles=RandomObstacleSpec(count=2, region=(2, 8, -2, 2),
                                                           speed_range=(0.0, 0.3)))
+# The same with model mismatch (true M, I +30% of what the controller assumes) and sensor noise
+# drawn from each environment's generator.
+NOISY = SCEN.replace(vehicle=VehicleParams(mass=7.8, inertia=0.0845),
+                     controller_vehicle=VehicleParams(),
+                     sensor_noise=SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05))
+_NOISY_KW = dict(vehicle={"mass": 7.8, "inertia": 0.0845}, controller_vehicle={},
+                 sensor_noise={"position": 0.02, "velocity": 0.02, "heading": 0.0175,
+                               "acceleration": 0.05})
 
 
 def _same_state(a: world.WorldState, b: world.WorldState) -> None:
@@ -28,7 +42,9 @@ def _same_state(a: world.WorldState, b: world.WorldState) -> None:
             assert np.array_equal(x, y), name
 
 
-def test_world_batch_equals_single_runs_with_partial_reset():
+@pytest.mark.parametrize("sc", [SCEN, NOISY], ids=["exact", "noisy_mismatched"])
+def test_world_batch_equals_single_runs_with_partial_reset(sc):
+    SCEN = sc  # noqa: N806 - the test body reads the module's name
     B = 3
     rngs = [np.random.default_rng(s) for s in range(B)]
     ref_rngs = [np.random.default_rng(s) for s in range(B)]
@@ -39,11 +55,11 @@ def test_world_batch_equals_single_runs_with_partial_reset():
         if k == 70:  # env 1 restarts from its own generator; the others go on
             bs = batched.reset_envs(bs, SCEN, rngs, [1])
             singles[1] = world.reset(SCEN, ref_rngs[1])
-        cmd, ci = world.scripted_command(bs, SCEN)
+        cmd, ci = world.scripted_command(bs, SCEN, rng=rngs)
         bs, si = world.step(bs, cmd, SCEN, ci)
         switched |= si.switched
         for b in range(B):
-            c1, ci1 = world.scripted_command(singles[b], SCEN)
+            c1, ci1 = world.scripted_command(singles[b], SCEN, rng=ref_rngs[b])
             assert np.array_equal(c1, cmd[b])
             singles[b], si1 = world.step(singles[b], c1, SCEN, ci1)
             _same_state(batched.unstack(bs, b), singles[b])
@@ -89,6 +105,15 @@ def test_env_core_equals_parallel_envs_bit_for_bit(mode):
               random_obstacles={"count": 2, "region": [2, 8, -2, 2], "speed_range": [0, 0.3]},
               max_episode_steps=1000)
     _rollout_pair(kw, 3, 40 if mode != "residual" else 90, reset_at=((2, 25),))
+
+
+@pytest.mark.parametrize("mode", ["residual", "acceleration"])
+def test_env_core_equals_parallel_envs_with_noise_and_mismatch(mode):
+    kw = dict(action_mode=mode, perturbation={"position": 0.2, "heading": 0.1},
+              max_episode_steps=1000, **_NOISY_KW)
+    core, envs = _rollout_pair(kw, 3, 40, reset_at=((1, 15),))
+    assert core.scenario.noisy and core.scenario.assumed_vehicle.mass == 6.0
+    assert not np.array_equal(core.world.robots[0], core.world.robots[2])
 
 
 def test_env_core_large_formation_sparse_path_equals_parallel_env():

@@ -262,6 +262,7 @@ def observe(
     base_command_norm: np.ndarray | None = None,
     pairs=None,
     velocity: np.ndarray | None = None,
+    measured_predecessor: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | int]:
     """All robots' observations, ``(..., N, layout.size)`` float32, and the clipped-entry count.
 
@@ -279,6 +280,10 @@ def observe(
             used above :data:`DENSE_LIMIT` robots instead of a new search.
         velocity: optional ``(..., N, 2)`` centre velocities of ``robots``
             (``center_velocity(robots)``, e.g. ``ControlInfo.velocity``), to save recomputing.
+        measured_predecessor: optional ``(..., N, 7)`` each robot's measurement of its
+            predecessor [x, y, theta, vx, vy, ax, ay] (``ControlInfo.measured_predecessor``,
+            noisy with sensor noise); the ``pred_*`` entries then use it instead of the exact
+            state.
 
     Returns:
         ``(obs, n_clipped)``; ``n_clipped`` is an int, or ``(...)`` ints with batch axes.
@@ -302,11 +307,16 @@ def observe(
     pidx = np.broadcast_to(np.where(predecessor >= 0, predecessor, 0), lead + (n,))
     hp = has_pred[..., None]
     nl = len(lead)
-    p_pos = _take(pos, pidx, nl)
-    p_vel = _take(vel, pidx, nl)
+    if measured_predecessor is None:
+        p_pos = _take(pos, pidx, nl)
+        p_vel = _take(vel, pidx, nl)
+        p_th = _take(th, pidx, nl)
+    else:
+        m = np.asarray(measured_predecessor, dtype=np.float64)
+        p_pos, p_th, p_vel = m[..., 0:2], m[..., 2], m[..., 3:5]
     _body_into(out[..., sl["pred_position"]], p_pos - pos, ct, st)
     _body_into(out[..., sl["pred_velocity"]], p_vel - vel, ct, st)
-    dth = _take(th, pidx, nl) - th
+    dth = p_th - th
     out[..., sl["pred_heading"].start] = np.cos(dth)
     out[..., sl["pred_heading"].start + 1] = np.sin(dth)
     if not has_pred.all():

@@ -26,7 +26,8 @@ ones the scripted controller tracks.
   run bit for bit.
 * `"torque"`: `tau = a * (tau1max, tau2max)`, then the actuator chain.
 * `"acceleration"`: `a * acceleration_scale` [m/s^2] is the V of eq (8)/(11), turned into
-  torques by the feedback linearization of eq (10) (closed form, spec section 3).
+  torques by the feedback linearization of eq (10) (closed form, spec section 3), with the
+  vehicle parameters the controller assumes (`controller_vehicle`, default the true ones).
 
 Actions outside [-1, 1] are clipped and reported (`info["action_clipped"]`); a NaN or infinite
 action, a wrong shape, a missing or an unknown agent key raises `ValueError`.
@@ -74,6 +75,14 @@ Unknown keys raise `ValueError` naming the key.
 ## Version history
 
 * v0: initial release.
+* v0, addition (issue 5's suite): the scenario fields `controller_vehicle` (model mismatch: the
+  scripted controller, the `"acceleration"` mode's linearization and the field's 1/M use these
+  parameters, the dynamics the true `vehicle`) and `sensor_noise` (Gaussian noise on what each
+  follower measures of its predecessor, drawn from the env's generator made in
+  `reset(seed=...)`). With noise, the observation's `pred_position`, `pred_velocity` and
+  `pred_heading` are the same noisy measurement the controller uses (and `slot_*` follow from
+  it); everything else in the observation, the rewards and the infos is exact. Defaults
+  (None) leave every run bit-identical to before.
 """
 
 from __future__ import annotations
@@ -133,15 +142,19 @@ def step_rewards(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a) -> np.n
 
 def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, limits,
                   cfg: EnvConfig, body_radius: float, pairs=None):
-    """Every robot's observation ``(..., N, D)`` float32 and the clipped-entry count."""
+    """Every robot's observation ``(..., N, D)`` float32 and the clipped-entry count.
+
+    With sensor noise the ``pred_*`` entries are the controller's noisy measurement of the
+    predecessor (``ctl.measured_predecessor``); otherwise they come from the exact state."""
     base_norm = base / limits if layout.base_command else None
+    meas = ctl.measured_predecessor if cfg.scenario.noisy else None
     obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
     return observe(
         layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
         obstacles, W.obstacle_velocities, W.mode, body_radius=body_radius,
         wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
         robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
-        velocity=ctl.velocity)
+        velocity=ctl.velocity, measured_predecessor=meas)
 
 
 def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
@@ -242,7 +255,8 @@ class CarFormationParallelEnv(ParallelEnv):
         self._steps = 0
         self._collided = np.zeros(self.n_robots, dtype=bool)
         self.agents = list(self.possible_agents)
-        self._base, self._ctl = world.scripted_command(self._world, self.scenario)
+        self._base, self._ctl = world.scripted_command(self._world, self.scenario,
+                                                       rng=self._rng)
         if self.render_mode is not None:
             self._trail = np.repeat(self._world.robots[None, :, :2], 1, axis=0)
         obs, n_clipped = self._observe()
@@ -294,14 +308,14 @@ class CarFormationParallelEnv(ParallelEnv):
         action_clipped = np.any(clipped_a != a, axis=1)
         cfg = self.config
         command = actions_to_command(self._base, self._world.robots, rows, clipped_a, cfg,
-                                     self._limits, self._residual_scale, self.scenario.vehicle,
-                                     self._u_min)
+                                     self._limits, self._residual_scale,
+                                     self.scenario.assumed_vehicle, self._u_min)
         base_cmd = self._base
         self._world, sinfo = world.step(self._world, command, self.scenario, self._ctl)
         self._steps += 1
         self._collided = sinfo.collision
         self._base, self._ctl = world.scripted_command(self._world, self.scenario,
-                                                       sinfo.neighbors)
+                                                       sinfo.neighbors, rng=self._rng)
         if self._trail is not None:
             self._trail = np.concatenate((self._trail[-(_TRAIL - 1):],
                                           self._world.robots[None, :, :2]))

@@ -149,7 +149,8 @@ class BatchedCore:
             if s is not None or self.rngs[b] is None:
                 self.rngs[b] = np.random.default_rng(s)
         sub = batched.stack([world.reset(self.scenario, self.rngs[b]) for b in idx.tolist()])
-        base, ctl = world.scripted_command(sub, self.scenario)
+        base, ctl = world.scripted_command(sub, self.scenario,
+                                           rng=[self.rngs[b] for b in idx.tolist()])
         obs, n_clipped = observe_world(self._layout, sub, ctl, base, self._limits, self.config,
                                        self._body_radius)
         if indices is None or self.world is None:
@@ -185,10 +186,12 @@ class BatchedCore:
         rows = self.rows
         base_cmd = self.base
         command = actions_to_command(base_cmd, self.world.robots, rows, clipped_a, cfg,
-                                     self._limits, self._residual_scale, sc.vehicle, self._u_min)
+                                     self._limits, self._residual_scale, sc.assumed_vehicle,
+                                     self._u_min)
         self.world, sinfo = world.step(self.world, command, sc, self.ctl)
         self.steps += 1
-        self.base, self.ctl = world.scripted_command(self.world, sc, sinfo.neighbors)
+        self.base, self.ctl = world.scripted_command(self.world, sc, sinfo.neighbors,
+                                                     rng=self.rngs)
         obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base,
                                        self._limits, cfg, self._body_radius,
                                        self._pairs_ok(sinfo.neighbors))
