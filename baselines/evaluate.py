@@ -16,9 +16,11 @@ intervals; matplotlib imported only there), and prints the table.
 "family_kwargs"}``. A family draws per-seed obstacle placements from its own generator. The
 default suite: the plain paper run; actuator lag 0.2 s and 0.3 s (``actuator.lag_time_constant``)
 with a small initial perturbation; offsets of the paper's obstacles with and without the flanking
-pair; and an obstacle crossing the formation at 0.5 m/s at a seeded time and side. Model mismatch
-(controller mass/inertia +-30%) and sensor noise are not in the suite: the world has no support for
-them yet.
+pair; an obstacle crossing the formation at 0.5 m/s at a seeded time and side; model mismatch (the
+true mass and inertia 30% above or below Table 1's, which the controller assumes:
+``vehicle`` vs ``controller_vehicle``); and sensor noise on what each follower measures of its
+predecessor (``sensor_noise``: 2 cm, 2 cm/s, 1 deg, 0.05 m/s^2). The mismatch and noise entries
+start from the same small initial perturbation as the lag entries.
 
 **Held-out seeds.** Evaluation seed ``s`` resets the env with ``EVAL_SEED_BASE + s`` and draws its
 placement from ``np.random.default_rng([EVAL_SEED_BASE, s, crc32(family name)])`` (so entries
@@ -70,6 +72,8 @@ EVAL_SEED_BASE = 1_000_000_000
 """Evaluation seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below it."""
 
 _PERT = {"position": 0.1, "heading": 0.05}
+_TABLE1 = {"mass": 6.0, "inertia": 0.065}  # what the controller assumes (Table 1)
+_NOISE = {"position": 0.02, "velocity": 0.02, "heading": math.radians(1.0), "acceleration": 0.05}
 _PAPER_OBSTACLES = (((8.4, 0.1), 0.3), ((10.5, 2.3), 0.4), ((10.5, -2.3), 0.4))
 
 
@@ -116,6 +120,11 @@ SUITES: dict[str, list[dict[str, Any]]] = {
          "family_kwargs": {"flanking": False}},
         {"name": "crossing_0.5", "env": {"duration": 50.0}, "family": "crossing",
          "family_kwargs": {"speed": 0.5}},
+        {"name": "mismatch_+30", "env": {"vehicle": {"mass": 7.8, "inertia": 0.0845},
+                                         "controller_vehicle": _TABLE1, "perturbation": _PERT}},
+        {"name": "mismatch_-30", "env": {"vehicle": {"mass": 4.2, "inertia": 0.0455},
+                                         "controller_vehicle": _TABLE1, "perturbation": _PERT}},
+        {"name": "sensor_noise", "env": {"sensor_noise": _NOISE, "perturbation": _PERT}},
     ],
 }
 """Named suites: lists of scenario entries (see the module docstring)."""

@@ -175,3 +175,17 @@ def test_compare_pairs_episodes_and_reports_the_change(tmp_path):
     assert ev.main(["--compare", str(tmp_path / "a"), str(tmp_path / "b"),
                     "--out", str(tmp_path / "c")]) == 0
     assert "random" in (tmp_path / "c" / "compare.md").read_text()
+
+
+def test_suite_mismatch_and_noise_entries():
+    entries = {e["name"]: e for e in ev.SUITES["default"]}
+    for name, factor in (("mismatch_+30", 1.3), ("mismatch_-30", 0.7)):
+        sc = carformation_env.parallel_env(**ev.scenario_kwargs(entries[name], 0)).scenario
+        assumed = sc.assumed_vehicle
+        assert (assumed.mass, assumed.inertia) == (6.0, 0.065)  # Table 1
+        assert sc.vehicle.mass == pytest.approx(factor * 6.0)
+        assert sc.vehicle.inertia == pytest.approx(factor * 0.065)
+    sc = carformation_env.parallel_env(**ev.scenario_kwargs(entries["sensor_noise"], 0)).scenario
+    sn = sc.sensor_noise
+    assert sc.noisy and (sn.position, sn.velocity) == (0.02, 0.02)
+    assert sn.heading == pytest.approx(np.radians(1.0))
