@@ -74,9 +74,12 @@ class ScriptedPolicy(Policy):
         mode = env.config.action_mode
         if mode == "residual":
             return {a: np.zeros(2, dtype=np.float32) for a in observations}
-        from baselines.scripted import ScriptedPolicy as _Scripted
-
-        rows = _Scripted().action(env.world_state, env.scenario, mode)
+        # The env has already evaluated the controller at this state (with its own sensor-noise
+        # draw, if any): express that command in the env's action mode.
+        if mode == "torque":
+            rows = np.clip(env.base_command / np.asarray(env.scenario.actuator.limits), -1, 1)
+        else:  # "acceleration": the env commands V = a * acceleration_scale
+            rows = np.clip(env.control_info.V / env.config.acceleration_scale, -1, 1)
         return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
 
 

@@ -27,16 +27,19 @@ __all__ = ["ScriptedPolicy", "rollout"]
 class ScriptedPolicy:
     """The paper's scripted controller (feedback linearisation + formation chain + field)."""
 
-    def __call__(self, state: world.WorldState, scenario: Scenario) -> np.ndarray:
-        """Command ``(N, 2)`` [tau1 N, tau2 rad/s] before the actuators."""
-        return world.scripted_command(state, scenario)[0]
+    def __call__(self, state: world.WorldState, scenario: Scenario,
+                 rng: np.random.Generator | None = None) -> np.ndarray:
+        """Command ``(N, 2)`` [tau1 N, tau2 rad/s] before the actuators (``rng`` draws the
+        scenario's sensor noise, if it has any)."""
+        return world.scripted_command(state, scenario, rng=rng)[0]
 
-    def command(self, state: world.WorldState, scenario: Scenario):
+    def command(self, state: world.WorldState, scenario: Scenario,
+                rng: np.random.Generator | None = None):
         """``(command, ControlInfo)`` as :func:`carformation_env.world.scripted_command`."""
-        return world.scripted_command(state, scenario)
+        return world.scripted_command(state, scenario, rng=rng)
 
     def action(self, state: world.WorldState, scenario: Scenario,
-               mode: str = "torque") -> np.ndarray:
+               mode: str = "torque", rng: np.random.Generator | None = None) -> np.ndarray:
         """The scripted command expressed in an environment action mode, ``(N, 2)``.
 
         ``"torque"``: command / (tau1max, tau2max), clipped to [-1, 1] (the env rescales it and
@@ -45,7 +48,7 @@ class ScriptedPolicy:
         """
         if mode == "residual":
             return np.zeros((scenario.n_robots, 2))
-        cmd, info = world.scripted_command(state, scenario)
+        cmd, info = world.scripted_command(state, scenario, rng=rng)
         if mode == "torque":
             lim = np.asarray(scenario.actuator.limits)
             return np.clip(cmd / lim, -1.0, 1.0)

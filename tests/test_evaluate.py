@@ -189,3 +189,22 @@ def test_suite_mismatch_and_noise_entries():
     sn = sc.sensor_noise
     assert sc.noisy and (sn.position, sn.velocity) == (0.02, 0.02)
     assert sn.heading == pytest.approx(np.radians(1.0))
+
+
+@pytest.mark.parametrize("mode", ["torque", "acceleration"])
+def test_scripted_policy_reproduces_the_scripted_run_in_every_mode(mode):
+    kw = dict(obstacles=[], perturbation={"position": 0.02, "heading": 0.01},
+              max_episode_steps=200)
+    ref = carformation_env.parallel_env(action_mode="residual", **kw)
+    env = carformation_env.parallel_env(action_mode=mode, **kw)
+    ref.reset(seed=4)
+    obs, _ = env.reset(seed=4)
+    pol = ScriptedPolicy()
+    pol.reset(env, seed=4)
+    moved = 0.0
+    while env.agents:
+        ref.step({a: np.zeros(2) for a in ref.agents})
+        obs, *_ = env.step(pol.act(obs))
+        moved = max(moved, float(np.abs(env.base_command).max()))
+    assert moved > 1e-3  # the controller did act
+    np.testing.assert_allclose(env.world_state.robots, ref.world_state.robots, atol=1e-6)

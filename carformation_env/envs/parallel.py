@@ -399,6 +399,22 @@ class CarFormationParallelEnv(ParallelEnv):
             raise RuntimeError("call reset() before reading world_state")
         return self._world
 
+    @property
+    def base_command(self) -> np.ndarray:
+        """The scripted controller's command ``(N, 2)`` [N, rad/s] at the current state, before
+        the actuators: what a zero residual applies (a copy)."""
+        if self._base is None:
+            raise RuntimeError("call reset() before reading base_command")
+        return self._base.copy()
+
+    @property
+    def control_info(self) -> world.ControlInfo:
+        """The scripted controller's :class:`~carformation_env.world.ControlInfo` at the current
+        state (slots, desired accelerations, the V of eq 8, ...); read it, do not modify it."""
+        if self._ctl is None:
+            raise RuntimeError("call reset() before reading control_info")
+        return self._ctl
+
     def state(self) -> np.ndarray:
         """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
         applied tau1/tau1max... see the manual; float32 in the state_space Box."""
