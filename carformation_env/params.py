@@ -24,11 +24,15 @@ __all__ = [
 ]
 
 
-def check_positive(owner: str, name: str, value: float) -> None:
-    """Raise ``ValueError`` unless ``value`` is a finite number > 0."""
+def check_positive(owner: str, name: str, value: float, *, allow_inf: bool = False) -> None:
+    """Raise ``ValueError`` unless ``value`` is a finite number > 0 (or +inf, with
+    ``allow_inf``, for limits that may be switched off)."""
     if not isinstance(value, (int, float)) or isinstance(value, bool):
         raise TypeError(f"{owner}.{name} must be a real number, got {type(value).__name__}")
-    if not math.isfinite(value) or value <= 0:
+    if allow_inf:
+        if math.isnan(value) or value <= 0:
+            raise ValueError(f"{owner}.{name} must be > 0 (inf allowed), got {value!r}")
+    elif not math.isfinite(value) or value <= 0:
         raise ValueError(f"{owner}.{name} must be finite and > 0, got {value!r}")
 
 

@@ -41,13 +41,6 @@ __all__ = [
 ]
 
 
-def _check_pos_or_inf(owner: str, name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool):
-        raise TypeError(f"{owner}.{name} must be a real number, got {type(value).__name__}")
-    if math.isnan(value) or value <= 0:
-        raise ValueError(f"{owner}.{name} must be > 0 (inf allowed), got {value!r}")
-
-
 @dataclass(frozen=True)
 class ControllerParams:
     """Feedback-linearising tracking controller, eq (8)-(10) (spec section 3)."""
@@ -72,7 +65,8 @@ class ControllerParams:
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "k3", "k4", "u_min"):
             check_positive("ControllerParams", name, getattr(self, name))
-        _check_pos_or_inf("ControllerParams", "position_error_bound", self.position_error_bound)
+        check_positive("ControllerParams", "position_error_bound", self.position_error_bound,
+                       allow_inf=True)
 
 
 @dataclass(frozen=True)
@@ -120,8 +114,8 @@ class FieldParams:
             check_nonnegative("FieldParams", name, getattr(self, name))
         for name in ("R_R", "R_o", "delta"):
             check_positive("FieldParams", name, getattr(self, name))
-        _check_pos_or_inf("FieldParams", "robot_cutoff", self.robot_cutoff)
-        _check_pos_or_inf("FieldParams", "obstacle_cutoff", self.obstacle_cutoff)
+        check_positive("FieldParams", "robot_cutoff", self.robot_cutoff, allow_inf=True)
+        check_positive("FieldParams", "obstacle_cutoff", self.obstacle_cutoff, allow_inf=True)
         if self.robot_cutoff <= self.R_R:
             raise ValueError(
                 f"FieldParams.robot_cutoff must exceed R_R={self.R_R}, got {self.robot_cutoff!r}"
