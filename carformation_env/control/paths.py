@@ -123,10 +123,6 @@ class PathSpec:
         return cls(**kw)
 
 
-def _line(p0, e, s):
-    return p0 + s[..., None] * e
-
-
 @functools.lru_cache(maxsize=128)
 def _compile_polyline(waypoints: tuple, corner_radius: float):
     """Segments of a filleted polyline as arrays (kind 0 line, 1 arc), by arc length."""
