@@ -32,7 +32,7 @@ __all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "Random
            "SB3Policy", "make_policy"]
 
 
-INTERFACE_KEYS = ("residual_scale", "acceleration_scale", "leader_is_agent",
+INTERFACE_KEYS = ("residual_scale", "residual_base", "acceleration_scale", "leader_is_agent",
                   "n_obstacles_observed", "n_robots_observed", "obstacle_sensing_range",
                   "robot_sensing_range")
 """Env fields that define what an agent sees and does (not the world): a trained policy is

@@ -24,10 +24,11 @@ from typing import Any, Literal
 from carformation_env.params import check_nonnegative, check_positive
 from carformation_env.scenario import Scenario, paper_scenario
 
-__all__ = ["ACTION_MODES", "RewardWeights", "EnvConfig", "load_mapping"]
+__all__ = ["ACTION_MODES", "RESIDUAL_BASES", "RewardWeights", "EnvConfig", "load_mapping"]
 
 ActionMode = Literal["torque", "residual", "acceleration"]
 ACTION_MODES: tuple[str, ...] = ("torque", "residual", "acceleration")
+RESIDUAL_BASES: tuple[str, ...] = ("raw", "saturated")
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,14 @@ class EnvConfig:
     linearization of eq (10)."""
     residual_scale: tuple[float, float] = (0.5, 0.5)
     """Per-channel scale of the residual, (N, rad/s)."""
+    residual_base: str = "raw"
+    """What the residual is added to: "raw", the scripted command as the controller computes it
+    (then the sum is saturated by eq (13)); "saturated", the scripted command already saturated
+    by eq (13) (then the sum is saturated again). Where the paper's controller fails its command
+    is many times the limits, and U / rho keeps its direction: a residual added to the raw
+    command has almost no effect there, one added to the saturated command always has its full
+    scale. A zero residual gives the scripted run bit for bit with either (eq (13) is exactly
+    idempotent, ``actuators.saturate``)."""
     acceleration_scale: float = 0.5
     """Scale of the commanded acceleration in "acceleration" mode [m/s^2]."""
     leader_is_agent: bool = False
@@ -102,6 +111,11 @@ class EnvConfig:
             )
         for v in self.residual_scale:
             check_positive("EnvConfig", "residual_scale", float(v))
+        if self.residual_base not in RESIDUAL_BASES:
+            raise ValueError(
+                f"EnvConfig.residual_base must be one of {RESIDUAL_BASES}, "
+                f"got {self.residual_base!r}"
+            )
         check_positive("EnvConfig", "acceleration_scale", self.acceleration_scale)
         if not isinstance(self.rewards, RewardWeights):
             raise TypeError(f"EnvConfig.rewards must be RewardWeights, got {type(self.rewards)}")

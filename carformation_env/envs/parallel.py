@@ -22,8 +22,12 @@ ones the scripted controller tracks.
 
 * `"residual"` (default): the scripted paper controller's command plus a residual,
   `tau = tau_scripted + a * residual_scale` (default (0.5 N, 0.5 rad/s)); the sum then passes
-  the actuator chain (so it is saturated after the sum). A zero action reproduces the scripted
-  run bit for bit.
+  the actuator chain (so it is saturated after the sum). With `residual_base="saturated"` the
+  residual is added to the scripted command after eq (13) instead,
+  `tau = sat(tau_scripted) + a * residual_scale`, then the chain (saturating the sum again):
+  where the paper's controller fails, its command is many times the limits and a residual on
+  the raw command has almost no authority (U / rho keeps the direction of the sum). A zero
+  action reproduces the scripted run bit for bit with either base.
 * `"torque"`: `tau = a * (tau1max, tau2max)`, then the actuator chain.
 * `"acceleration"`: `a * acceleration_scale` [m/s^2] is the V of eq (8)/(11), turned into
   torques by the feedback linearization of eq (10) (closed form, spec section 3), with the
@@ -67,7 +71,7 @@ then every agent is removed. Collisions are penalised and reported, agents stay 
 
 `parallel_env(render_mode=None, config=None, **kwargs)`: `config` an `EnvConfig`, a mapping or a
 YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `residual_scale`,
-`acceleration_scale`, `leader_is_agent`, `rewards`, `terminate_on_collision`,
+`residual_base`, `acceleration_scale`, `leader_is_agent`, `rewards`, `terminate_on_collision`,
 `max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
 Unknown keys raise `ValueError` naming the key.
@@ -83,6 +87,8 @@ Unknown keys raise `ValueError` naming the key.
   `pred_heading` are the same noisy measurement the controller uses (and `slot_*` follow from
   it); everything else in the observation, the rewards and the infos is exact. Defaults
   (None) leave every run bit-identical to before.
+* v0, addition (issue 5): `residual_base` ("raw", the default and the behaviour before, or
+  "saturated"; see *Action modes*).
 """
 
 from __future__ import annotations
@@ -94,13 +100,14 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from carformation_env import world
+from carformation_env import actuators, world
 from carformation_env.control import tracking
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
 from carformation_env.presets import get_preset
 
 __all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "actions_to_command",
+           "merge_saturation",
            "step_rewards", "observe_world"]
 
 _TRAIL = 200
@@ -113,21 +120,39 @@ def _obstacle_array(W: world.WorldState) -> np.ndarray:
 
 
 def actions_to_command(base, robots, rows, clipped_a, cfg: EnvConfig, limits, residual_scale,
-                       vehicle, u_min: float) -> np.ndarray:
+                       vehicle, u_min: float) -> tuple[np.ndarray, np.ndarray | None]:
     """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
     ``(..., A, 2)`` (rows ``rows`` of the robots), the scripted ``base`` ``(..., N, 2)`` and the
-    action mode (see *Action modes*); non-agent robots keep the scripted command."""
+    action mode (see *Action modes*); non-agent robots keep the scripted command.
+
+    Returns ``(command, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
+    scripted command before the residual was added (``residual_base="saturated"``), else None;
+    the env reports it with the actuator chain's own flag."""
     command = base.copy()
     mode = cfg.action_mode
+    saturated = None
     if mode == "residual":
-        command[..., rows, :] += clipped_a * residual_scale
+        if cfg.residual_base == "saturated":
+            base_sat, sat_rows = actuators.saturate(base[..., rows, :], limits)
+            command[..., rows, :] = base_sat + clipped_a * residual_scale
+            saturated = np.zeros(base.shape[:-1], dtype=bool)
+            saturated[..., rows] = sat_rows
+        else:
+            command[..., rows, :] += clipped_a * residual_scale
     elif mode == "torque":
         command[..., rows, :] = clipped_a * limits
     else:  # "acceleration"
         V = clipped_a * cfg.acceleration_scale
         command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
                                                              u_min)
-    return command
+    return command, saturated
+
+
+def merge_saturation(sinfo: world.StepInfo, saturated: np.ndarray | None) -> world.StepInfo:
+    """``sinfo`` with ``saturated`` (from :func:`actions_to_command`) or-ed into its flag."""
+    if saturated is None:
+        return sinfo
+    return sinfo._replace(saturated=sinfo.saturated | saturated)
 
 
 def step_rewards(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a) -> np.ndarray:
@@ -307,11 +332,12 @@ class CarFormationParallelEnv(ParallelEnv):
         clipped_a = np.clip(a, -1.0, 1.0)
         action_clipped = np.any(clipped_a != a, axis=1)
         cfg = self.config
-        command = actions_to_command(self._base, self._world.robots, rows, clipped_a, cfg,
-                                     self._limits, self._residual_scale,
-                                     self.scenario.assumed_vehicle, self._u_min)
+        command, pre_sat = actions_to_command(self._base, self._world.robots, rows, clipped_a,
+                                              cfg, self._limits, self._residual_scale,
+                                              self.scenario.assumed_vehicle, self._u_min)
         base_cmd = self._base
         self._world, sinfo = world.step(self._world, command, self.scenario, self._ctl)
+        sinfo = merge_saturation(sinfo, pre_sat)
         self._steps += 1
         self._collided = sinfo.collision
         self._base, self._ctl = world.scripted_command(self._world, self.scenario,

@@ -75,6 +75,7 @@ from carformation_env import batched, world
 from carformation_env.envs.parallel import (
     CarFormationParallelEnv,
     actions_to_command,
+    merge_saturation,
     observe_world,
     step_rewards,
 )
@@ -185,10 +186,11 @@ class BatchedCore:
         sc = self.scenario
         rows = self.rows
         base_cmd = self.base
-        command = actions_to_command(base_cmd, self.world.robots, rows, clipped_a, cfg,
-                                     self._limits, self._residual_scale, sc.assumed_vehicle,
-                                     self._u_min)
+        command, pre_sat = actions_to_command(base_cmd, self.world.robots, rows, clipped_a, cfg,
+                                              self._limits, self._residual_scale,
+                                              sc.assumed_vehicle, self._u_min)
         self.world, sinfo = world.step(self.world, command, sc, self.ctl)
+        sinfo = merge_saturation(sinfo, pre_sat)
         self.steps += 1
         self.base, self.ctl = world.scripted_command(self.world, sc, sinfo.neighbors,
                                                      rng=self.rngs)

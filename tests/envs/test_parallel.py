@@ -105,6 +105,58 @@ def test_zero_residual_reproduces_the_scripted_run_bit_for_bit():
     assert float(env._world.t) == pytest.approx(200 * sc.dt)
 
 
+@pytest.mark.parametrize("base", ["raw", "saturated"])
+def test_zero_residual_on_either_base_is_the_scripted_run(base):
+    # lag 0.2 s: the scripted command is saturated most of the time (issue 5's suite)
+    kw = {"actuator": {"lag_time_constant": 0.2}, "max_episode_steps": 400}
+    ref = carformation_env.parallel_env(action_mode="residual", **kw)
+    env = carformation_env.parallel_env(action_mode="residual", residual_base=base, **kw)
+    ref.reset(seed=5)
+    env.reset(seed=5)
+    n_sat = 0
+    while env.agents:
+        zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+        _, _, _, _, i1 = ref.step(zeros)
+        _, _, _, _, i2 = env.step(zeros)
+        n_sat += sum(i["saturated"] for i in i2.values())
+        assert np.array_equal(ref.world_state.robots, env.world_state.robots)
+        assert [i["saturated"] for i in i1.values()] == [i["saturated"] for i in i2.values()]
+    assert n_sat > 100  # the saturated branch was exercised
+
+
+def test_residual_on_the_saturated_base_keeps_its_authority():
+    from carformation_env.actuators import saturate
+    from carformation_env.envs.parallel import actions_to_command
+
+    lim = np.array([1.0, 1.0])
+    base = np.array([[0.0, 0.0], [60.0, -40.0], [0.3, 0.2]])  # robot 1: 60x the limit
+    rows = np.array([1, 2])
+    a = np.array([[-1.0, 1.0], [0.5, -0.5]])
+    scale = np.array([0.5, 0.25])
+    out = {}
+    for b in ("raw", "saturated"):
+        cfg = carformation_env.envs.config.EnvConfig.from_kwargs(residual_base=b)
+        out[b], pre_sat = actions_to_command(base, None, rows, a, cfg, lim, scale, None, 0.05)
+        if b == "saturated":  # eq (13) acted on robot 1's scripted command before the sum
+            np.testing.assert_array_equal(pre_sat, [False, True, False])
+        else:
+            assert pre_sat is None
+        np.testing.assert_array_equal(out[b][0], base[0])  # the leader keeps its command
+    np.testing.assert_array_equal(out["raw"][rows], base[rows] + a * scale)
+    np.testing.assert_array_equal(out["saturated"][rows], saturate(base[rows], lim)[0] + a * scale)
+    # after eq (13) of the actuator chain: on the raw base the residual is lost in 60 N
+    raw_sat = saturate(out["raw"], lim)[0][1]
+    sat_sat = saturate(out["saturated"], lim)[0][1]
+    base_sat = saturate(base, lim)[0][1]
+    assert np.abs(raw_sat - base_sat).max() < 0.02
+    assert np.abs(sat_sat - base_sat).max() > 0.2
+
+
+def test_residual_base_is_checked():
+    with pytest.raises(ValueError, match="residual_base.*raw.*saturated"):
+        carformation_env.parallel_env(residual_base="clipped")
+
+
 def test_residual_changes_the_command_by_its_scale():
     env = carformation_env.parallel_env(action_mode="residual", residual_scale=(0.25, 0.5),
                                         **SHORT)

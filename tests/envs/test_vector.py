@@ -109,10 +109,12 @@ def _python_and_batched(n_envs, kw, seed):
     return py, bt
 
 
-@pytest.mark.parametrize("terminate", [False, True])
+@pytest.mark.parametrize("terminate", [False, True, "saturated"])
 def test_sb3_vecenv_equals_the_python_backend(terminate):
     kw = dict(KW, max_episode_steps=5)
-    if terminate:  # robot_1 starts inside an obstacle: terminated on the first step
+    if terminate == "saturated":  # residual on the saturated base, lag 0.2 s: mostly saturated
+        kw = dict(kw, residual_base="saturated", actuator={"lag_time_constant": 0.2})
+    elif terminate:  # robot_1 starts inside an obstacle: terminated on the first step
         kw = dict(n_robots=3, obstacles=[{"position": [-1.13, 1.13], "radius": 0.3}],
                   terminate_on_collision=True, max_episode_steps=50)
     py, bt = _python_and_batched(2, kw, 3)
