@@ -55,11 +55,15 @@ DEFAULTS: dict[str, Any] = {
     "checkpoint_freq": 50_000,
     "vec_normalize": {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0},
     "env": {},
+    "env_variants": None,
     "ppo": {},
     "sac": {},
 }
 """Every allowed top-level config key with its default. ``checkpoint_freq`` is in agent-steps
-(0: no checkpoints); ``vec_normalize`` is VecNormalize's keyword arguments, or null for none."""
+(0: no checkpoints); ``vec_normalize`` is VecNormalize's keyword arguments, or null for none;
+``env_variants`` is null or a list of env overrides (mappings merged over ``env``): then
+``n_envs`` environments of each variant train side by side (``training.vec_env.ConcatVecEnv``),
+environment k of the whole seeded seed + k."""
 
 
 def load_config(path: str | Path | None) -> dict[str, Any]:
@@ -89,7 +93,27 @@ def _check(cfg: dict[str, Any]) -> None:
     for key in ("timesteps", "n_envs", "torch_threads"):
         if not isinstance(cfg[key], int) or cfg[key] < 1:
             raise ValueError(f"{key} must be an int >= 1, got {cfg[key]!r}")
-    _check_seed(cfg["seed"], cfg["n_envs"])
+    variants = cfg["env_variants"]
+    if variants is not None:
+        if not isinstance(variants, list) or not variants or not all(
+                isinstance(v, dict) for v in variants):
+            raise ValueError(f"env_variants must be null or a non-empty list of mappings, "
+                             f"got {variants!r}")
+        if any("action_mode" in v for v in variants):
+            raise ValueError("set the action mode with the top-level 'mode' key, not in "
+                             "env_variants")
+        from baselines.policies import INTERFACE_KEYS
+
+        iface = sorted({k for v in variants for k in v if k in INTERFACE_KEYS})
+        if iface:
+            raise ValueError(f"env_variants may change the world, not the agent interface "
+                             f"{iface} (set those in env:, the evaluator reads them there)")
+    _check_seed(cfg["seed"], total_envs(cfg))
+
+
+def total_envs(cfg: dict[str, Any]) -> int:
+    """Environments of the training VecEnv: ``n_envs`` per variant."""
+    return cfg["n_envs"] * len(cfg["env_variants"] or [None])
 
 
 def _check_seed(seed: Any, n_envs: int) -> None:
@@ -110,7 +134,8 @@ def make_env(cfg: dict[str, Any], seed: int | None = None):
     """The (unnormalised) training VecEnv of ``cfg``."""
     from training.vec_env import make_vec_env
 
-    return make_vec_env(cfg["n_envs"], env_kwargs(cfg), seed=seed, backend=cfg["backend"])
+    return make_vec_env(cfg["n_envs"], env_kwargs(cfg), seed=seed, backend=cfg["backend"],
+                        variants=cfg["env_variants"])
 
 
 def zero_init_action_head(model: Any) -> None:
@@ -233,7 +258,7 @@ def main(argv: list[str] | None = None) -> int:
         model = algo_cls.load(str(args.resume), env=venv, tensorboard_log=tb,
                               verbose=cfg["verbose"])
         # fresh episodes, not a replay of the first run's: env k is seeded seed + steps + k
-        _check_seed(cfg["seed"] + model.num_timesteps, cfg["n_envs"])
+        _check_seed(cfg["seed"] + model.num_timesteps, total_envs(cfg))
         model.set_random_seed(cfg["seed"] + model.num_timesteps)
         replay = _replay_path_for(args.resume)
         if cfg["algo"] == "sac" and replay.exists():

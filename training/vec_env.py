@@ -48,7 +48,7 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-__all__ = ["ParallelVecEnv", "make_vec_env", "BACKENDS", "register_backend"]
+__all__ = ["ParallelVecEnv", "ConcatVecEnv", "make_vec_env", "BACKENDS", "register_backend"]
 
 
 class ParallelVecEnv(VecEnv):
@@ -244,6 +244,121 @@ class ParallelVecEnv(VecEnv):
         return [int(i) for i in indices]
 
 
+class ConcatVecEnv(VecEnv):
+    """Slots of several VecEnvs side by side: ``venvs[0]``'s slots first, then ``venvs[1]``'s...
+
+    Used by :func:`make_vec_env` for training on several env variants at once (the trainer's
+    ``env_variants``: e.g. lags 0.1-0.3 s, mass mismatch, sensor noise), each one a VecEnv of
+    any backend. All must have the same observation and action spaces and ``agents_per_env``.
+    ``seed(s)`` seeds the environments of ``venvs[v]`` with ``s + o_v + k`` (``o_v`` the number
+    of environments before it), so every environment of the whole gets its own seed.
+    """
+
+    def __init__(self, venvs: Sequence[VecEnv]):
+        if len(venvs) < 1:
+            raise ValueError("ConcatVecEnv needs at least one VecEnv")
+        self.venvs = list(venvs)
+        first = self.venvs[0]
+        self.agents_per_env = int(getattr(first, "agents_per_env", 1))
+        for v in self.venvs[1:]:
+            if (v.observation_space != first.observation_space
+                    or v.action_space != first.action_space):
+                raise ValueError("all VecEnvs must have the same observation and action spaces "
+                                 f"(got {v.observation_space} and {first.observation_space})")
+            if int(getattr(v, "agents_per_env", 1)) != self.agents_per_env:
+                raise ValueError("all VecEnvs must have the same agents_per_env")
+        self._bounds = np.cumsum([0] + [v.num_envs for v in self.venvs])
+        self.render_mode = getattr(first, "render_mode", None)
+        super().__init__(int(self._bounds[-1]), first.observation_space, first.action_space)
+
+    def _split(self, indices: VecEnvIndices) -> list[tuple[int, list[int], list[int]]]:
+        """``(venv, local slots, positions in the request)`` for the slots ``indices``."""
+        slots = [int(s) for s in self._get_indices(indices)]
+        out: dict[int, tuple[list[int], list[int]]] = {}
+        for pos, s in enumerate(slots):
+            if not 0 <= s < self.num_envs:
+                raise IndexError(f"slot {s} out of range [0, {self.num_envs})")
+            v = int(np.searchsorted(self._bounds, s, side="right")) - 1
+            loc, where = out.setdefault(v, ([], []))
+            loc.append(s - int(self._bounds[v]))
+            where.append(pos)
+        return [(v, loc, where) for v, (loc, where) in sorted(out.items())]
+
+    def _gather(self, indices: VecEnvIndices, call: Callable[[VecEnv, list[int]], list[Any]]):
+        n = len(list(self._get_indices(indices)))
+        result: list[Any] = [None] * n
+        for v, loc, where in self._split(indices):
+            for w, r in zip(where, call(self.venvs[v], loc), strict=True):
+                result[w] = r
+        return result
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        out: list[int | None] = []
+        offset = 0
+        for v in self.venvs:
+            out += v.seed(int(seed) + offset)
+            offset += v.num_envs // self.agents_per_env
+        return out
+
+    def set_options(self, options: list[dict] | dict | None = None) -> None:
+        if isinstance(options, list):
+            for k, v in enumerate(self.venvs):
+                v.set_options(options[self._bounds[k]:self._bounds[k + 1]])
+        else:
+            for v in self.venvs:
+                v.set_options(options)
+
+    def reset(self) -> np.ndarray:
+        obs = [v.reset() for v in self.venvs]
+        self.reset_infos = [i for v in self.venvs for i in v.reset_infos]
+        return np.concatenate(obs)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions)
+        for k, v in enumerate(self.venvs):
+            v.step_async(actions[self._bounds[k]:self._bounds[k + 1]])
+
+    def step_wait(self):
+        res = [v.step_wait() for v in self.venvs]
+        self.reset_infos = [i for v in self.venvs for i in v.reset_infos]
+        return (np.concatenate([r[0] for r in res]), np.concatenate([r[1] for r in res]),
+                np.concatenate([r[2] for r in res]), [i for r in res for i in r[3]])
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        return self._gather(indices, lambda v, loc: v.get_attr(attr_name, loc))
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        for v, loc, _ in self._split(indices):
+            self.venvs[v].set_attr(attr_name, value, loc)
+
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
+                   **method_kwargs) -> list[Any]:
+        return self._gather(indices, lambda v, loc: v.env_method(
+            method_name, *method_args, indices=loc, **method_kwargs))
+
+    def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
+        return self._gather(indices, lambda v, loc: v.env_is_wrapped(wrapper_class, loc))
+
+    def get_images(self) -> list[np.ndarray | None]:
+        return [img for v in self.venvs for img in v.get_images()]
+
+    def render(self, mode: str | None = None) -> np.ndarray | None:
+        return self.venvs[0].render(mode)
+
+    def close(self) -> None:
+        for v in self.venvs:
+            v.close()
+
+    def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, (int, np.integer)):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+
 def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
                     render_mode: str | None, monitor: bool) -> ParallelVecEnv:
     import carformation_env
@@ -281,11 +396,26 @@ def register_backend(name: str, factory: Callable[..., VecEnv]) -> None:
 
 def make_vec_env(n_envs: int, env_kwargs: dict[str, Any] | None = None, *, seed: int | None = None,
                  backend: str = "python", render_mode: str | None = None,
-                 monitor: bool = True) -> VecEnv:
+                 monitor: bool = True, variants: Sequence[dict[str, Any]] | None = None) -> VecEnv:
     """The trainer's VecEnv: ``n_envs`` environments built with ``carformation_env.parallel_env(
-    **env_kwargs)``, one slot per agent, seeded ``seed + k`` at the first reset."""
+    **env_kwargs)``, one slot per agent, seeded ``seed + k`` at the first reset.
+
+    With ``variants`` (a list of env keyword overrides), ``n_envs`` environments of each variant
+    ``{**env_kwargs, **variant}``, side by side in a :class:`ConcatVecEnv` (variant 0's slots
+    first); environment ``k`` of the whole is seeded ``seed + k``."""
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
     if backend not in BACKENDS:
         raise ValueError(f"unknown VecEnv backend {backend!r}; known: {sorted(BACKENDS)}")
-    return BACKENDS[backend](n_envs, dict(env_kwargs or {}), seed, render_mode, monitor)
+    base = dict(env_kwargs or {})
+    if variants is None:
+        return BACKENDS[backend](n_envs, base, seed, render_mode, monitor)
+    variants = list(variants)
+    if not variants or not all(isinstance(v, dict) for v in variants):
+        raise ValueError(f"variants must be a non-empty list of mappings, got {variants!r}")
+    venvs = [BACKENDS[backend](n_envs, {**base, **v}, None, render_mode, monitor)
+             for v in variants]
+    venv = ConcatVecEnv(venvs)
+    if seed is not None:
+        venv.seed(seed)
+    return venv

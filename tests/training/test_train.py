@@ -127,6 +127,18 @@ def test_shipped_configs_load_and_build():
         assert cfg["torch_threads"] == 1
 
 
+def test_env_variants_are_checked_and_counted(tmp_path):
+    cfg = train.load_config(None)
+    cfg["env_variants"] = [{"actuator": {"lag_time_constant": 0.3}}, {}]
+    train._check(cfg)
+    assert train.total_envs(cfg) == 2 * cfg["n_envs"]
+    for bad, match in (([], "non-empty"), ([{"action_mode": "torque"}], "mode"),
+                       ([{"residual_scale": [1, 1]}], "interface")):
+        cfg["env_variants"] = bad
+        with pytest.raises(ValueError, match=match):
+            train._check(cfg)
+
+
 def test_training_seeds_stay_below_the_evaluation_seeds(tmp_path):
     from baselines.evaluate import EVAL_SEED_BASE
 

@@ -159,3 +159,38 @@ def test_attr_method_wrapper_and_render():
 def test_unknown_backend_is_an_error():
     with pytest.raises(ValueError, match="backend"):
         make_vec_env(1, {}, backend="nope")
+
+
+@pytest.mark.parametrize("backend", ["python", "batched"])
+def test_variants_are_their_parts_side_by_side(backend):
+    variants = [{"actuator": {"lag_time_constant": 0.3}}, {"n_robots": 3, "obstacles": [
+        {"position": [4.0, 0.5], "radius": 0.3}]}]
+    venv = make_vec_env(2, SEEDED, backend=backend, variants=variants)
+    assert venv.num_envs == 8 and venv.agents_per_env == 2
+    assert venv.seed(7) == [7, 7, 8, 8, 9, 9, 10, 10]
+    parts = [make_vec_env(2, {**SEEDED, **v}, backend=backend) for v in variants]
+    for k, p in enumerate(parts):
+        p.seed(7 + 2 * k)
+    np.testing.assert_array_equal(venv.reset(), np.concatenate([p.reset() for p in parts]))
+    rng = np.random.default_rng(0)
+    for _ in range(12):  # crosses two episode boundaries (5 steps each)
+        a = rng.uniform(-1, 1, size=(8, 2)).astype(np.float32)
+        whole = venv.step(a)
+        pieces = [parts[0].step(a[:4]), parts[1].step(a[4:])]
+        for i in range(3):  # observations, rewards, dones
+            np.testing.assert_array_equal(whole[i], np.concatenate([q[i] for q in pieces]))
+        infos = pieces[0][3] + pieces[1][3]
+        assert [i.get("TimeLimit.truncated") for i in whole[3]] == [
+            i.get("TimeLimit.truncated") for i in infos]
+    # the variants are different worlds, and the slot -> variant map is right
+    lags = [s.actuator.lag_time_constant for s in venv.get_attr("scenario", [0, 3, 4, 7])]
+    assert lags == [0.3, 0.3, 0.1, 0.1]
+    assert venv.get_attr("scenario", 5)[0].obstacles[0].radius == 0.3
+    assert venv.env_is_wrapped(Monitor) == [True] * 8
+
+
+def test_variants_must_share_spaces():
+    with pytest.raises(ValueError, match="same observation and action spaces"):
+        make_vec_env(1, SEEDED, variants=[{}, {"n_obstacles_observed": 1}])
+    with pytest.raises(ValueError, match="variants"):
+        make_vec_env(1, SEEDED, variants=[])
