@@ -1,0 +1,175 @@
+"""Learning curve of a training run against the scripted controller, on held-out seeds.
+
+Usage::
+
+    python -m baselines.learning_curve --run RUN_DIR --seeds 0-1 --out DIR
+        [--scenarios a,b] [--suite default] [--max-steps N]
+
+``RUN_DIR`` is what ``python -m training.train --out RUN_DIR`` wrote. Every checkpoint
+(``checkpoints/model_N_steps.zip``, with its VecNormalize statistics) and the final
+``model.zip`` is evaluated over the suite x seeds with :func:`baselines.evaluate.evaluate`
+(held-out seeds: evaluation seed s is ``EVAL_SEED_BASE + s``), and so is the scripted
+controller, once. Per checkpoint the suite's mean RMS formation error and collision steps
+(with 95% Student t intervals over all episodes) go into ``DIR/curve.json`` (each evaluation is
+cached there: a rerun evaluates only new checkpoints), and ``DIR/learning_curve.png`` shows
+
+1. the training return per agent-episode (``rollout/ep_rew_mean`` of the run's TensorBoard log)
+   against agent-steps, and
+2. the held-out RMS formation error and collision steps of the checkpoints against agent-steps,
+   with the scripted controller's as a dashed line and band.
+
+Step 0 is the zero-initialised policy (zero residual), i.e. the scripted controller itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+__all__ = ["checkpoints", "training_return", "curve", "plot", "main"]
+
+_STEPS = re.compile(r"model_(\d+)_steps\.zip$")
+CURVE_METRICS = ("rms_formation_error", "collision_steps")
+
+
+def checkpoints(run: Path) -> list[tuple[int, Path]]:
+    """``(agent-steps, path)`` of the run's checkpoints and final model, by steps."""
+    run = Path(run)
+    out = [(int(m.group(1)), p) for p in sorted((run / "checkpoints").glob("model_*_steps.zip"))
+           if (m := _STEPS.search(p.name))]
+    final = run / "model.zip"
+    summary = run / "summary.json"
+    if final.exists() and summary.exists():
+        steps = int(json.loads(summary.read_text())["num_timesteps"])
+        if steps not in {s for s, _ in out}:
+            out.append((steps, final))
+    return sorted(out)
+
+
+def training_return(run: Path) -> list[tuple[int, float]]:
+    """``(agent-steps, rollout/ep_rew_mean)`` from the run's TensorBoard events (empty if the
+    log or tensorboard is missing)."""
+    try:
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    except ImportError:  # pragma: no cover - tensorboard is in the training extra
+        return []
+    points: dict[int, float] = {}
+    for d in sorted((Path(run) / "tb").glob("*")):
+        ea = EventAccumulator(str(d), size_guidance={"scalars": 0})
+        ea.Reload()
+        if "rollout/ep_rew_mean" in ea.Tags()["scalars"]:
+            points.update({int(e.step): float(e.value) for e in ea.Scalars("rollout/ep_rew_mean")})
+    return sorted(points.items())
+
+
+def _summary(results: dict[str, Any]) -> dict[str, dict[str, float]]:
+    row = results["summary"]["all"]
+    return {k: row[k] for k in CURVE_METRICS}
+
+
+def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
+          max_steps: int | None = None, progress: bool = True) -> dict[str, Any]:
+    """Evaluate the scripted controller and every checkpoint not yet in ``out/curve.json``."""
+    from baselines.evaluate import SUITES, evaluate
+    from baselines.policies import SB3Policy, make_policy
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cache_path = out / "curve.json"
+    entries = SUITES[suite] if entries is None else entries
+    key = {"run": str(Path(run).resolve()), "seeds": [int(s) for s in seeds],
+           "scenarios": [e["name"] for e in entries], "max_steps": max_steps}
+    data = json.loads(cache_path.read_text()) if cache_path.exists() else {}
+    if data.get("key") != key:
+        data = {"key": key, "scripted": None, "points": {}}
+    if data["scripted"] is None:
+        res = evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps)
+        data["scripted"] = _summary(res)
+        cache_path.write_text(json.dumps(data, indent=2))
+    for steps, path in checkpoints(run):
+        if str(steps) in data["points"]:
+            continue
+        res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps)
+        data["points"][str(steps)] = {"path": str(path), **_summary(res)}
+        cache_path.write_text(json.dumps(data, indent=2))
+        if progress:
+            p = data["points"][str(steps)]
+            print(f"{steps:>10d} agent-steps: RMS {p['rms_formation_error']['mean']:.3f} m, "
+                  f"collision steps {p['collision_steps']['mean']:.1f}", flush=True)
+    data["training_return"] = training_return(run)
+    cache_path.write_text(json.dumps(data, indent=2))
+    return data
+
+
+def plot(data: dict[str, Any], path: Path) -> Path:
+    """The two-panel figure of the module docstring (matplotlib, Agg)."""
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 3.4), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
+    tr = data.get("training_return") or []
+    if tr:
+        s, r = np.array(tr).T
+        axes[0].plot(s / 1e6, r, color="tab:blue")
+    axes[0].set_title("training return per agent-episode", fontsize=10)
+    axes[0].set_xlabel("agent-steps [M]")
+    pts = sorted((int(k), v) for k, v in data["points"].items())
+    steps = np.array([0] + [k for k, _ in pts]) / 1e6
+    titles = {"rms_formation_error": "held-out RMS formation error [m]",
+              "collision_steps": "held-out collision agent-steps / episode"}
+    for ax, m in zip(axes[1:], CURVE_METRICS, strict=True):
+        ref = data["scripted"][m]
+        cells = [ref] + [v[m] for _, v in pts]  # step 0: the zero residual = scripted
+        mean = np.array([c["mean"] for c in cells])
+        lo = np.array([c["low"] for c in cells])
+        hi = np.array([c["high"] for c in cells])
+        ax.fill_between(steps, lo, hi, color="tab:orange", alpha=0.25, lw=0)
+        ax.plot(steps, mean, "o-", color="tab:orange", ms=3, label="residual PPO")
+        ax.axhline(ref["mean"], color="k", ls="--", lw=1, label="scripted (paper)")
+        ax.axhspan(ref["low"], ref["high"], color="k", alpha=0.08, lw=0)
+        ax.set_title(titles[m], fontsize=10)
+        ax.set_xlabel("agent-steps [M]")
+        ax.set_ylim(bottom=0)
+    axes[1].legend(fontsize=8)
+    k = data["key"]
+    fig.suptitle(f"{len(k['scenarios'])} scenarios x seeds {k['seeds']} (held out); "
+                 "mean and 95% t interval over episodes", fontsize=9)
+    path = Path(path)
+    fig.savefig(path, dpi=100)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    from baselines.evaluate import SUITES, parse_seeds
+
+    ap = argparse.ArgumentParser(prog="python -m baselines.learning_curve",
+                                 description=__doc__.split("\n\n")[0])
+    ap.add_argument("--run", type=Path, required=True, help="the trainer's --out directory")
+    ap.add_argument("--seeds", default="0-1", type=parse_seeds)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--suite", default="default", choices=sorted(SUITES))
+    ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
+    ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
+    args = ap.parse_args(argv)
+    if not checkpoints(args.run):
+        raise SystemExit(f"{args.run}: no checkpoints/model_N_steps.zip and no model.zip")
+    entries = SUITES[args.suite]
+    if args.scenarios:
+        wanted = [s.strip() for s in args.scenarios.split(",") if s.strip()]
+        bad = sorted(set(wanted) - {e["name"] for e in entries})
+        if bad:
+            raise SystemExit(f"unknown scenario(s) {bad}")
+        entries = [e for e in entries if e["name"] in wanted]
+    data = curve(args.run, args.out, args.seeds, entries, args.suite, args.max_steps)
+    print(plot(data, args.out / "learning_curve.png"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
