@@ -4,6 +4,7 @@ Usage::
 
     python -m baselines.learning_curve --run RUN_DIR --seeds 0-1 --out DIR
         [--scenarios a,b] [--suite default] [--max-steps N]
+    python -m baselines.learning_curve --replot DIR/curve.json --out DIR   # figure only
 
 ``RUN_DIR`` is what ``python -m training.train --out RUN_DIR`` wrote. Every checkpoint
 (``checkpoints/model_N_steps.zip``, with its VecNormalize statistics) and the final
@@ -150,13 +151,21 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m baselines.learning_curve",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--run", type=Path, required=True, help="the trainer's --out directory")
+    ap.add_argument("--run", type=Path, help="the trainer's --out directory")
+    ap.add_argument("--replot", type=Path, metavar="CURVE_JSON",
+                    help="only redraw the figure from a curve.json this command wrote")
     ap.add_argument("--seeds", default="0-1", type=parse_seeds)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
     ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
     args = ap.parse_args(argv)
+    if args.replot is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        print(plot(json.loads(args.replot.read_text()), args.out / "learning_curve.png"))
+        return 0
+    if args.run is None:
+        ap.error("--run is required (unless --replot)")
     if not checkpoints(args.run):
         raise SystemExit(f"{args.run}: no checkpoints/model_N_steps.zip and no model.zip")
     entries = SUITES[args.suite]

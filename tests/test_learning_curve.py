@@ -55,6 +55,8 @@ def test_curve_evaluates_each_checkpoint_once_and_matches_evaluate(tmp_path, mon
     png = lc.plot(data, out / "lc.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert json.loads((out / "curve.json").read_text())["key"]["seeds"] == [0]
+    assert lc.main(["--replot", str(out / "curve.json"), "--out", str(tmp_path / "re")]) == 0
+    assert (tmp_path / "re" / "learning_curve.png").stat().st_size > 1000
 
 
 def test_main_refuses_a_directory_without_models(tmp_path):
