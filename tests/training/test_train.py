@@ -118,7 +118,7 @@ def test_unknown_config_key_and_bad_values_are_errors(tmp_path):
 
 
 def test_shipped_configs_load_and_build():
-    for name in ("residual_ppo", "torque_ppo", "residual_sac"):
+    for name in ("residual_ppo", "residual_ppo_suite", "torque_ppo", "residual_sac"):
         path = Path(__file__).resolve().parents[2] / "training" / "configs" / f"{name}.yaml"
         cfg = train.load_config(path)
         train._check(cfg)
