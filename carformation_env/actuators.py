@@ -17,6 +17,7 @@ The lag has state (its output and, for the paper's eq (15), the previous input),
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -100,11 +101,17 @@ def saturate(command, limits) -> tuple[np.ndarray, np.ndarray]:
     """
     command = check_array(command, "command", CONTROL_DIM)
     lim = _check_limits(limits)
+    return _saturate(command, lim, -lim)
+
+
+def _saturate(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
+    """Unchecked kernel of :func:`saturate` (``neg_lim = -lim``)."""
     ratio = np.abs(command) / lim
-    rmax = np.max(ratio, axis=-1)
+    rmax = ratio.max(axis=-1)
     rho = np.maximum(rmax, 1.0)
     saturated = rho > 1.0
-    scaled = np.clip(command / rho[..., None], -lim, lim)
+    # min(max(x, lo), hi) is np.clip's definition, without its Python-level wrapper.
+    scaled = np.minimum(np.maximum(command / rho[..., None], neg_lim), lim)
     at_limit = saturated[..., None] & (ratio == rmax[..., None])
     return np.where(at_limit, np.copysign(lim, command), scaled), saturated
 
@@ -147,8 +154,24 @@ def lag_step(
                 f"lag {name} shape {arr.shape} does not broadcast with command shape "
                 f"{command.shape}"
             ) from None
+    return _lag_step(LagState(prev_out, prev_in), command, dt, params, *_limits_of(params))
+
+
+@functools.lru_cache(maxsize=64)
+def _limits_of(params: ActuatorParams) -> tuple[np.ndarray, np.ndarray]:
+    """``(lim, -lim)`` float arrays of ``params.limits`` (read-only, built once per params)."""
+    lim = np.asarray(params.limits, dtype=np.float64)
+    neg = -lim
+    lim.setflags(write=False)
+    neg.setflags(write=False)
+    return lim, neg
+
+
+def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorParams,
+              lim: np.ndarray, neg_lim: np.ndarray):
+    """Unchecked kernel of :func:`lag_step` (``lim``, ``neg_lim`` from :func:`_limits_of`)."""
+    prev_out = state.output
     tf = params.lag_time_constant
-    lim = np.asarray(params.limits)
     if params.lag_mode == "none" or tf == 0.0:
         raw = command
     else:
@@ -156,11 +179,21 @@ def lag_step(
         if params.lag_mode == "exact":
             raw = a * prev_out + (1.0 - a) * command
         else:  # "paper", eq (15)
-            raw = a * prev_out + (command + a * prev_in) * (dt / (2.0 * tf))
-    out = np.clip(raw, -lim, lim)
-    clipped = np.any(out != raw, axis=-1)
-    lagged = np.any(np.abs(out - command) > _LAG_TOL * lim, axis=-1)
-    return out, LagState(out, np.broadcast_to(command, out.shape).copy()), lagged, clipped
+            h = dt / (2.0 * tf)
+            if math.isinf(h):
+                # tau_f so small (subnormal) that dt / (2 tau_f) overflows: a = 0 and the gain is
+                # infinite, so the output is +-inf along the command (clipped to the limits
+                # below) and 0 where the command is 0 (the limit of a h -> 0; 0 * inf is NaN).
+                raw = a * prev_out + np.where(command != 0.0, np.copysign(np.inf, command),
+                                              0.0)
+            else:
+                raw = a * prev_out + (command + a * state.previous_input) * h
+    out = np.minimum(np.maximum(raw, neg_lim), lim)  # np.clip(raw, -lim, lim)
+    clipped = (out != raw).any(axis=-1)
+    lagged = (np.abs(out - command) > _LAG_TOL * lim).any(axis=-1)
+    prev = command.copy() if command.shape == out.shape else np.broadcast_to(
+        command, out.shape).copy()
+    return out, LagState(out, prev), lagged, clipped
 
 
 def limit_steering(tau2, phi, dt: float, phi_max: float) -> tuple[np.ndarray, np.ndarray]:
@@ -181,6 +214,11 @@ def limit_steering(tau2, phi, dt: float, phi_max: float) -> tuple[np.ndarray, np
             raise ValueError(f"{name} must be finite (no NaN or inf)")
     _check_dt("limit_steering", dt)
     _check_phi_max(phi_max)
+    return _limit_steering(tau2, phi, dt, phi_max)
+
+
+def _limit_steering(tau2, phi, dt: float, phi_max: float):
+    """Unchecked kernel of :func:`limit_steering`."""
     lo = (-phi_max - phi) / dt
     hi = (phi_max - phi) / dt
     out = np.minimum(np.maximum(tau2, lo), hi)
@@ -209,8 +247,14 @@ def clamp_steering(state, phi_max: float) -> np.ndarray:
     """
     state = check_array(state, "state", REDUCED_DIM)
     _check_phi_max(phi_max)
+    return _clamp_steering(state, phi_max)
+
+
+def _clamp_steering(state: np.ndarray, phi_max: float) -> np.ndarray:
+    """Unchecked kernel of :func:`clamp_steering` (a float ``(..., 5)`` array, in a new array)."""
     out = state.copy()
-    out[..., PHI] = np.clip(state[..., PHI], -phi_max, phi_max)
+    # np.clip(phi, -phi_max, phi_max), written as its definition min(max(x, lo), hi).
+    out[..., PHI] = np.minimum(np.maximum(state[..., PHI], -phi_max), phi_max)
     return out
 
 
@@ -249,7 +293,21 @@ def actuate(
     sat, saturated = saturate(command, params.limits)
     lagged_cmd, new_lag, lagged, clipped = lag_step(lag, sat, dt, params)
     tau2, limited = limit_steering(lagged_cmd[..., 1], phi, dt, params.phi_max)
-    applied = np.stack((lagged_cmd[..., 0], tau2), axis=-1)
+    applied = lagged_cmd.copy()  # np.stack((tau1, tau2)); the lag's output stays its state
+    applied[..., 1] = tau2
+    return applied, new_lag, ActuatorReport(saturated, lagged, clipped, limited)
+
+
+def _actuate(command: np.ndarray, lag: LagState, phi: np.ndarray, dt: float,
+             params: ActuatorParams) -> tuple[np.ndarray, LagState, ActuatorReport]:
+    """Unchecked kernel of :func:`actuate`: float arrays of matching shapes, as the world holds
+    them (``command (..., 2)``, the lag's ``(..., 2)`` arrays, ``phi (...)``), dt > 0."""
+    lim, neg_lim = _limits_of(params)
+    sat, saturated = _saturate(command, lim, neg_lim)
+    lagged_cmd, new_lag, lagged, clipped = _lag_step(lag, sat, dt, params, lim, neg_lim)
+    tau2, limited = _limit_steering(lagged_cmd[..., 1], phi, dt, params.phi_max)
+    applied = lagged_cmd.copy()  # the lag's output stays its state
+    applied[..., 1] = tau2
     return applied, new_lag, ActuatorReport(saturated, lagged, clipped, limited)
 
 
