@@ -120,11 +120,18 @@ def effective_mass_derivative(phi, params: VehicleParams):
 
 def center_velocity(state):
     """World velocity (x_dot, y_dot) of the centre c from a reduced state; shape (..., 2)."""
-    state = check_array(state, "state", REDUCED_DIM)
+    return _center_velocity(check_array(state, "state", REDUCED_DIM))
+
+
+def _center_velocity(state: np.ndarray) -> np.ndarray:
+    """Unchecked kernel of :func:`center_velocity` (a float ``(..., 5)`` array)."""
     th, ph, u = state[..., THETA], state[..., PHI], state[..., U]
     cp, sp = np.cos(ph), 0.5 * np.sin(ph)
     ct, st = np.cos(th), np.sin(th)
-    return np.stack((u * (cp * ct - sp * st), u * (cp * st + sp * ct)), axis=-1)
+    out = np.empty(state.shape[:-1] + (2,))
+    np.multiply(u, cp * ct - sp * st, out=out[..., 0])
+    np.multiply(u, cp * st + sp * ct, out=out[..., 1])
+    return out
 
 
 def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleParams):
@@ -225,6 +232,11 @@ def body_accelerations(state, control, params: VehicleParams | None = None):
     s = check_array(state, "state", REDUCED_DIM)
     c = check_array(control, "control", CONTROL_DIM)
     check_batch(s, c)
+    return _body_accelerations(s, c, params)
+
+
+def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams):
+    """Unchecked kernel of :func:`body_accelerations` (float arrays of broadcasting shapes)."""
     M, I, l = params.mass, params.inertia, params.wheelbase
     ph, u = s[..., PHI], s[..., U]
     tau1, tau2 = c[..., 0], c[..., 1]

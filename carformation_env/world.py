@@ -324,6 +324,29 @@ def _obstacles_at(ctx: _Context, state_like, t):
     return pos, vel
 
 
+_PATHS: dict = {}
+
+
+def _leader_eval(spec, t):
+    """``path_eval(spec, t)`` memoised on (spec, t) (the same t is evaluated up to three times
+    per step: the switching rate, the reports' slots, the controller); read-only arrays."""
+    if np.ndim(t) == 0:
+        key = (id(spec), float(t).hex())
+    else:
+        ta = np.asarray(t, dtype=np.float64)
+        key = (id(spec), ta.shape, ta.tobytes())
+    hit = _PATHS.get(key)
+    if hit is not None and hit[0] is spec:
+        return hit[1]
+    out = path_eval(spec, t)
+    for a in out:
+        a.setflags(write=False)
+    if len(_PATHS) >= 16:
+        _PATHS.clear()
+    _PATHS[key] = (spec, out)
+    return out
+
+
 def _world_offsets(ctx: _Context, robots, mode) -> np.ndarray:
     """The formation's slot offsets from each predecessor, in the world frame, ``(..., N, 2)``."""
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
@@ -400,10 +423,21 @@ def reset(scenario: Scenario, rng: np.random.Generator) -> WorldState:
 
 def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
     """World-frame centre accelerations ``(..., N, 2)`` of ``robots`` under ``applied``."""
-    a_t, a_n, _ = dynamics.body_accelerations(robots, applied, vehicle)
+    robots = dynamics.check_array(robots, "robots", dynamics.REDUCED_DIM)
+    applied = dynamics.check_array(applied, "applied", dynamics.CONTROL_DIM)
+    dynamics.check_batch(robots, applied, "robots", "applied")
+    return _measured_acceleration(robots, applied, vehicle)
+
+
+def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle) -> np.ndarray:
+    """Unchecked kernel of :func:`measured_acceleration` (the world's own float arrays)."""
+    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle)
     th = robots[..., 2]
     c, s = np.cos(th), np.sin(th)
-    return np.stack((c * a_t - s * a_n, s * a_t + c * a_n), axis=-1)
+    out = np.empty(a_t.shape + (2,))
+    np.subtract(c * a_t, s * a_n, out=out[..., 0])
+    np.add(s * a_t, c * a_n, out=out[..., 1])
+    return out
 
 
 def _switch_state(state: WorldState) -> SwitchState:
@@ -505,9 +539,9 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     robots = state.robots
     batched = robots.ndim == 3
     pos = robots[..., :2]
-    vel = dynamics.center_velocity(robots)
-    acc = measured_acceleration(robots, state.applied, veh)
-    lp, lv, la = path_eval(scenario.leader_path, state.t)
+    vel = dynamics._center_velocity(robots)
+    acc = _measured_acceleration(robots, state.applied, veh)
+    lp, lv, la = _leader_eval(scenario.leader_path, state.t)
     rate = _scalar(blend_rate(vel[..., 0, :], lv, pre.switching), batched)
     noise = sensor_noise(state, scenario, rng)
     slot, vd, ad, meas = _slot_targets(ctx, robots, state.mode, state.blend_offset,
@@ -541,7 +575,7 @@ def formation_slots(state: WorldState, scenario: Scenario) -> np.ndarray:
     """The (blended) slots ``(..., N, 2)`` at ``state`` (leader row: its path position)."""
     ctx = _context(scenario)
     slot = _slot_targets(ctx, state.robots, state.mode, state.blend_offset, state.blend_elapsed)
-    slot[..., 0, :] = path_eval(scenario.leader_path, state.t)[0]
+    slot[..., 0, :] = _leader_eval(scenario.leader_path, state.t)[0]
     return slot
 
 
@@ -610,13 +644,16 @@ def step(state: WorldState, command, scenario: Scenario,
     batched = robots.ndim == 3
     cmd = _check_command(command, robots.shape[:-1] + (2,))
     dt = scenario.dt
-    applied, lag, rep = actuators.actuate(cmd, state.lag, robots[..., 3], dt, scenario.actuator)
+    # ``cmd`` is checked; the lag state and phi are the world's own (finite, float, matching
+    # shapes): the unchecked chain, the same arithmetic as ``actuators.actuate``.
+    applied, lag, rep = actuators._actuate(cmd, state.lag, robots[..., 3], dt,
+                                           scenario.actuator)
     # The state was checked when it was made and ``applied`` comes out of the checked actuator
     # chain: integrate without re-validating (same scheme as ``integrators.step``).
     new_robots = integrators.integrate(dynamics._reduced_derivative, robots, applied, dt,
                                        scenario.vehicle, method=scenario.integrator,
                                        substeps=scenario.substeps)
-    new_robots = actuators.clamp_steering(new_robots, scenario.actuator.phi_max)
+    new_robots = actuators._clamp_steering(new_robots, scenario.actuator.phi_max)
     t_new = (state.step_count + 1) * dt
     # Switching: decided on the signal at the pre-step state.
     if control_info is not None:
@@ -628,8 +665,8 @@ def step(state: WorldState, command, scenario: Scenario,
     if ctx.schedule_t.size:
         i = np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right") - 1
         forced = np.where(i >= 0, ctx.schedule_mode[np.maximum(i, 0)], ctx.init_mode)
-    rate = _scalar(blend_rate(dynamics.center_velocity(robots[..., 0, :]),
-                              path_eval(scenario.leader_path, state.t)[1],
+    rate = _scalar(blend_rate(dynamics._center_velocity(robots[..., 0, :]),
+                              _leader_eval(scenario.leader_path, state.t)[1],
                               ctx.preset.switching), batched)
     sw, changed = switch_update(_switch_state(state), signal, dt, ctx.preset.switching,
                                 ctx.n_modes, forced, rate)
