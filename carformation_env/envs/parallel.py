@@ -43,8 +43,10 @@ entries, their units and bounds): own speed, yaw rate, steering angle and last a
 the predecessor's relative position, velocity and heading; the own slot's relative position and
 velocity (the formation error); the K nearest obstacles and K nearest robots within sensing range
 (relative position, velocity, radius, mask; padded); the formation mode (one-hot); and, in
-residual mode, the scripted base command. Values are clipped into the Box and the number of
-clipped entries is reported in `info["obs_clipped"]`; an observation never contains NaN.
+residual mode, the scripted base command the residual is added to (divided by the limits; with
+`residual_base="saturated"` after eq (13), so in [-1, 1]; otherwise before it). Values are
+clipped into the Box and the number of clipped entries is reported in `info["obs_clipped"]`; an
+observation never contains NaN.
 
 ## Rewards
 
@@ -171,7 +173,11 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, lim
 
     With sensor noise the ``pred_*`` entries are the controller's noisy measurement of the
     predecessor (``ctl.measured_predecessor``); otherwise they come from the exact state."""
-    base_norm = base / limits if layout.base_command else None
+    base_norm = None
+    if layout.base_command:  # the command the residual is added to (see *Action modes*)
+        if cfg.residual_base == "saturated":
+            base = actuators.saturate(base, limits)[0]
+        base_norm = base / limits
     meas = ctl.measured_predecessor if cfg.scenario.noisy else None
     obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
     return observe(

@@ -152,6 +152,30 @@ def test_residual_on_the_saturated_base_keeps_its_authority():
     assert np.abs(sat_sat - base_sat).max() > 0.2
 
 
+def test_observed_base_command_is_the_base_the_residual_is_added_to():
+    from carformation_env.actuators import saturate
+
+    kw = {"actuator": {"lag_time_constant": 0.2}, "max_episode_steps": 400}
+    envs = {b: carformation_env.parallel_env(residual_base=b, **kw) for b in ("raw", "saturated")}
+    for e in envs.values():
+        e.reset(seed=2)
+    sl = envs["raw"]._layout.slices()["base_command"]
+    lim = np.asarray(envs["raw"].scenario.actuator.limits)
+    seen_big = False
+    for _ in range(400):
+        zeros = {a: np.zeros(2, dtype=np.float32) for a in envs["raw"].agents}
+        o = {b: e.step(zeros)[0] for b, e in envs.items()}
+        base = envs["raw"].base_command
+        for a in o["raw"]:
+            i = envs["raw"].agent_name_mapping[a]
+            np.testing.assert_array_equal(o["raw"][a][sl], np.clip(base[i] / lim, -5, 5)
+                                          .astype(np.float32))
+            np.testing.assert_array_equal(o["saturated"][a][sl],
+                                          (saturate(base[i], lim)[0] / lim).astype(np.float32))
+            seen_big |= bool(np.abs(base[i] / lim).max() > 5)
+    assert seen_big  # raw entries were clipped, the saturated ones keep the direction
+
+
 def test_residual_base_is_checked():
     with pytest.raises(ValueError, match="residual_base.*raw.*saturated"):
         carformation_env.parallel_env(residual_base="clipped")
