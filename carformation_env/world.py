@@ -5,6 +5,8 @@
     state = reset(scenario, rng)                          # WorldState
     command, cinfo = scripted_command(state, scenario)   # the paper's controller, (N, 2)
     state, sinfo = step(state, command, scenario, cinfo) # actuators, RK4, obstacles, switching
+    state, sinfo, command, cinfo = step_and_command(state, command, scenario, cinfo, rng)
+                                                          # both, the shared work done once
 
 :class:`WorldState` is a NamedTuple of numpy arrays and Python scalars (no callables): it pickles
 and deep-copies, and the same seed gives a bit-identical trajectory. ``step`` never calls the
@@ -86,6 +88,7 @@ __all__ = [
     "reset",
     "scripted_command",
     "step",
+    "step_and_command",
     "formation_slots",
     "relative_errors",
     "measured_acceleration",
@@ -534,21 +537,47 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     1/M).
     """
     ctx = _context(scenario)
-    pre = ctx.preset
-    veh = scenario.assumed_vehicle
+    return _scripted(ctx, state, scenario, neighbors,
+                     _controller_targets(ctx, state, scenario, rng))
+
+
+class _Targets(NamedTuple):
+    vel: np.ndarray
+    acc: np.ndarray
+    slot: np.ndarray
+    vd: np.ndarray
+    ad: np.ndarray
+    meas: np.ndarray
+    noisy: bool
+
+
+def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rng) -> _Targets:
+    """The first half of :func:`scripted_command`: measured velocities and accelerations, the
+    sensor noise draw, and the slots with their desired velocities and accelerations."""
     robots = state.robots
     batched = robots.ndim == 3
-    pos = robots[..., :2]
     vel = dynamics._center_velocity(robots)
-    acc = _measured_acceleration(robots, state.applied, veh)
+    acc = _measured_acceleration(robots, state.applied, scenario.assumed_vehicle)
     lp, lv, la = _leader_eval(scenario.leader_path, state.t)
-    rate = _scalar(blend_rate(vel[..., 0, :], lv, pre.switching), batched)
+    rate = _scalar(blend_rate(vel[..., 0, :], lv, ctx.preset.switching), batched)
     noise = sensor_noise(state, scenario, rng)
     slot, vd, ad, meas = _slot_targets(ctx, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, vel, acc, rate, noise)
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
+    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None)
+
+
+def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
+              tg: _Targets) -> tuple[np.ndarray, ControlInfo]:
+    """The second half of :func:`scripted_command`: the field, eq (8)-(10) and the info."""
+    pre = ctx.preset
+    veh = scenario.assumed_vehicle
+    robots = state.robots
+    batched = robots.ndim == 3
+    pos = robots[..., :2]
+    vel, acc, slot, vd, ad, meas = tg.vel, tg.acc, tg.slot, tg.vd, tg.ad, tg.meas
     pairs = _pairs_for(ctx, robots, neighbors) if ctx.sparse_field else None
     fr = field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
                             state.obstacle_radii, pre.field, veh.mass, pairs=pairs)
@@ -639,6 +668,25 @@ def step(state: WorldState, command, scenario: Scenario,
     (``actuators.clamp_steering``, removing integrator rounding). The switching signal at ``state``
     decides the formation at t + dt (or ``scenario.schedule`` does, when given).
     """
+    return _step(state, command, scenario, control_info)[:2]
+
+
+def step_and_command(state: WorldState, command, scenario: Scenario,
+                     control_info: ControlInfo | None = None, rng=None
+                     ) -> tuple[WorldState, StepInfo, np.ndarray, ControlInfo]:
+    """``step`` and then ``scripted_command`` at the new state, in one call, with the work they
+    share done once: ``new_state, sinfo = step(state, command, scenario, control_info)`` and
+    ``base, cinfo = scripted_command(new_state, scenario, sinfo.neighbors, rng=rng)``, the same
+    values bit for bit (the slots of the step's report are the controller's, without sensor
+    noise: the same arithmetic on the same inputs; with noise they are computed apart).
+    Returns ``(new_state, sinfo, base, cinfo)``."""
+    new_state, sinfo, tg = _step(state, command, scenario, control_info, rng, True)
+    base, cinfo = _scripted(_context(scenario), new_state, scenario, sinfo.neighbors, tg)
+    return new_state, sinfo, base, cinfo
+
+
+def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None,
+          targets: bool = False):
     ctx = _context(scenario)
     robots = state.robots
     batched = robots.ndim == 3
@@ -702,7 +750,11 @@ def step(state: WorldState, command, scenario: Scenario,
     clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
     too_close = near < fp.R_R
     obs_hit = clear < fp.R_o
-    slot = formation_slots(new_state, scenario)
+    tg = _controller_targets(ctx, new_state, scenario, rng) if targets else None
+    if tg is not None and not tg.noisy:
+        slot = tg.slot.copy()  # formation_slots(new_state): the same arithmetic, done once
+    else:
+        slot = formation_slots(new_state, scenario)
     ferr = np.hypot(pos[..., 0] - slot[..., 0], pos[..., 1] - slot[..., 1])
     switched = new_mode != state.mode
     info = StepInfo(
@@ -713,4 +765,4 @@ def step(state: WorldState, command, scenario: Scenario,
         slot=slot, mode=new_mode, switched=switched if batched else bool(switched),
         switch_signal=signal, neighbors=pairs,
     )
-    return new_state, info
+    return new_state, info, tg

@@ -124,3 +124,47 @@ def test_collision_flags():
     assert si.body_overlap.all() and not si.too_close.any()
     assert si.collision.all()
     assert si.nearest_obstacle_clearance[0] < 0.2 and si.obstacle_collision[0]
+
+
+def _same(a, b):
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    return type(a) is type(b) and (a == b or (a != a and b != b))
+
+
+@pytest.mark.parametrize("batch", [False, True])
+@pytest.mark.parametrize("noise", [False, True])
+def test_step_and_command_equals_step_then_scripted_command(batch, noise):
+    from carformation_env import batched
+    from carformation_env.scenario import SensorNoiseSpec
+
+    kw = {"perturbation": PerturbationSpec(0.2, 0.1), "duration": 10.0}
+    if noise:
+        kw["sensor_noise"] = SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05)
+    sc = paper_scenario(**kw)
+
+    def rngs():
+        return [np.random.default_rng(s) for s in (5, 6)] if batch else np.random.default_rng(5)
+
+    ra, rb = rngs(), rngs()
+    if batch:
+        st = batched.stack([world.reset(sc, np.random.default_rng(s)) for s in (1, 2)])
+    else:
+        st = world.reset(sc, np.random.default_rng(1))
+    cmd, ci = world.scripted_command(st, sc, rng=ra)
+    world.scripted_command(st, sc, rng=rb)
+    a = b = st
+    ca = cb = ci
+    drive = np.random.default_rng(0)
+    for _ in range(80):
+        c = cmd + drive.normal(0.0, 0.3, cmd.shape)
+        a, sa = world.step(a, c, sc, ca)
+        cmd_a, ca = world.scripted_command(a, sc, sa.neighbors, rng=ra)
+        b, sb, cmd_b, cb = world.step_and_command(b, c, sc, cb, rng=rb)
+        assert _same(tuple(a), tuple(b)) and _same(tuple(sa), tuple(sb))
+        assert _same(cmd_a, cmd_b) and _same(tuple(ca), tuple(cb))
+        assert not np.shares_memory(sb.slot, cb.slot)
+        cmd = cmd_a

@@ -112,9 +112,9 @@ def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: boo
 
 def _to_body(vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> np.ndarray:
     """Rotate world vectors ``(..., 2)`` into body frames; cos/sin broadcast to ``vec[..., 0]``."""
-    x = vec[..., 0]
-    y = vec[..., 1]
-    return np.stack((cos_t * x + sin_t * y, -sin_t * x + cos_t * y), axis=-1)
+    out = np.empty(np.broadcast_shapes(vec.shape[:-1], np.shape(cos_t)) + (2,))
+    _body_into(out, vec, cos_t, sin_t)
+    return out
 
 
 def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range, out=None):
@@ -189,10 +189,29 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
     if nlead == 0:
         return arr[idx]
     lead = arr.shape[:nlead]
-    nb = int(np.prod(lead))
-    off = (np.arange(nb) * arr.shape[nlead]).reshape(lead + (1,) * (idx.ndim - nlead))
+    key = (lead, arr.shape[nlead], idx.ndim)
+    off = _OFFSETS.get(key)
+    if off is None:
+        off = (np.arange(math.prod(lead)) * arr.shape[nlead]).reshape(
+            lead + (1,) * (idx.ndim - nlead))
+        off.setflags(write=False)
+        if len(_OFFSETS) > 64:
+            _OFFSETS.clear()
+        _OFFSETS[key] = off
     flat = np.ascontiguousarray(arr).reshape((-1,) + arr.shape[nlead + 1:])
     return flat[idx + off]
+
+
+_OFFSETS: dict[tuple, np.ndarray] = {}
+_EYES: dict[int, np.ndarray] = {}
+
+
+def _eye(n: int) -> np.ndarray:
+    e = _EYES.get(n)
+    if e is None:
+        e = _EYES[n] = np.eye(n, dtype=bool)
+        e.setflags(write=False)
+    return e
 
 
 def _body_into(dst: np.ndarray, vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> None:
@@ -224,20 +243,43 @@ def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: fl
     if k == 0 or n == 0:
         return out
     x, y = pos[..., 0], pos[..., 1]
-    dist = np.hypot(x[..., None, :] - x[..., :, None], y[..., None, :] - y[..., :, None])
-    key = np.where(np.eye(n, dtype=bool), np.inf, np.where(dist <= robot_range, dist, np.inf))
+    # The (N, N) table of hypot(p_j - p_i), from its upper triangle only: p_i - p_j is exactly
+    # -(p_j - p_i) and hypot ignores the signs, so the table is symmetric bit for bit.
+    iu, ju, up, lo = _triangle(n)
+    d = np.hypot(x[..., ju] - x[..., iu], y[..., ju] - y[..., iu])
+    d = np.where(d <= robot_range, d, np.inf)
+    key = np.full(lead + (n * n,), np.inf)
+    key[..., up] = d
+    key[..., lo] = d
+    key = key.reshape(lead + (n, n))
     kk = min(k, n)
     order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
-    rel = _take(pos, order, len(lead)) - pos[..., :, None, :]
-    relv = _take(vel, order, len(lead)) - vel[..., :, None, :]
+    pv = np.empty(lead + (n, 4))
+    pv[..., 0:2] = pos
+    pv[..., 2:4] = vel
+    rel = _take(pv, order, len(lead))  # (..., N, kk, 4): neighbour's position and velocity
+    rel -= pv[..., :, None, :]
     mask = np.isfinite(_take(key, order, len(lead) + 1))
     c, s = ct[..., None], st[..., None]
-    _body_into(out[..., :kk, 0:2], rel, c, s)
-    _body_into(out[..., :kk, 2:4], relv, c, s)
+    _body_into(out[..., :kk, 0:2], rel[..., 0:2], c, s)
+    _body_into(out[..., :kk, 2:4], rel[..., 2:4], c, s)
     out[..., :kk, 4] = body_radius
     out[..., :kk, 5] = 1.0
-    out[..., :kk, :] *= mask[..., None]
+    if not mask.all():
+        out[..., :kk, :] *= mask[..., None].astype(np.float32)
     return out
+
+
+_TRIANGLES: dict[int, tuple] = {}
+
+
+def _triangle(n: int):
+    """``(i, j)`` of the pairs i < j, and their flat indices into (N, N) at [i, j] and [j, i]."""
+    hit = _TRIANGLES.get(n)
+    if hit is None:
+        iu, ju = np.triu_indices(n, 1)
+        hit = _TRIANGLES[n] = (iu, ju, iu * n + ju, ju * n + iu)
+    return hit
 
 
 DENSE_LIMIT = 64
@@ -352,7 +394,10 @@ def observe(
     # NaN never reaches an observation: it is counted as clipped and reported (set to 0).
     # Clipping the rounded values gives the same observation as rounding the clipped ones (the
     # bounds are float32 numbers); an entry is counted as clipped if its float32 value is out.
-    clipped = np.clip(out, layout.low, layout.high)
+    if out.size <= 4096:  # np.clip by its definition, min(max(x, lo), hi), without the wrapper
+        clipped = np.minimum(np.maximum(out, layout.low), layout.high)
+    else:
+        clipped = np.clip(out, layout.low, layout.high)
     changed = clipped != out
     n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
     if np.any(n_clipped):

@@ -342,12 +342,12 @@ class CarFormationParallelEnv(ParallelEnv):
                                               cfg, self._limits, self._residual_scale,
                                               self.scenario.assumed_vehicle, self._u_min)
         base_cmd = self._base
-        self._world, sinfo = world.step(self._world, command, self.scenario, self._ctl)
+        # world.step, then world.scripted_command at the new state (shared work done once).
+        self._world, sinfo, self._base, self._ctl = world.step_and_command(
+            self._world, command, self.scenario, self._ctl, rng=self._rng)
         sinfo = merge_saturation(sinfo, pre_sat)
         self._steps += 1
         self._collided = sinfo.collision
-        self._base, self._ctl = world.scripted_command(self._world, self.scenario,
-                                                       sinfo.neighbors, rng=self._rng)
         if self._trail is not None:
             self._trail = np.concatenate((self._trail[-(_TRAIL - 1):],
                                           self._world.robots[None, :, :2]))

@@ -189,11 +189,11 @@ class BatchedCore:
         command, pre_sat = actions_to_command(base_cmd, self.world.robots, rows, clipped_a, cfg,
                                               self._limits, self._residual_scale,
                                               sc.assumed_vehicle, self._u_min)
-        self.world, sinfo = world.step(self.world, command, sc, self.ctl)
+        # world.step, then world.scripted_command at the new state (shared work done once).
+        self.world, sinfo, self.base, self.ctl = world.step_and_command(
+            self.world, command, sc, self.ctl, rng=self.rngs)
         sinfo = merge_saturation(sinfo, pre_sat)
         self.steps += 1
-        self.base, self.ctl = world.scripted_command(self.world, sc, sinfo.neighbors,
-                                                     rng=self.rngs)
         obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base,
                                        self._limits, cfg, self._body_radius,
                                        self._pairs_ok(sinfo.neighbors))
