@@ -138,6 +138,43 @@ def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range, out=None):
     return out
 
 
+def _nearest_obstacles(obstacles, obstacle_vel, pos, vel, ct2, st2, k: int,
+                       obstacle_range: float, out):
+    """Rows ``(..., N, k, 6)`` of the k obstacles with the smallest clearance within range,
+    written into ``out``: the values of ``_nearest_dense`` on the rotated rows (every entry the
+    same arithmetic), with one gather of position, velocity and radius before the rotation."""
+    lead = pos.shape[:-2]
+    n = pos.shape[-2]
+    m = obstacles.shape[-2]
+    kk = min(k, m)
+    out = _rows_buffer(out, lead + (n, k, 6), kk)
+    if k == 0 or m == 0:
+        return out
+    rows = np.empty(lead + (n, m, 5))  # world-frame rel. position, rel. velocity, radius
+    np.subtract(obstacles[..., None, :, :2], pos[..., :, None, :], out=rows[..., 0:2])
+    np.subtract(obstacle_vel[..., None, :, :], vel[..., :, None, :], out=rows[..., 2:4])
+    rad = obstacles[..., None, :, 2]
+    rows[..., 4] = rad
+    gap = np.hypot(rows[..., 0], rows[..., 1]) - rad
+    key = np.where(gap <= obstacle_range, gap, np.inf)
+    nl = len(lead) + 1  # gather along the obstacles axis, per (..., N)
+    if m == 1:
+        order = None
+        sel, ksel = rows, key
+    else:
+        order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
+        sel = _take(rows, order, nl)
+        ksel = _take(key, order, nl)
+    _body_into(out[..., :kk, 0:2], sel[..., 0:2], ct2, st2)
+    _body_into(out[..., :kk, 2:4], sel[..., 2:4], ct2, st2)
+    out[..., :kk, 4] = sel[..., 4]
+    out[..., :kk, 5] = 1.0
+    mask = np.isfinite(ksel)
+    if not mask.all():
+        out[..., :kk, :] *= mask[..., None].astype(np.float32)
+    return out
+
+
 def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float,
                            pairs=None):
     """Rows ``(..., N, k, 6)`` of the k nearest robots within range, by cell lists (large N)."""
@@ -367,14 +404,10 @@ def observe(
     _body_into(out[..., sl["slot_velocity"]], slot_vel - vel, ct, st)
     ct2, st2 = ct[..., None], st[..., None]
     if layout.n_obstacles:
-        obstacles = np.asarray(obstacles, dtype=np.float64)
-        rel = obstacles[..., None, :, :2] - pos[..., :, None, :]
-        relv = np.asarray(obstacle_vel)[..., None, :, :] - vel[..., :, None, :]
-        rad = obstacles[..., None, :, 2]
-        gap = np.hypot(rel[..., 0], rel[..., 1]) - rad
         dst = out[..., sl["obstacles"]].reshape(lead + (n, layout.n_obstacles, 6))
-        rows = _nearest_dense(_to_body(rel, ct2, st2), _to_body(relv, ct2, st2), rad, gap,
-                              layout.n_obstacles, gap <= obstacle_range, dst)
+        rows = _nearest_obstacles(np.asarray(obstacles, dtype=np.float64),
+                                  np.asarray(obstacle_vel, dtype=np.float64), pos, vel, ct2, st2,
+                                  layout.n_obstacles, obstacle_range, dst)
         if not np.shares_memory(rows, out):
             out[..., sl["obstacles"]] = rows.reshape(lead + (n, -1))
     if layout.n_robots:

@@ -178,7 +178,9 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, lim
         if cfg.residual_base == "saturated":
             base = actuators.saturate(base, limits)[0]
         base_norm = base / limits
-    meas = ctl.measured_predecessor if cfg.scenario.noisy else None
+    # Without noise the measurement is the exact predecessor state (the same gathers the
+    # observation would make), so it is passed either way.
+    meas = ctl.measured_predecessor
     obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
     return observe(
         layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
