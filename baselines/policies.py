@@ -12,6 +12,8 @@ Every policy has::
   matches the scripted run except on steps where eq (13) saturates, since clipping per channel
   differs from eq (13)'s joint scaling). It reads the env's current world state.
 * :class:`ZeroResidual`: zeros (residual mode: the scripted run, bit for bit).
+* :class:`LagCompensation`: a hand-made residual (lead compensation of the actuator lag on the
+  saturated base), a reference for what a residual can do; ``lagcomp:K`` on the command line.
 * :class:`RandomPolicy`: uniform in [-1, 1]^2, from its own ``np.random.Generator(seed)``.
 * :class:`SB3Policy`: a saved stable-baselines3 model (``model.zip`` or a checkpoint), with the
   VecNormalize observation statistics saved beside it (``vecnormalize.pkl``, or the checkpoint's
@@ -28,8 +30,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "RandomPolicy",
-           "SB3Policy", "make_policy"]
+__all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "LagCompensation",
+           "RandomPolicy", "SB3Policy", "make_policy"]
 
 
 INTERFACE_KEYS = ("residual_scale", "residual_base", "acceleration_scale", "leader_is_agent",
@@ -81,6 +83,40 @@ class ScriptedPolicy(Policy):
         else:  # "acceleration": the env commands V = a * acceleration_scale
             rows = np.clip(env.control_info.V / env.config.acceleration_scale, -1, 1)
         return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
+
+
+class LagCompensation(Policy):
+    """A hand-made residual, not learned: lead compensation of the actuator lag.
+
+    With the residual on the saturated base (``env_overrides``: ``residual_base="saturated"``,
+    ``residual_scale`` (1, 1)), the command is ``sat(tau_s) + k (sat(tau_s) - tau_applied)``:
+    the input the lag would need to reach the scripted command in one step is
+    ``sat(tau_s) + a/(1-a) (sat(tau_s) - tau_applied)``, a = exp(-dt/tau_f), i.e. k = 1.5, 3.5
+    and 5.5 for tau_f = 0.1, 0.2, 0.3 s; one fixed ``k`` is a compromise, and the limits clip
+    the rest. Reads the env's scripted command and applied input (like :class:`ScriptedPolicy`),
+    not the observation. ``make_policy("lagcomp:K")``.
+    """
+
+    action_mode = "residual"
+    env_overrides = {"residual_base": "saturated", "residual_scale": (1.0, 1.0)}
+
+    def __init__(self, k: float = 2.0):
+        if not np.isfinite(k) or k < 0:
+            raise ValueError(f"LagCompensation k must be finite and >= 0, got {k!r}")
+        self.k = float(k)
+        self.name = f"lagcomp:{k:g}"
+
+    def act(self, observations):
+        from carformation_env.actuators import saturate
+
+        env = self.env
+        if env.config.residual_base != "saturated":
+            raise ValueError("LagCompensation needs residual_base='saturated' (env_overrides)")
+        lim = np.asarray(env.scenario.actuator.limits, dtype=np.float64)
+        base = saturate(env.base_command, lim)[0]
+        res = self.k * (base - env.world_state.applied) / np.asarray(env.config.residual_scale)
+        res = np.clip(res, -1.0, 1.0).astype(np.float32)
+        return {a: res[env.agent_name_mapping[a]] for a in observations}
 
 
 class RandomPolicy(Policy):
@@ -173,13 +209,20 @@ class SB3Policy(Policy):
 
 
 def make_policy(spec: str, seed: int = 0) -> Policy:
-    """``"scripted"``, ``"zero"``, ``"random"`` or the path of a saved SB3 model."""
+    """``"scripted"``, ``"zero"``, ``"random"``, ``"lagcomp:K"`` or a saved SB3 model's path."""
     if spec == "scripted":
         return ScriptedPolicy()
     if spec == "zero":
         return ZeroResidual()
     if spec == "random":
         return RandomPolicy(seed)
+    if spec.startswith("lagcomp:"):
+        try:
+            k = float(spec.split(":", 1)[1])
+        except ValueError:
+            raise ValueError(f"policy lagcomp:K needs a number K, got {spec!r}") from None
+        return LagCompensation(k)
     if Path(spec).exists():
         return SB3Policy(spec)
-    raise ValueError(f"policy must be scripted, zero, random or a model path; got {spec!r}")
+    raise ValueError(f"policy must be scripted, zero, random, lagcomp:K or a model path; "
+                     f"got {spec!r}")

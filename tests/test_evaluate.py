@@ -208,3 +208,40 @@ def test_scripted_policy_reproduces_the_scripted_run_in_every_mode(mode):
         moved = max(moved, float(np.abs(env.base_command).max()))
     assert moved > 1e-3  # the controller did act
     np.testing.assert_allclose(env.world_state.robots, ref.world_state.robots, atol=1e-6)
+
+
+def test_lag_compensation_reaches_the_scripted_command_in_one_step():
+    import math
+
+    from baselines.policies import LagCompensation
+    from carformation_env.actuators import saturate
+
+    tau_f, dt = 0.2, 0.05
+    a = math.exp(-dt / tau_f)
+    pol = make_policy(f"lagcomp:{a / (1 - a)!r}")
+    assert isinstance(pol, LagCompensation)
+    kw = dict(n_robots=4, obstacles=[], actuator={"lag_time_constant": tau_f},
+              perturbation={"position": 0.05, "heading": 0.02}, max_episode_steps=60,
+              **pol.env_overrides)
+    env = carformation_env.parallel_env(**kw)
+    obs, _ = env.reset(seed=4)
+    pol.reset(env, 4)
+    hits = 0
+    for _ in range(60):
+        lim = np.asarray(env.scenario.actuator.limits)
+        target = saturate(env.base_command, lim)[0]
+        act = pol.act(obs)
+        obs, _, _, _, info = env.step(act)
+        for ag, i in info.items():
+            r = env.agent_name_mapping[ag]
+            if not i["saturated"] and np.abs(act[ag]).max() < 1.0:  # nothing clipped the lead
+                # up to the float32 rounding of the action
+                np.testing.assert_allclose(i["applied_command"], target[r], rtol=0, atol=1e-7)
+                hits += 1
+    assert hits > 30
+    # k = 0 is the zero residual, i.e. the scripted run
+    zero = ev.run_episode(make_policy("lagcomp:0"), kw, 4)
+    ref = ev.run_episode(ZeroResidual(), kw, 4)
+    assert zero == ref
+    with pytest.raises(ValueError, match="lagcomp"):
+        make_policy("lagcomp:x")
