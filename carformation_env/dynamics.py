@@ -123,28 +123,67 @@ def center_velocity(state):
     return _center_velocity(check_array(state, "state", REDUCED_DIM))
 
 
-def _center_velocity(state: np.ndarray) -> np.ndarray:
-    """Unchecked kernel of :func:`center_velocity` (a float ``(..., 5)`` array)."""
+_TRIG: dict[int, tuple] = {}
+
+
+def _trig(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(cos theta, sin theta, cos phi, sin phi)`` of float reduced states ``(..., 5)``, each
+    evaluated on the strided column view exactly as the functions below do.
+
+    The same state's angles are needed by the RK4 stage 1, the measured velocity and
+    acceleration, the tracking law and the observation; for C-contiguous float64 arrays the four
+    arrays are memoised on the array and verified against a copy of its bits at every use (a
+    state changed in place is recomputed), so the values are always those of ``np.cos`` etc. on
+    the current contents. Read-only results."""
+    th, ph = state[..., THETA], state[..., PHI]
+    if state.dtype != np.float64 or not state.flags.c_contiguous or state.ndim < 2:
+        return np.cos(th), np.sin(th), np.cos(ph), np.sin(ph)
+    key = id(state)
+    hit = _TRIG.get(key)
+    if hit is not None and hit[0] is state and hit[1].shape == state.shape and \
+            np.array_equal(hit[1].view(np.int64), state.view(np.int64)):
+        return hit[2]
+    out = (np.cos(th), np.sin(th), np.cos(ph), np.sin(ph))
+    for a in out:
+        a.setflags(write=False)
+    if len(_TRIG) >= 8:
+        _TRIG.clear()
+    _TRIG[key] = (state, state.copy(), out)
+    return out
+
+
+def _center_velocity(state: np.ndarray, trig=None) -> np.ndarray:
+    """Unchecked kernel of :func:`center_velocity` (a float ``(..., 5)`` array; ``trig`` as
+    :func:`_trig` of it, if at hand)."""
     th, ph, u = state[..., THETA], state[..., PHI], state[..., U]
-    cp, sp = np.cos(ph), 0.5 * np.sin(ph)
-    ct, st = np.cos(th), np.sin(th)
+    if trig is None:
+        cp, sp = np.cos(ph), 0.5 * np.sin(ph)
+        ct, st = np.cos(th), np.sin(th)
+    else:
+        ct, st, cp, sp = trig
+        sp = 0.5 * sp
     out = np.empty(state.shape[:-1] + (2,))
     np.multiply(u, cp * ct - sp * st, out=out[..., 0])
     np.multiply(u, cp * st + sp * ct, out=out[..., 1])
     return out
 
 
-def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleParams):
-    """Unchecked kernel of :func:`reduced_derivative` (used by the integrators)."""
-    th = state[..., THETA]
-    ph = state[..., PHI]
+def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleParams,
+                        trig=None):
+    """Unchecked kernel of :func:`reduced_derivative` (used by the integrators; ``trig`` as
+    :func:`_trig` of ``state``, if at hand)."""
     u = state[..., U]
     tau1 = control[..., 0]
     tau2 = control[..., 1]
-    cp = np.cos(ph)
-    sp = np.sin(ph)
-    ct = np.cos(th)
-    st = np.sin(th)
+    if trig is None:
+        th = state[..., THETA]
+        ph = state[..., PHI]
+        cp = np.cos(ph)
+        sp = np.sin(ph)
+        ct = np.cos(th)
+        st = np.sin(th)
+    else:
+        ct, st, cp, sp = trig
     hsp = 0.5 * sp
     il2 = params.inertia / params.wheelbase**2
     s2 = sp * sp
@@ -235,13 +274,20 @@ def body_accelerations(state, control, params: VehicleParams | None = None):
     return _body_accelerations(s, c, params)
 
 
-def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams):
-    """Unchecked kernel of :func:`body_accelerations` (float arrays of broadcasting shapes)."""
+def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams, trig=None):
+    """Unchecked kernel of :func:`body_accelerations` (float arrays of broadcasting shapes;
+    ``trig`` as :func:`_trig` of ``s``, if at hand)."""
     M, I, l = params.mass, params.inertia, params.wheelbase
     ph, u = s[..., PHI], s[..., U]
     tau1, tau2 = c[..., 0], c[..., 1]
-    sp, cp = np.sin(ph), np.cos(ph)
-    D = l * l * effective_mass(ph, params)
+    if trig is None:
+        sp, cp = np.sin(ph), np.cos(ph)
+        D = l * l * effective_mass(ph, params)
+    else:
+        sp, cp = trig[3], trig[2]
+        s2 = sp ** 2  # effective_mass(ph), its sin(ph) ** 2 being sp ** 2
+        D = l * l * (params.mass * (1.0 - 0.75 * s2) + (params.inertia / params.wheelbase**2)
+                     * s2)
     a_t = -u * u * sp * sp / (2 * l) + (l * l * cp * tau1 - 0.25 * (4 * I + M * l * l) * u * sp
                                          * tau2) / D
     a_n = u * u * sp * cp / l + (0.5 * l * l * sp * tau1 + 0.5 * M * l * l * u * cp * tau2) / D

@@ -35,7 +35,11 @@ Derivative = Callable[[np.ndarray, np.ndarray, VehicleParams], np.ndarray]
 
 def rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams) -> np.ndarray:
     """One classical Runge-Kutta 4 step of ``deriv`` with ``control`` held over ``dt``."""
-    k1 = deriv(state, control, params)
+    return _rk4(deriv, state, control, dt, params, deriv(state, control, params))
+
+
+def _rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams, k1) -> np.ndarray:
+    """:func:`rk4` with its first stage ``k1 = deriv(state, control, params)`` given."""
     k2 = deriv(state + (0.5 * dt) * k1, control, params)
     k3 = deriv(state + (0.5 * dt) * k2, control, params)
     k4 = deriv(state + dt * k3, control, params)

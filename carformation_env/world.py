@@ -76,7 +76,7 @@ from carformation_env.control.switching import (
     smooth_step,
     switch_update,
 )
-from carformation_env.control.tracking import tracking_command
+from carformation_env.control.tracking import _tracking_command
 from carformation_env.neighbors import radius_pairs
 from carformation_env.presets import Preset, get_preset
 from carformation_env.scenario import Scenario
@@ -434,9 +434,9 @@ def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
 
 def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle) -> np.ndarray:
     """Unchecked kernel of :func:`measured_acceleration` (the world's own float arrays)."""
-    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle)
-    th = robots[..., 2]
-    c, s = np.cos(th), np.sin(th)
+    trig = dynamics._trig(robots)
+    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle, trig)
+    c, s = trig[0], trig[1]
     out = np.empty(a_t.shape + (2,))
     np.subtract(c * a_t, s * a_n, out=out[..., 0])
     np.add(s * a_t, c * a_n, out=out[..., 1])
@@ -556,7 +556,7 @@ def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rn
     sensor noise draw, and the slots with their desired velocities and accelerations."""
     robots = state.robots
     batched = robots.ndim == 3
-    vel = dynamics._center_velocity(robots)
+    vel = dynamics._center_velocity(robots, dynamics._trig(robots))
     acc = _measured_acceleration(robots, state.applied, scenario.assumed_vehicle)
     lp, lv, la = _leader_eval(scenario.leader_path, state.t)
     rate = _scalar(blend_rate(vel[..., 0, :], lv, ctx.preset.switching), batched)
@@ -582,7 +582,8 @@ def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
     fr = field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
                             state.obstacle_radii, pre.field, veh.mass, pairs=pairs)
     total = ad + fr.acc
-    command, V = tracking_command(robots, slot, vd, total, pre.controller, veh)
+    command, V = _tracking_command(robots, slot, vd, total, pre.controller, veh,
+                                   dynamics._trig(robots), vel)
     bt = pre.switching.blend_time
     if bt > 0:
         q = smooth_step(np.atleast_1d(np.asarray(state.blend_elapsed, dtype=np.float64)) / bt)[0]
@@ -698,9 +699,17 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
                                            scenario.actuator)
     # The state was checked when it was made and ``applied`` comes out of the checked actuator
     # chain: integrate without re-validating (same scheme as ``integrators.step``).
-    new_robots = integrators.integrate(dynamics._reduced_derivative, robots, applied, dt,
-                                       scenario.vehicle, method=scenario.integrator,
-                                       substeps=scenario.substeps)
+    if scenario.integrator == "rk4" and scenario.substeps == 1:
+        # RK4's first stage at the state, with the angles' cos and sin the controller and the
+        # observation of this state already took (``dynamics._trig``).
+        k1 = dynamics._reduced_derivative(robots, applied, scenario.vehicle,
+                                          dynamics._trig(robots))
+        new_robots = integrators._rk4(dynamics._reduced_derivative, robots, applied, dt,
+                                      scenario.vehicle, k1)
+    else:
+        new_robots = integrators.integrate(dynamics._reduced_derivative, robots, applied, dt,
+                                           scenario.vehicle, method=scenario.integrator,
+                                           substeps=scenario.substeps)
     new_robots = actuators._clamp_steering(new_robots, scenario.actuator.phi_max)
     t_new = (state.step_count + 1) * dt
     # Switching: decided on the signal at the pre-step state.

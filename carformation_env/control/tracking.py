@@ -58,11 +58,21 @@ def linearizing_command(state, V, vehicle: VehicleParams, u_min: float) -> np.nd
         u_min: speed regularisation [m/s] (erratum 12).
     """
     state = np.asarray(state, dtype=np.float64)
+    return _linearizing_command(state, V, vehicle, u_min)
+
+
+def _linearizing_command(state: np.ndarray, V, vehicle: VehicleParams, u_min: float,
+                         trig=None) -> np.ndarray:
+    """:func:`linearizing_command` on a float array, with ``(cos theta, sin theta, cos phi,
+    sin phi)`` of it (``dynamics._trig``) if at hand."""
     th = state[..., 2]
     ph = state[..., 3]
     u = state[..., 4]
-    ct, st = np.cos(th), np.sin(th)
-    cp, sp = np.cos(ph), np.sin(ph)
+    if trig is None:
+        ct, st = np.cos(th), np.sin(th)
+        cp, sp = np.cos(ph), np.sin(ph)
+    else:
+        ct, st, cp, sp = trig
     hsp = 0.5 * sp
     xd = u * (cp * ct - hsp * st)
     yd = u * (cp * st + hsp * ct)
@@ -94,12 +104,28 @@ def tracking_command(
         ``(command, V)``: the command before the actuators, and the V of eq (8).
     """
     state = np.asarray(state, dtype=np.float64)
-    th = state[..., 2]
-    ph = state[..., 3]
-    u = state[..., 4]
-    cp, sp = np.cos(ph), 0.5 * np.sin(ph)
-    ct, st = np.cos(th), np.sin(th)
-    vel = np.stack((u * (cp * ct - sp * st), u * (cp * st + sp * ct)), axis=-1)
+    return _tracking_command(state, pos_d, vel_d, acc_d, gains, vehicle)
+
+
+def _tracking_command(state: np.ndarray, pos_d, vel_d, acc_d, gains: ControllerParams,
+                      vehicle: VehicleParams, trig=None, vel=None
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`tracking_command` on a float array, with ``(cos theta, sin theta, cos phi,
+    sin phi)`` of it (``dynamics._trig``) and its centre velocities
+    (``dynamics._center_velocity``, the same formula) if at hand."""
+    if vel is None:
+        th = state[..., 2]
+        ph = state[..., 3]
+        u = state[..., 4]
+        if trig is None:
+            cp, sp = np.cos(ph), 0.5 * np.sin(ph)
+            ct, st = np.cos(th), np.sin(th)
+        else:
+            ct, st, cp, sp = trig
+            sp = 0.5 * sp
+        vel = np.empty(u.shape + (2,))  # np.stack of the two components
+        np.multiply(u, cp * ct - sp * st, out=vel[..., 0])
+        np.multiply(u, cp * st + sp * ct, out=vel[..., 1])
     V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
                    np.asarray(acc_d, dtype=np.float64), gains)
-    return linearizing_command(state, V, vehicle, gains.u_min), V
+    return _linearizing_command(state, V, vehicle, gains.u_min, trig), V

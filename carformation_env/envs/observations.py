@@ -35,7 +35,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env.dynamics import PHI, THETA, U, center_velocity
+from carformation_env.dynamics import PHI, THETA, U, _trig, center_velocity
 from carformation_env.neighbors import radius_pairs
 
 __all__ = ["DENSE_LIMIT", "ObservationLayout", "make_layout", "observe"]
@@ -376,9 +376,9 @@ def observe(
     pos = robots[..., :2]
     vel = center_velocity(robots) if velocity is None else velocity
     th = robots[..., THETA]
-    ct, st = np.cos(th), np.sin(th)
+    ct, st, _, sp = _trig(robots)
     out[..., 0] = robots[..., U]
-    out[..., 1] = robots[..., U] * np.sin(robots[..., PHI]) / wheelbase  # theta_dot
+    out[..., 1] = robots[..., U] * sp / wheelbase  # theta_dot
     out[..., 2] = robots[..., PHI]
     out[..., 3:5] = last_applied_norm
     predecessor = np.asarray(predecessor)
