@@ -3,7 +3,7 @@
 Usage::
 
     python -m baselines.learning_curve --run RUN_DIR --seeds 0-1 --out DIR
-        [--scenarios a,b] [--suite default] [--max-steps N]
+        [--scenarios a,b] [--suite default] [--max-steps N] [--stride K]
     python -m baselines.learning_curve --replot DIR/curve.json --out DIR   # figure only
 
 ``RUN_DIR`` is what ``python -m training.train --out RUN_DIR`` wrote. Every checkpoint
@@ -36,11 +36,13 @@ _STEPS = re.compile(r"model_(\d+)_steps\.zip$")
 CURVE_METRICS = ("rms_formation_error", "collision_steps")
 
 
-def checkpoints(run: Path) -> list[tuple[int, Path]]:
-    """``(agent-steps, path)`` of the run's checkpoints and final model, by steps."""
+def checkpoints(run: Path, stride: int = 1) -> list[tuple[int, Path]]:
+    """``(agent-steps, path)`` of the run's checkpoints (every ``stride``-th, counted from the
+    first) and final model, by steps."""
     run = Path(run)
     out = [(int(m.group(1)), p) for p in sorted((run / "checkpoints").glob("model_*_steps.zip"))
            if (m := _STEPS.search(p.name))]
+    out = sorted(out)[stride - 1::stride]
     final = run / "model.zip"
     summary = run / "summary.json"
     if final.exists() and summary.exists():
@@ -72,7 +74,8 @@ def _summary(results: dict[str, Any]) -> dict[str, dict[str, float]]:
 
 
 def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
-          max_steps: int | None = None, progress: bool = True) -> dict[str, Any]:
+          max_steps: int | None = None, progress: bool = True, stride: int = 1
+          ) -> dict[str, Any]:
     """Evaluate the scripted controller and every checkpoint not yet in ``out/curve.json``."""
     from baselines.evaluate import SUITES, evaluate
     from baselines.policies import SB3Policy, make_policy
@@ -90,7 +93,7 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
         res = evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps)
         data["scripted"] = _summary(res)
         cache_path.write_text(json.dumps(data, indent=2))
-    for steps, path in checkpoints(run):
+    for steps, path in checkpoints(run, stride):
         if str(steps) in data["points"]:
             continue
         res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps)
@@ -159,14 +162,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
     ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
+    ap.add_argument("--stride", type=int, default=1,
+                    help="evaluate every K-th checkpoint (and the final model)")
     args = ap.parse_args(argv)
+    if args.stride < 1:
+        ap.error(f"--stride must be >= 1, got {args.stride}")
     if args.replot is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         print(plot(json.loads(args.replot.read_text()), args.out / "learning_curve.png"))
         return 0
     if args.run is None:
         ap.error("--run is required (unless --replot)")
-    if not checkpoints(args.run):
+    if not checkpoints(args.run, args.stride):
         raise SystemExit(f"{args.run}: no checkpoints/model_N_steps.zip and no model.zip")
     entries = SUITES[args.suite]
     if args.scenarios:
@@ -175,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
         if bad:
             raise SystemExit(f"unknown scenario(s) {bad}")
         entries = [e for e in entries if e["name"] in wanted]
-    data = curve(args.run, args.out, args.seeds, entries, args.suite, args.max_steps)
+    data = curve(args.run, args.out, args.seeds, entries, args.suite, args.max_steps,
+                 stride=args.stride)
     print(plot(data, args.out / "learning_curve.png"))
     return 0
 

@@ -33,6 +33,7 @@ def test_curve_evaluates_each_checkpoint_once_and_matches_evaluate(tmp_path, mon
     assert train.main(["--config", str(cfg), "--out", str(run), "--no-progress-bar"]) == 0
     found = lc.checkpoints(run)
     assert [s for s, _ in found] == [64, 128]  # the final model has the last checkpoint's steps
+    assert [s for s, _ in lc.checkpoints(run, stride=2)] == [128]
     assert lc.training_return(run)  # rollout/ep_rew_mean was logged
 
     out = tmp_path / "curve"
