@@ -139,16 +139,21 @@ def _trig(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nda
     if state.dtype != np.float64 or not state.flags.c_contiguous or state.ndim < 2:
         return np.cos(th), np.sin(th), np.cos(ph), np.sin(ph)
     key = id(state)
+    small = state.size <= 4096  # bytes compare (cheap for small arrays), else int64 compare
     hit = _TRIG.get(key)
-    if hit is not None and hit[0] is state and hit[1].shape == state.shape and \
-            np.array_equal(hit[1].view(np.int64), state.view(np.int64)):
-        return hit[2]
+    if hit is not None and hit[0] is state and hit[1].shape == state.shape:
+        if (hit[2] == state.tobytes()) if small else bool(
+                (hit[1].view(np.int64) == state.view(np.int64)).all()):
+            return hit[3]
     out = (np.cos(th), np.sin(th), np.cos(ph), np.sin(ph))
     for a in out:
         a.setflags(write=False)
     if len(_TRIG) >= 8:
         _TRIG.clear()
-    _TRIG[key] = (state, state.copy(), out)
+    if small:
+        _TRIG[key] = (state, state, state.tobytes(), out)
+    else:
+        _TRIG[key] = (state, state.copy(), None, out)
     return out
 
 

@@ -117,32 +117,12 @@ def _to_body(vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> np.ndarra
     return out
 
 
-def _nearest_dense(rel_pos, rel_vel, radius, gap, k: int, in_range, out=None):
-    """Rows ``(..., N, k, 6)`` of the k entries (last axis of ``gap``) with the smallest gap
-    (written into ``out`` if given)."""
-    lead = gap.shape[:-1]
-    m = gap.shape[-1]
-    kk = min(k, m)
-    out = _rows_buffer(out, lead + (k, 6), kk)
-    if k == 0 or m == 0:
-        return out
-    key = np.where(in_range, gap, np.inf)
-    order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
-    nl = order.ndim - 1  # gather along the entries axis, per (..., N)
-    mask = np.isfinite(_take(key, order, nl))
-    out[..., :kk, 0:2] = _take(rel_pos, order, nl)
-    out[..., :kk, 2:4] = _take(rel_vel, order, nl)
-    out[..., :kk, 4] = _take(np.broadcast_to(radius, gap.shape), order, nl)
-    out[..., :kk, 5] = 1.0
-    out[..., :kk, :] *= mask[..., None]
-    return out
-
-
 def _nearest_obstacles(obstacles, obstacle_vel, pos, vel, ct2, st2, k: int,
-                       obstacle_range: float, out):
+                       obstacle_range: float, out, pv=None):
     """Rows ``(..., N, k, 6)`` of the k obstacles with the smallest clearance within range,
-    written into ``out``: the values of ``_nearest_dense`` on the rotated rows (every entry the
-    same arithmetic), with one gather of position, velocity and radius before the rotation."""
+    written into ``out``, sorted by clearance (stable); only the selected rows are rotated into
+    the body frame, after one gather of their position, velocity and radius.
+    ``pv``: :func:`_pos_vel` of ``pos``, ``vel``, if at hand."""
     lead = pos.shape[:-2]
     n = pos.shape[-2]
     m = obstacles.shape[-2]
@@ -150,29 +130,39 @@ def _nearest_obstacles(obstacles, obstacle_vel, pos, vel, ct2, st2, k: int,
     out = _rows_buffer(out, lead + (n, k, 6), kk)
     if k == 0 or m == 0:
         return out
-    rows = np.empty(lead + (n, m, 5))  # world-frame rel. position, rel. velocity, radius
-    np.subtract(obstacles[..., None, :, :2], pos[..., :, None, :], out=rows[..., 0:2])
-    np.subtract(obstacle_vel[..., None, :, :], vel[..., :, None, :], out=rows[..., 2:4])
-    rad = obstacles[..., None, :, 2]
-    rows[..., 4] = rad
-    gap = np.hypot(rows[..., 0], rows[..., 1]) - rad
+    if pv is None:
+        pv = _pos_vel(pos, vel)
+    # World-frame relative position and velocity of every obstacle, (..., N, M, 4), in one
+    # subtraction (the same differences o - p, v_o - v as taken one by one).
+    ob = np.concatenate((obstacles[..., :2], obstacle_vel), axis=-1)
+    rows = ob[..., None, :, :] - pv[..., :, None, :]
+    rad = obstacles[..., 2]
+    gap = np.hypot(rows[..., 0], rows[..., 1]) - rad[..., None, :]
     key = np.where(gap <= obstacle_range, gap, np.inf)
     nl = len(lead) + 1  # gather along the obstacles axis, per (..., N)
     if m == 1:
-        order = None
-        sel, ksel = rows, key
+        sel, ksel, rsel = rows, key, rad[..., None, :]
     else:
         order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
         sel = _take(rows, order, nl)
         ksel = _take(key, order, nl)
+        rsel = _take(rad, order, nl - 1)
     _body_into(out[..., :kk, 0:2], sel[..., 0:2], ct2, st2)
     _body_into(out[..., :kk, 2:4], sel[..., 2:4], ct2, st2)
-    out[..., :kk, 4] = sel[..., 4]
+    out[..., :kk, 4] = rsel
     out[..., :kk, 5] = 1.0
     mask = np.isfinite(ksel)
     if not mask.all():
         out[..., :kk, :] *= mask[..., None].astype(np.float32)
     return out
+
+
+def _pos_vel(pos, vel) -> np.ndarray:
+    """``(..., N, 4)``: position and velocity side by side (for one gather / one subtraction)."""
+    pv = np.empty(pos.shape[:-1] + (4,))
+    pv[..., 0:2] = pos
+    pv[..., 2:4] = vel
+    return pv
 
 
 def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float,
@@ -268,7 +258,7 @@ def _rows_buffer(out, shape, kk: int):
 
 
 def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: float,
-                          out=None):
+                          out=None, pv=None):
     """Rows ``(..., N, k, 6)`` of the k nearest robots within range, from ``(N, N)`` tables
     (written into ``out`` if given).
 
@@ -291,9 +281,8 @@ def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: fl
     key = key.reshape(lead + (n, n))
     kk = min(k, n)
     order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
-    pv = np.empty(lead + (n, 4))
-    pv[..., 0:2] = pos
-    pv[..., 2:4] = vel
+    if pv is None:
+        pv = _pos_vel(pos, vel)
     rel = _take(pv, order, len(lead))  # (..., N, kk, 4): neighbour's position and velocity
     rel -= pv[..., :, None, :]
     mask = np.isfinite(_take(key, order, len(lead) + 1))
@@ -403,11 +392,13 @@ def observe(
     _body_into(out[..., sl["slot_position"]], slot_pos - pos, ct, st)
     _body_into(out[..., sl["slot_velocity"]], slot_vel - vel, ct, st)
     ct2, st2 = ct[..., None], st[..., None]
+    pv = _pos_vel(pos, vel) if layout.n_obstacles or (layout.n_robots and n <= DENSE_LIMIT) \
+        else None
     if layout.n_obstacles:
         dst = out[..., sl["obstacles"]].reshape(lead + (n, layout.n_obstacles, 6))
         rows = _nearest_obstacles(np.asarray(obstacles, dtype=np.float64),
                                   np.asarray(obstacle_vel, dtype=np.float64), pos, vel, ct2, st2,
-                                  layout.n_obstacles, obstacle_range, dst)
+                                  layout.n_obstacles, obstacle_range, dst, pv)
         if not np.shares_memory(rows, out):
             out[..., sl["obstacles"]] = rows.reshape(lead + (n, -1))
     if layout.n_robots:
@@ -417,7 +408,7 @@ def observe(
         else:
             dst = out[..., sl["robots"]].reshape(lead + (n, layout.n_robots, 6))
             rows = _nearest_robots_dense(pos, vel, ct, st, body_radius, layout.n_robots,
-                                         robot_range, dst)
+                                         robot_range, dst, pv)
         if not np.shares_memory(rows, out):
             out[..., sl["robots"]] = rows.reshape(lead + (n, -1))
     if layout.n_modes:
