@@ -114,13 +114,33 @@ def robot_contacts(positions, headings, length: float, width: float, pairs=None
     """
     p = np.asarray(positions, dtype=np.float64)
     th = np.asarray(headings, dtype=np.float64)
+    return _robot_contacts(p, th, length, width, pairs)
+
+
+def _pair_table(p: np.ndarray):
+    """``(dx, dy, R)`` ``(..., N, N)``: p_i - p_j and the centre distances (diagonal 0), as the
+    dense contacts and the dense potential field both compute them."""
+    x, y = p[..., 0], p[..., 1]
+    dx = x[..., :, None] - x[..., None, :]
+    dy = y[..., :, None] - y[..., None, :]
+    return dx, dy, np.sqrt(dx ** 2 + dy ** 2)
+
+
+def _obstacle_distances(p: np.ndarray, o: np.ndarray):
+    """``(d, D)``: p - o ``(..., N, K, 2)`` and its norm ``(..., N, K)``, as
+    :func:`obstacle_clearance` and the field's obstacle term compute them."""
+    d = p[..., :, None, :] - o[..., None, :, :]
+    return d, np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
+
+
+def _robot_contacts(p: np.ndarray, th: np.ndarray, length: float, width: float, pairs=None,
+                    table=None):
+    """Unchecked :func:`robot_contacts` (float arrays); ``table``: :func:`_pair_table` of ``p``."""
     if pairs is None:
         n = p.shape[-2]
-        x, y = p[..., 0], p[..., 1]
-        dx = x[..., :, None] - x[..., None, :]  # p_i - p_j, as center_distances
-        dy = y[..., :, None] - y[..., None, :]
+        dx, dy, R0 = _pair_table(p) if table is None else table  # p_i - p_j
         eye = np.eye(n, dtype=bool)
-        R = np.where(eye, np.inf, np.sqrt(dx ** 2 + dy ** 2))
+        R = np.where(eye, np.inf, R0)
         # Only pairs within the body diagonal can overlap; pair_overlap only uses |u . d|, so
         # d = p_i - p_j gives body_overlap's result exactly.
         cand = R <= overlap_radius(length, width)

@@ -60,7 +60,7 @@ from typing import NamedTuple
 import numpy as np
 
 from carformation_env import actuators, dynamics, geometry, integrators
-from carformation_env.control.field import field_acceleration, obstacle_signal
+from carformation_env.control.field import _field_acceleration, obstacle_signal
 from carformation_env.control.formations import (
     FormationTable,
     formation_table,
@@ -549,6 +549,8 @@ class _Targets(NamedTuple):
     ad: np.ndarray
     meas: np.ndarray
     noisy: bool
+    R: np.ndarray | None = None  # dense centre distance table of the robots (geometry)
+    obstacle_dist: tuple | None = None  # geometry._obstacle_distances(pos, obstacles)
 
 
 def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rng) -> _Targets:
@@ -579,8 +581,9 @@ def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
     pos = robots[..., :2]
     vel, acc, slot, vd, ad, meas = tg.vel, tg.acc, tg.slot, tg.vd, tg.ad, tg.meas
     pairs = _pairs_for(ctx, robots, neighbors) if ctx.sparse_field else None
-    fr = field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
-                            state.obstacle_radii, pre.field, veh.mass, pairs=pairs)
+    fr = _field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
+                             state.obstacle_radii, pre.field, veh.mass, pairs, tg.R,
+                             tg.obstacle_dist)
     total = ad + fr.acc
     command, V = _tracking_command(robots, slot, vd, total, pre.controller, veh,
                                    dynamics._trig(robots), vel)
@@ -755,11 +758,24 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
     veh = scenario.vehicle
     fp = ctx.preset.field
     pairs = _pairs_for(ctx, new_robots, None)
-    overlap, near = geometry.robot_contacts(pos, th, veh.length, veh.width, pairs)
-    clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
+    if targets:
+        # The distance tables the controller's field takes at this same state, computed once
+        # (geometry's and the field's formulas are the same arithmetic).
+        table = geometry._pair_table(pos) if pairs is None else None
+        overlap, near = geometry._robot_contacts(pos, th, veh.length, veh.width, pairs, table)
+        odist = geometry._obstacle_distances(pos, obs_pos)
+        if obs_pos.shape[-2]:  # geometry.nearest_obstacle_clearance
+            clear = (odist[1] - state.obstacle_radii[..., None, :]).min(-1)
+        else:
+            clear = np.full(pos.shape[:-1], np.inf)
+        tg = _controller_targets(ctx, new_state, scenario, rng)._replace(
+            R=None if table is None else table[2], obstacle_dist=odist)
+    else:
+        overlap, near = geometry.robot_contacts(pos, th, veh.length, veh.width, pairs)
+        clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
+        tg = None
     too_close = near < fp.R_R
     obs_hit = clear < fp.R_o
-    tg = _controller_targets(ctx, new_state, scenario, rng) if targets else None
     if tg is not None and not tg.noisy:
         slot = tg.slot.copy()  # formation_slots(new_state): the same arithmetic, done once
     else:

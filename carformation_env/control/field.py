@@ -66,15 +66,17 @@ def _taper(gap, cutoff_gap):
     return np.clip(1.0 - gap / cutoff_gap, 0.0, 1.0)
 
 
-def _robot_forces_dense(p, v, params: FieldParams):
+def _robot_forces_dense(p, v, params: FieldParams, R=None):
     """Agent forces ``(..., N, 2)`` [N]: the pairs in range found from ``(N, N)`` distance
     tables, then summed as :func:`_robot_forces_pairs` (the same pairs in the same order as a
-    cell-list search gives, so both agree bit for bit)."""
+    cell-list search gives, so both agree bit for bit). ``R``: the centre distance table
+    (``geometry._pair_table(p)[2]``), if at hand."""
     n = p.shape[-2]
-    x, y = p[..., 0], p[..., 1]
-    dx = x[..., :, None] - x[..., None, :]  # p_i - p_j
-    dy = y[..., :, None] - y[..., None, :]
-    R = np.sqrt(dx ** 2 + dy ** 2)
+    if R is None:
+        x, y = p[..., 0], p[..., 1]
+        dx = x[..., :, None] - x[..., None, :]  # p_i - p_j
+        dy = y[..., :, None] - y[..., None, :]
+        R = np.sqrt(dx ** 2 + dy ** 2)
     inrange = R < params.robot_cutoff
     inrange &= ~np.eye(n, dtype=bool)
     idx = np.nonzero(inrange.reshape(-1, n, n))
@@ -108,11 +110,14 @@ def _robot_forces_pairs(p, v, pairs, params: FieldParams):
     return np.stack((fx, fy), axis=-1).reshape(shape)
 
 
-def _obstacle_terms(p, obstacle_positions, obstacle_radii, params: FieldParams):
+def _obstacle_terms(p, obstacle_positions, obstacle_radii, params: FieldParams, dist=None):
     op = np.asarray(obstacle_positions, dtype=np.float64)
     orad = np.asarray(obstacle_radii, dtype=np.float64)
-    od = p[..., :, None, :] - op[..., None, :, :]  # (..., N, K, 2)
-    D = np.sqrt(od[..., 0] ** 2 + od[..., 1] ** 2)
+    if dist is None:
+        od = p[..., :, None, :] - op[..., None, :, :]  # (..., N, K, 2)
+        D = np.sqrt(od[..., 0] ** 2 + od[..., 1] ** 2)
+    else:  # geometry._obstacle_distances(p, op), the same arithmetic
+        od, D = dist
     clear = D - orad[..., None, :]
     ogap = clear - params.R_o
     ocut = params.obstacle_cutoff - params.R_o
@@ -155,13 +160,23 @@ def field_acceleration(
     """
     p = np.asarray(positions, dtype=np.float64)
     v = np.asarray(velocities, dtype=np.float64)
+    return _field_acceleration(p, v, obstacle_positions, obstacle_velocities, obstacle_radii,
+                               params, mass, pairs)
+
+
+def _field_acceleration(p, v, obstacle_positions, obstacle_velocities, obstacle_radii,
+                        params: FieldParams, mass: float, pairs=None, R=None,
+                        obstacle_dist=None) -> FieldResult:
+    """:func:`field_acceleration` on float arrays, with the robots' centre distance table ``R``
+    (dense only) and ``obstacle_dist`` (``geometry._obstacle_distances``) if at hand."""
     if pairs is not None:
         f_robot = _robot_forces_pairs(p, v, pairs, params)
     else:
-        f_robot = _robot_forces_dense(p, v, params)
+        f_robot = _robot_forces_dense(p, v, params, R)
     # Robot-obstacle.
     ov = np.asarray(obstacle_velocities, dtype=np.float64)
-    od, D, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params)
+    od, D, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params,
+                                                obstacle_dist)
     Ds = np.where(D > 1e-12, D, 1.0)
     f_obs = np.einsum("...ik,...ikj->...ij", params.k_po * g / Ds, od)
     if params.k_do > 0:
