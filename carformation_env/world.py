@@ -299,14 +299,15 @@ def _rows(arr, idx):
     if idx.ndim == 1:
         return arr[..., idx, :]
     n = arr.shape[-2]
-    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1])[_flat_index(idx, n)]
+    # take(axis=0): the same gather as fancy indexing with the flat indices, much cheaper
+    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1]).take(_flat_index(idx, n), axis=0)
 
 
 def _cols(arr, idx):
     """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
     if idx.ndim == 1:
         return arr[..., idx]
-    return np.ascontiguousarray(arr).reshape(-1)[_flat_index(idx, arr.shape[-1])]
+    return np.ascontiguousarray(arr).reshape(-1).take(_flat_index(idx, arr.shape[-1]))
 
 
 def _scalar(x, batched: bool):

@@ -214,7 +214,7 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
     with ``nlead = len(L)`` and ``idx (L..., S...)`` indices into N; returns ``(L..., S...,
     T...)``. One flat gather (``take_along_axis`` builds broadcast index grids)."""
     if nlead == 0:
-        return arr[idx]
+        return arr.take(idx, axis=0)
     lead = arr.shape[:nlead]
     key = (lead, arr.shape[nlead], idx.ndim)
     off = _OFFSETS.get(key)
@@ -226,7 +226,9 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
             _OFFSETS.clear()
         _OFFSETS[key] = off
     flat = np.ascontiguousarray(arr).reshape((-1,) + arr.shape[nlead + 1:])
-    return flat[idx + off]
+    # ``take`` along axis 0 is the same gather as ``flat[idx + off]``, without fancy indexing's
+    # per-index overhead (about 15x faster for (B, N, k) indices into rows).
+    return flat.take(idx + off, axis=0)
 
 
 _OFFSETS: dict[tuple, np.ndarray] = {}
