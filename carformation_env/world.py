@@ -70,10 +70,9 @@ from carformation_env.control.formations import (
 from carformation_env.control.paths import path_eval
 from carformation_env.control.switching import (
     SwitchState,
+    _blend_targets,
     blend_rate,
-    blend_targets,
     reanchor,
-    smooth_step,
     switch_update,
 )
 from carformation_env.control.tracking import _tracking_command
@@ -452,8 +451,9 @@ def _switch_state(state: WorldState) -> SwitchState:
 def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
                   vel=None, acc=None, rate=1.0, noise=None):
     """Slots ``(..., N, 2)``; given vel/acc, ``(slot, desired velocity, desired acceleration,
-    measured predecessor (..., N, 7))``, the predecessor's measurement plus ``noise``
-    ``(..., N, 7)`` if given (columns as ``ControlInfo.measured_predecessor``)."""
+    measured predecessor (..., N, 7), blend progress q (...) or None)``, the predecessor's
+    measurement plus ``noise`` ``(..., N, 7)`` if given (columns as
+    ``ControlInfo.measured_predecessor``)."""
     if robots.ndim == 2:
         # One environment: evaluated as a batch of one and the axis dropped, because numpy
         # scalars take other code paths than arrays (x ** 2 on a float64 scalar calls pow and
@@ -463,7 +463,7 @@ def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
                             None if vel is None else vel[None],
                             None if acc is None else acc[None], np.asarray([rate]),
                             None if noise is None else noise[None])
-        return out[0] if vel is None else tuple(a[0] for a in out)
+        return out[0] if vel is None else tuple(None if a is None else a[0] for a in out)
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
     pr = _rows(robots, pi)
     pv = _rows(vel, pi) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
@@ -474,12 +474,12 @@ def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
         pth = pth + noise[..., 2]
         pv = pv + noise[..., 3:5]
         pa = pa + noise[..., 5:7]
-    slot, vd, ad = blend_targets(pp, pth, pv, pa, blend_offset,
-                                 ctx.offsets[mode], blend_elapsed,
-                                 ctx.preset.switching.blend_time, rate)
+    slot, vd, ad, q = _blend_targets(pp, pth, pv, pa, blend_offset,
+                                     ctx.offsets[mode], blend_elapsed,
+                                     ctx.preset.switching.blend_time, rate)
     if vel is None:
         return slot
-    return slot, vd, ad, np.concatenate((pp, pth[..., None], pv, pa), axis=-1)
+    return slot, vd, ad, np.concatenate((pp, pth[..., None], pv, pa), axis=-1), q
 
 
 def _check_rng(rng) -> np.random.Generator:
@@ -550,6 +550,7 @@ class _Targets(NamedTuple):
     ad: np.ndarray
     meas: np.ndarray
     noisy: bool
+    q: np.ndarray | None  # blend progress the slots used (smooth_step of the blend clock)
     R: np.ndarray | None = None  # dense centre distance table of the robots (geometry)
     obstacle_dist: tuple | None = None  # geometry._obstacle_distances(pos, obstacles)
 
@@ -564,12 +565,12 @@ def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rn
     lp, lv, la = _leader_eval(scenario.leader_path, state.t)
     rate = _scalar(blend_rate(vel[..., 0, :], lv, ctx.preset.switching), batched)
     noise = sensor_noise(state, scenario, rng)
-    slot, vd, ad, meas = _slot_targets(ctx, robots, state.mode, state.blend_offset,
-                                       state.blend_elapsed, vel, acc, rate, noise)
+    slot, vd, ad, meas, q = _slot_targets(ctx, robots, state.mode, state.blend_offset,
+                                          state.blend_elapsed, vel, acc, rate, noise)
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
-    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None)
+    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None, q)
 
 
 def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
@@ -590,8 +591,9 @@ def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
                                    dynamics._trig(robots), vel)
     bt = pre.switching.blend_time
     if bt > 0:
-        q = smooth_step(np.atleast_1d(np.asarray(state.blend_elapsed, dtype=np.float64)) / bt)[0]
-        blend = q if batched else float(q[0])
+        # smooth_step(blend_elapsed / bt)[0], as the slots computed it (the same array values)
+        q = tg.q
+        blend = q if batched else float(q)
     else:
         blend = np.ones(robots.shape[0]) if batched else 1.0
     info = ControlInfo(

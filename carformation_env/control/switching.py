@@ -82,19 +82,27 @@ def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration,
     Velocity and acceleration are the predecessor's plus the blend's q-dot and q-ddot terms; the
     predecessor's theta-dot terms are left out (errata 18 and 20, spec section 7).
     """
+    return _blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration,
+                          offset_from, offset_to, elapsed, blend_time, rate)[:3]
+
+
+def _blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration, offset_from,
+                   offset_to, elapsed, blend_time: float, rate=1.0):
+    """:func:`blend_targets` and the blend progress q ``(...)`` it used (None for
+    ``blend_time <= 0``)."""
     c, s = np.cos(pred_heading), np.sin(pred_heading)
     mu = np.asarray(offset_to, dtype=np.float64)
     to = np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]), axis=-1)
     if blend_time <= 0:
         return pred_position + to, np.asarray(pred_velocity) + 0.0, \
-            np.asarray(pred_acceleration) + 0.0
+            np.asarray(pred_acceleration) + 0.0, None
     q, dq, ddq = smooth_step(np.asarray(elapsed) / blend_time)
     k = np.asarray(rate, dtype=np.float64) / blend_time
     d = to - offset_from
     slot = pred_position + offset_from + q[..., None, None] * d
     vel = pred_velocity + (dq * k)[..., None, None] * d
     acc = pred_acceleration + (ddq * k * k)[..., None, None] * d
-    return slot, vel, acc
+    return slot, vel, acc, q
 
 
 def reanchor(slot, pred_position):
