@@ -57,7 +57,7 @@ class SwitchState(NamedTuple):
 
 def smooth_step(x):
     """Quintic smooth step q(x) = 10x^3 - 15x^4 + 6x^5 on [0, 1] (0 before, 1 after), q', q''."""
-    x = np.clip(np.asarray(x, dtype=np.float64), 0.0, 1.0)
+    x = np.minimum(np.maximum(np.asarray(x, dtype=np.float64), 0.0), 1.0)  # np.clip, unwrapped
     x2 = x * x
     s = x2 * x * (10.0 - 15.0 * x + 6.0 * x2)
     ds = 30.0 * x2 * (1.0 - x) ** 2
@@ -118,7 +118,7 @@ def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
         return mode
     signal = np.asarray(signal, dtype=np.float64)
     level = np.sum(signal[..., None] > th, axis=-1)
-    lower = th[np.clip(mode - 1, 0, th.size - 1)] * params.hysteresis
+    lower = th[np.minimum(np.maximum(mode - 1, 0), th.size - 1)] * params.hysteresis
     loosen = (mode > 0) & (signal < lower) & (np.asarray(mode_time) >= params.dwell_time)
     return np.where(level > mode, level, np.where(loosen, mode - 1, mode)).astype(np.intp)
 
@@ -136,7 +136,7 @@ def blend_rate(leader_velocity, path_velocity, params: SwitchingParams):
     pv = np.asarray(path_velocity, dtype=np.float64)
     sp2 = pv[..., 0] ** 2 + pv[..., 1] ** 2
     proj = (lv[..., 0] * pv[..., 0] + lv[..., 1] * pv[..., 1]) / np.where(sp2 > 0, sp2, 1.0)
-    return np.where(sp2 > 1e-12, np.clip(proj, params.min_blend_rate, 1.0), 1.0)
+    return np.where(sp2 > 1e-12, np.minimum(np.maximum(proj, params.min_blend_rate), 1.0), 1.0)
 
 
 def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n_modes: int,

@@ -337,7 +337,7 @@ class CarFormationParallelEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode is over (no live agents): call reset()")
         rows, a = self._check_actions(actions)
-        clipped_a = np.clip(a, -1.0, 1.0)
+        clipped_a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip(a, -1, 1), unwrapped
         action_clipped = np.any(clipped_a != a, axis=1)
         cfg = self.config
         command, pre_sat = actions_to_command(self._base, self._world.robots, rows, clipped_a,
