@@ -51,6 +51,15 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 __all__ = ["ParallelVecEnv", "ConcatVecEnv", "make_vec_env", "BACKENDS", "register_backend"]
 
 
+def _slot_indices(indices: VecEnvIndices, num_envs: int) -> Iterable[int]:
+    """The slots SB3's ``indices`` argument names: all (None), one (an int) or a sequence."""
+    if indices is None:
+        return range(num_envs)
+    if isinstance(indices, (int, np.integer)):
+        return [int(indices)]
+    return [int(i) for i in indices]
+
+
 class ParallelVecEnv(VecEnv):
     """Parameter-sharing VecEnv: one slot per agent per environment (see the module docstring).
 
@@ -237,11 +246,7 @@ class ParallelVecEnv(VecEnv):
             e.close()
 
     def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, (int, np.integer)):
-            return [int(indices)]
-        return [int(i) for i in indices]
+        return _slot_indices(indices, self.num_envs)
 
 
 class ConcatVecEnv(VecEnv):
@@ -352,11 +357,7 @@ class ConcatVecEnv(VecEnv):
             v.close()
 
     def _get_indices(self, indices: VecEnvIndices) -> Iterable[int]:
-        if indices is None:
-            return range(self.num_envs)
-        if isinstance(indices, (int, np.integer)):
-            return [int(indices)]
-        return [int(i) for i in indices]
+        return _slot_indices(indices, self.num_envs)
 
 
 def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,

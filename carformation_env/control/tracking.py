@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from carformation_env import dynamics
 from carformation_env.params import VehicleParams
 from carformation_env.presets import ControllerParams
 
@@ -114,18 +115,7 @@ def _tracking_command(state: np.ndarray, pos_d, vel_d, acc_d, gains: ControllerP
     sin phi)`` of it (``dynamics._trig``) and its centre velocities
     (``dynamics._center_velocity``, the same formula) if at hand."""
     if vel is None:
-        th = state[..., 2]
-        ph = state[..., 3]
-        u = state[..., 4]
-        if trig is None:
-            cp, sp = np.cos(ph), 0.5 * np.sin(ph)
-            ct, st = np.cos(th), np.sin(th)
-        else:
-            ct, st, cp, sp = trig
-            sp = 0.5 * sp
-        vel = np.empty(u.shape + (2,))  # np.stack of the two components
-        np.multiply(u, cp * ct - sp * st, out=vel[..., 0])
-        np.multiply(u, cp * st + sp * ct, out=vel[..., 1])
+        vel = dynamics._center_velocity(state, trig)
     V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
                    np.asarray(acc_d, dtype=np.float64), gains)
     return _linearizing_command(state, V, vehicle, gains.u_min, trig), V
