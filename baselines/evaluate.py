@@ -357,6 +357,18 @@ def compare(a: dict[str, Any], b: dict[str, Any],
     return "\n".join(lines) + "\n"
 
 
+def set_torch_threads(n: int) -> None:
+    """``torch.set_num_threads(n)`` if torch is installed (saved models need it; the others
+    never import it)."""
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"torch threads must be an int >= 1, got {n!r}")
+    try:
+        import torch
+    except ImportError:  # pragma: no cover - depends on the install
+        return
+    torch.set_num_threads(n)
+
+
 def parse_seeds(text: str) -> list[int]:
     """``"0-9"``, ``"0,3,5"`` or ``"0-4,7"`` -> list of ints."""
     out: list[int] = []
@@ -389,6 +401,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
     ap.add_argument("--policy-seed", type=int, default=0, help="seed of the random policy")
     ap.add_argument("--no-plot", action="store_true")
+    ap.add_argument("--torch-threads", type=int, default=1,
+                    help="torch.set_num_threads for a saved model (1: fastest on 2 cores, and "
+                         "no oversubscription when evaluations run side by side)")
     ap.add_argument("--compare", nargs=2, metavar=("DIR_A", "DIR_B"),
                     help="instead of running: compare two result directories (B against A)")
     args = ap.parse_args(argv)
@@ -401,6 +416,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.policy is None:
         ap.error("--policy is required (unless --compare)")
+    set_torch_threads(args.torch_threads)
     policy = make_policy(args.policy, seed=args.policy_seed)
     if args.mode and policy.action_mode and args.mode != policy.action_mode:
         raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")

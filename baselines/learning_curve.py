@@ -150,7 +150,7 @@ def plot(data: dict[str, Any], path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.evaluate import SUITES, parse_seeds
+    from baselines.evaluate import SUITES, parse_seeds, set_torch_threads
 
     ap = argparse.ArgumentParser(prog="python -m baselines.learning_curve",
                                  description=__doc__.split("\n\n")[0])
@@ -162,6 +162,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
     ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
+    ap.add_argument("--torch-threads", type=int, default=1, help="torch.set_num_threads")
     ap.add_argument("--stride", type=int, default=1,
                     help="evaluate every K-th checkpoint (and the final model)")
     args = ap.parse_args(argv)
@@ -171,6 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         args.out.mkdir(parents=True, exist_ok=True)
         print(plot(json.loads(args.replot.read_text()), args.out / "learning_curve.png"))
         return 0
+    set_torch_threads(args.torch_threads)
     if args.run is None:
         ap.error("--run is required (unless --replot)")
     if not checkpoints(args.run, args.stride):
