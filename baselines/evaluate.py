@@ -66,7 +66,8 @@ from typing import Any
 import numpy as np
 
 __all__ = ["EVAL_SEED_BASE", "SUITES", "FAMILIES", "METRICS", "run_episode", "evaluate",
-           "summarize", "markdown_table", "plot", "compare", "parse_seeds", "t_interval", "main"]
+           "summarize", "markdown_table", "plot", "compare", "parse_seeds", "select_entries",
+           "set_torch_threads", "t_interval", "main"]
 
 EVAL_SEED_BASE = 1_000_000_000
 """Evaluation seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below it."""
@@ -357,6 +358,20 @@ def compare(a: dict[str, Any], b: dict[str, Any],
     return "\n".join(lines) + "\n"
 
 
+def select_entries(suite: str, scenarios: str | None) -> list[dict[str, Any]]:
+    """The entries of ``SUITES[suite]`` named in the comma-separated ``scenarios`` (all if
+    None or empty); an unknown name exits with a message listing the suite's names."""
+    entries = SUITES[suite]
+    if not scenarios:
+        return list(entries)
+    wanted = [s.strip() for s in scenarios.split(",") if s.strip()]
+    known = [e["name"] for e in entries]
+    bad = [w for w in wanted if w not in known]
+    if bad:
+        raise SystemExit(f"unknown scenario(s) {bad}; suite {suite!r} has {known}")
+    return [e for e in entries if e["name"] in wanted]
+
+
 def set_torch_threads(n: int) -> None:
     """``torch.set_num_threads(n)`` if torch is installed (saved models need it; the others
     never import it)."""
@@ -420,14 +435,7 @@ def main(argv: list[str] | None = None) -> int:
     policy = make_policy(args.policy, seed=args.policy_seed)
     if args.mode and policy.action_mode and args.mode != policy.action_mode:
         raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")
-    entries = SUITES[args.suite]
-    if args.scenarios:
-        wanted = [s.strip() for s in args.scenarios.split(",") if s.strip()]
-        known = [e["name"] for e in entries]
-        bad = [w for w in wanted if w not in known]
-        if bad:
-            raise SystemExit(f"unknown scenario(s) {bad}; suite {args.suite!r} has {known}")
-        entries = [e for e in entries if e["name"] in wanted]
+    entries = select_entries(args.suite, args.scenarios)
     results = evaluate(policy, entries, args.seeds, mode=args.mode, max_steps=args.max_steps,
                        progress=True)
     results["suite"] = args.suite if not args.scenarios else f"{args.suite}:{args.scenarios}"

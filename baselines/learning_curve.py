@@ -150,7 +150,7 @@ def plot(data: dict[str, Any], path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.evaluate import SUITES, parse_seeds, set_torch_threads
+    from baselines.evaluate import SUITES, parse_seeds, select_entries, set_torch_threads
 
     ap = argparse.ArgumentParser(prog="python -m baselines.learning_curve",
                                  description=__doc__.split("\n\n")[0])
@@ -177,13 +177,7 @@ def main(argv: list[str] | None = None) -> int:
         ap.error("--run is required (unless --replot)")
     if not checkpoints(args.run, args.stride):
         raise SystemExit(f"{args.run}: no checkpoints/model_N_steps.zip and no model.zip")
-    entries = SUITES[args.suite]
-    if args.scenarios:
-        wanted = [s.strip() for s in args.scenarios.split(",") if s.strip()]
-        bad = sorted(set(wanted) - {e["name"] for e in entries})
-        if bad:
-            raise SystemExit(f"unknown scenario(s) {bad}")
-        entries = [e for e in entries if e["name"] in wanted]
+    entries = select_entries(args.suite, args.scenarios)
     data = curve(args.run, args.out, args.seeds, entries, args.suite, args.max_steps,
                  stride=args.stride)
     print(plot(data, args.out / "learning_curve.png"))

@@ -245,3 +245,11 @@ def test_lag_compensation_reaches_the_scripted_command_in_one_step():
     assert zero == ref
     with pytest.raises(ValueError, match="lagcomp"):
         make_policy("lagcomp:x")
+
+
+def test_select_entries_picks_by_name_in_suite_order_and_names_the_allowed():
+    assert ev.select_entries("default", None) == ev.SUITES["default"]
+    picked = ev.select_entries("default", " sensor_noise, paper ")
+    assert [e["name"] for e in picked] == ["paper", "sensor_noise"]
+    with pytest.raises(SystemExit, match="lag_0.7.*lag_0.2"):
+        ev.select_entries("default", "paper,lag_0.7")
