@@ -135,7 +135,9 @@ def actions_to_command(base, robots, rows, clipped_a, cfg: EnvConfig, limits, re
     saturated = None
     if mode == "residual":
         if cfg.residual_base == "saturated":
-            base_sat, sat_rows = actuators.saturate(base[..., rows, :], limits)
+            # eq (13) on the env's own finite arrays: the unchecked kernel of saturate
+            lim = np.asarray(limits, dtype=np.float64)
+            base_sat, sat_rows = actuators._saturate(base[..., rows, :], lim, -lim)
             command[..., rows, :] = base_sat + clipped_a * residual_scale
             saturated = np.zeros(base.shape[:-1], dtype=bool)
             saturated[..., rows] = sat_rows
@@ -176,7 +178,8 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, lim
     base_norm = None
     if layout.base_command:  # the command the residual is added to (see *Action modes*)
         if cfg.residual_base == "saturated":
-            base = actuators.saturate(base, limits)[0]
+            lim = np.asarray(limits, dtype=np.float64)
+            base = actuators._saturate(base, lim, -lim)[0]
         base_norm = base / limits
     # Without noise the measurement is the exact predecessor state (the same gathers the
     # observation would make), so it is passed either way.
