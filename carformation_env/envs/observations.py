@@ -232,16 +232,6 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
 
 
 _OFFSETS: dict[tuple, np.ndarray] = {}
-_EYES: dict[int, np.ndarray] = {}
-
-
-def _eye(n: int) -> np.ndarray:
-    e = _EYES.get(n)
-    if e is None:
-        e = _EYES[n] = np.eye(n, dtype=bool)
-        e.setflags(write=False)
-    return e
-
 
 def _body_into(dst: np.ndarray, vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> None:
     """``dst[..., 0:2] = _to_body(vec, cos_t, sin_t)`` without the temporary stack."""
