@@ -263,6 +263,8 @@ def _context(scenario: Scenario) -> _Context:
                    math.isfinite(fp.robot_cutoff))
     if len(_CTX) > 256:
         _CTX.clear()
+    if len(_CTX) >= 64:  # bounded: the cache keeps its scenarios alive
+        _CTX.clear()
     _CTX[id(scenario)] = (scenario, ctx)
     return ctx
 

@@ -168,3 +168,9 @@ def test_step_and_command_equals_step_then_scripted_command(batch, noise):
         assert _same(cmd_a, cmd_b) and _same(tuple(ca), tuple(cb))
         assert not np.shares_memory(sb.slot, cb.slot)
         cmd = cmd_a
+
+
+def test_scenario_context_cache_stays_bounded():
+    for _ in range(200):  # a new Scenario object each time, as envs made in a loop do
+        world.reset(paper_scenario(), np.random.default_rng(0))
+    assert len(world._CTX) <= 64
