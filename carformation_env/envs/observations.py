@@ -410,14 +410,16 @@ def observe(
     # NaN never reaches an observation: it is counted as clipped and reported (set to 0).
     # Clipping the rounded values gives the same observation as rounding the clipped ones (the
     # bounds are float32 numbers); an entry is counted as clipped if its float32 value is out.
-    if out.size <= 4096:  # np.clip by its definition, min(max(x, lo), hi), without the wrapper
-        clipped = np.minimum(np.maximum(out, layout.low), layout.high)
-    else:
-        clipped = np.clip(out, layout.low, layout.high)
+    # np.clip by its definition, min(max(x, lo), hi) (NaN stays NaN), without the wrapper and
+    # its slower float32 loop.
+    clipped = np.maximum(out, layout.low)
+    np.minimum(clipped, layout.high, out=clipped)
     changed = clipped != out
-    n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
-    if np.any(n_clipped):
+    if changed.any():
+        n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
         clipped[np.isnan(clipped)] = 0.0
+    else:
+        n_clipped = np.zeros(lead, dtype=np.intp)
     if not lead:
         n_clipped = int(n_clipped)
     return clipped, n_clipped
