@@ -147,8 +147,7 @@ def _nearest_obstacles(obstacles, obstacle_vel, pos, vel, ct2, st2, k: int,
         sel = _take(rows, order, nl)
         ksel = _take(key, order, nl)
         rsel = _take(rad, order, nl - 1)
-    _body_into(out[..., :kk, 0:2], sel[..., 0:2], ct2, st2)
-    _body_into(out[..., :kk, 2:4], sel[..., 2:4], ct2, st2)
+    _pairs_into(out[..., :kk, :], sel, ct2, st2)
     out[..., :kk, 4] = rsel
     out[..., :kk, 5] = 1.0
     mask = np.isfinite(ksel)
@@ -241,6 +240,14 @@ def _body_into(dst: np.ndarray, vec: np.ndarray, cos_t: np.ndarray, sin_t: np.nd
     dst[..., 1] = -sin_t * x + cos_t * y
 
 
+def _pairs_into(dst, rel, ct2, st2) -> None:
+    """``dst[..., 0:4]`` = the relative position and velocity ``rel (..., N, k, 4)`` rotated into
+    the body frames (``ct2, st2 (..., N, 1)``): both vectors of every row in one
+    :func:`_body_into` call (the same products and sums)."""
+    shape = rel.shape[:-1] + (2, 2)  # splitting the last axis: reshape is a view (writes land)
+    _body_into(dst[..., 0:4].reshape(shape), rel.reshape(shape), ct2[..., None], st2[..., None])
+
+
 def _rows_buffer(out, shape, kk: int):
     """``out`` (or new zeros) of ``shape (..., k, 6)``, rows ``kk:`` (padding) set to 0."""
     if out is None:
@@ -278,9 +285,7 @@ def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: fl
     rel = _take(pv, order, len(lead))  # (..., N, kk, 4): neighbour's position and velocity
     rel -= pv[..., :, None, :]
     mask = np.isfinite(_take(key, order, len(lead) + 1))
-    c, s = ct[..., None], st[..., None]
-    _body_into(out[..., :kk, 0:2], rel[..., 0:2], c, s)
-    _body_into(out[..., :kk, 2:4], rel[..., 2:4], c, s)
+    _pairs_into(out[..., :kk, :], rel, ct[..., None], st[..., None])
     out[..., :kk, 4] = body_radius
     out[..., :kk, 5] = 1.0
     if not mask.all():
