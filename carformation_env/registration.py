@@ -5,7 +5,6 @@ from __future__ import annotations
 __all__ = ["ENV_IDS", "register_envs"]
 
 ENV_IDS = ("CarFormation-v0",)
-PAPER_EPISODE_STEPS = 1400  # the paper run: 70 s at dt = 0.05 s
 
 
 def register_envs() -> None:
@@ -17,5 +16,8 @@ def register_envs() -> None:
             id="CarFormation-v0",
             entry_point="carformation_env.envs.single:CarFormationEnv",
             vector_entry_point="carformation_env.envs.vector:make_vector_env",
-            max_episode_steps=PAPER_EPISODE_STEPS,
         )
+    # No ``max_episode_steps`` in the spec: the env truncates itself at its own step limit
+    # (``max_episode_steps`` if given, else the scenario's duration / dt: 1400 for the paper
+    # run). A spec limit would be a TimeLimit on top of that, cutting a longer scenario short,
+    # and ``make_vec`` would pass it to the vector entry point as the env's own limit.

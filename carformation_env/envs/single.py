@@ -6,7 +6,8 @@
 | Action space      | `Box(-1, 1, (2 * n_agents,), float32)`: the agents' actions in order    |
 |                   | robot_1, robot_2, ... (robot_0 first if `leader_is_agent`)              |
 | Observation space | `Box(low, high, (D * n_agents,), float32)`: the agents' observations    |
-| Time limit        | 1400 steps (70 s at dt = 0.05 s), on the registered spec                |
+| Time limit        | the env's own: `max_episode_steps`, else the scenario's duration / dt   |
+|                   | (paper run: 1400 steps, 70 s at dt = 0.05 s); no TimeLimit on the spec  |
 
 One policy controls every follower jointly. Dynamics, action modes, observations, rewards and
 arguments are those of the PettingZoo environment (``carformation_env.envs.parallel``, whose
@@ -23,7 +24,9 @@ docstring is the full manual); this view adds only:
 
 ## Version history
 
-* v0: initial release.
+* v0: initial release. The registered spec carried `max_episode_steps=1400` at first, a
+  TimeLimit that cut longer scenarios (`duration > 70`, or `make_vec`'s vector entry point) at
+  1400 steps; it was removed, the env's own limit applies.
 """
 
 from __future__ import annotations

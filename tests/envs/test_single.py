@@ -32,9 +32,17 @@ def test_sb3_check_env():
     assert not [w for w in caught if "action space" in str(w.message).lower()]
 
 
-def test_spec_time_limit_and_joint_spaces():
+def test_step_limit_is_the_scenarios_and_joint_spaces():
     env = gym.make("CarFormation-v0", n_robots=4)
-    assert env.spec.max_episode_steps == 1400
+    # no TimeLimit from the spec: the env's own limit, the scenario's duration / dt
+    assert env.spec.max_episode_steps is None
+    assert env.unwrapped.config.episode_steps == 1400
+    longer = gym.make("CarFormation-v0", duration=100.0)
+    assert longer.unwrapped.config.episode_steps == 2000
+    w = longer
+    while w is not w.unwrapped:
+        assert not isinstance(w, gym.wrappers.TimeLimit)
+        w = w.env
     assert env.action_space.shape == (6,)
     obs, info = env.reset(seed=0)
     assert obs.shape == env.observation_space.shape and obs.dtype == np.float32
