@@ -15,8 +15,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from carformation_env.control.formations import formation_names
 from carformation_env.control.paths import PathSpec
@@ -32,6 +35,26 @@ __all__ = [
     "Scenario",
     "paper_scenario",
 ]
+
+
+def to_plain(value: Any) -> Any:
+    """``value`` as plain data for the ``from_dict`` builders: numpy scalars and arrays become
+    Python numbers and lists, the package's parameter dataclasses (``VehicleParams``,
+    ``ObstacleSpec``, ``PathSpec``, ...) their dicts, mappings and sequences are converted
+    item by item. Anything else is returned as is (and validated by the builder)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        d = value.to_dict() if hasattr(value, "to_dict") else {
+            f.name: getattr(value, f.name) for f in dataclasses.fields(value)}
+        return to_plain(d)
+    if isinstance(value, Mapping):
+        return {k: to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(to_plain(v) for v in value)
+    return value
 
 
 def _set(obj, name, value):
@@ -387,7 +410,7 @@ class Scenario:
     def from_dict(cls, d: dict[str, Any]) -> Scenario:
         """Build from a nested dict; unknown keys (at any level) raise ``ValueError``."""
         _check_keys(cls, d, "scenario")
-        kw = dict(d)
+        kw = to_plain(dict(d))
         try:
             if "leader_path" in kw:
                 kw["leader_path"] = PathSpec.from_dict(kw["leader_path"])

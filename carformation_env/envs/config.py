@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from carformation_env.params import check_nonnegative, check_positive
-from carformation_env.scenario import Scenario, paper_scenario
+from carformation_env.scenario import Scenario, paper_scenario, to_plain
 
 __all__ = ["ACTION_MODES", "RESIDUAL_BASES", "RewardWeights", "EnvConfig", "load_mapping"]
 
@@ -67,7 +67,7 @@ class EnvConfig:
     a * acceleration_scale is the V of eq (8)/(11), turned into torques by the feedback
     linearization of eq (10)."""
     residual_scale: tuple[float, float] = (0.5, 0.5)
-    """Per-channel scale of the residual, (N, rad/s)."""
+    """Per-channel scale of the residual, (N, rad/s); one number sets both."""
     residual_base: str = "raw"
     """What the residual is added to: "raw", the scripted command as the controller computes it
     (then the sum is saturated by eq (13)); "saturated", the scripted command already saturated
@@ -132,11 +132,10 @@ class EnvConfig:
                 raise ValueError(f"EnvConfig.{name} must be an int >= 0, got {v!r}")
         check_positive("EnvConfig", "obstacle_sensing_range", self.obstacle_sensing_range)
         check_positive("EnvConfig", "robot_sensing_range", self.robot_sensing_range)
-        if self.scenario.n_robots < 2 and not self.leader_is_agent:
-            raise ValueError(
-                "EnvConfig: a scenario with 1 robot has no follower; set leader_is_agent=True "
-                "or n_robots >= 2"
-            )
+        for name in ("leader_is_agent", "terminate_on_collision"):
+            v = getattr(self, name)
+            if not isinstance(v, bool):
+                raise ValueError(f"EnvConfig.{name} must be True or False, got {v!r}")
 
     @property
     def episode_steps(self) -> int:
@@ -162,7 +161,7 @@ class EnvConfig:
             return data
         if not isinstance(data, Mapping):
             raise TypeError(f"config must be a mapping, got {type(data).__name__}")
-        data = dict(data)
+        data = to_plain(dict(data))  # numpy scalars, parameter dataclasses -> plain data
         env_names = set(cls.field_names())
         scen_names = {f.name for f in dataclasses.fields(Scenario)}
         scenario = data.pop("scenario", None)
@@ -203,7 +202,16 @@ class EnvConfig:
                 )
             env_kwargs["rewards"] = RewardWeights(**rw)
         if "residual_scale" in env_kwargs:
-            env_kwargs["residual_scale"] = tuple(float(v) for v in env_kwargs["residual_scale"])
+            rs = env_kwargs["residual_scale"]
+            if isinstance(rs, (int, float)) and not isinstance(rs, bool):
+                rs = (rs, rs)  # one number: the same scale on both channels
+            if not isinstance(rs, (list, tuple)) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in rs):
+                raise ValueError(
+                    f"EnvConfig.residual_scale must be one number or two numbers (N, rad/s), "
+                    f"got {rs!r}"
+                )
+            env_kwargs["residual_scale"] = tuple(float(v) for v in rs)
         return cls(scenario=Scenario.from_dict(scen_kwargs), **env_kwargs)
 
     @classmethod

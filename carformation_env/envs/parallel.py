@@ -96,6 +96,7 @@ Unknown keys raise `ValueError` naming the key.
 from __future__ import annotations
 
 import copy
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -205,6 +206,11 @@ def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
         from carformation_env.envs.config import load_mapping
 
         return EnvConfig.from_dict({**load_mapping(config), **kwargs})
+    if not isinstance(config, Mapping):
+        raise ValueError(
+            f"config must be None, an EnvConfig, a mapping or a file path (or a shipped "
+            f"scenario's name), got {type(config).__name__}"
+        )
     return EnvConfig.from_dict({**dict(config), **kwargs})
 
 
@@ -322,12 +328,13 @@ class CarFormationParallelEnv(ParallelEnv):
         rows = self._live_rows
         try:
             a = np.asarray([actions[k] for k in self.agents], dtype=np.float64)
-        except (ValueError, TypeError) as e:
-            raise ValueError(f"actions must be arrays of shape (2,) per agent: {e}") from None
-        if a.shape != (len(self.agents), 2):
+        except (ValueError, TypeError):
+            a = None
+        if a is None or a.shape != (len(self.agents), 2):
+            shapes = {k: np.shape(actions[k]) for k in self.agents}
+            bad = {k: v for k, v in shapes.items() if v != (2,)}
             raise ValueError(
-                f"each action must have shape (2,), got shapes "
-                f"{[np.shape(actions[k]) for k in self.agents]}"
+                f"each action must be a float array of shape (2,); wrong for {bad or shapes}"
             )
         if not np.isfinite(a).all():
             bad = [k for k in self.agents if not np.isfinite(np.asarray(actions[k])).all()]

@@ -55,3 +55,37 @@ def test_bad_config_names_the_key(kwargs, match):
 def test_episode_steps_default_is_duration_over_dt():
     assert EnvConfig().episode_steps == 1400
     assert EnvConfig.from_kwargs(max_episode_steps=10).episode_steps == 10
+
+
+@pytest.mark.parametrize("name", ["leader_is_agent", "terminate_on_collision"])
+@pytest.mark.parametrize("value", ["no", 1, None])
+def test_flags_must_be_booleans(name, value):
+    with pytest.raises(ValueError, match=name):
+        EnvConfig.from_kwargs(**{name: value})
+
+
+def test_one_residual_scale_sets_both_channels_and_a_bad_one_names_it():
+    assert EnvConfig.from_kwargs(residual_scale=0.3).residual_scale == (0.3, 0.3)
+    with pytest.raises(ValueError, match="residual_scale"):
+        EnvConfig.from_kwargs(residual_scale="big")
+
+
+def test_numpy_scalars_and_parameter_objects_are_plain_values():
+    np = pytest.importorskip("numpy")
+    from carformation_env import ActuatorParams, VehicleParams
+    from carformation_env.scenario import ObstacleSpec
+
+    cfg = EnvConfig.from_kwargs(
+        n_robots=np.int64(5), max_episode_steps=np.int64(9), n_robots_observed=np.int32(3),
+        acceleration_scale=np.float32(0.5), vehicle=VehicleParams(mass=7.0),
+        actuator=ActuatorParams(), obstacles=[ObstacleSpec((1.0, 2.0), 0.3),
+                                              {"position": [3, 4], "radius": np.float32(0.25)}],
+        leader_is_agent=np.bool_(True))
+    plain = EnvConfig.from_kwargs(
+        n_robots=5, max_episode_steps=9, n_robots_observed=3, acceleration_scale=0.5,
+        vehicle={"mass": 7.0}, obstacles=[{"position": [1.0, 2.0], "radius": 0.3},
+                                          {"position": [3, 4], "radius": float(np.float32(0.25))}],
+        leader_is_agent=True)
+    assert cfg == plain
+    assert type(cfg.scenario.n_robots) is int and type(cfg.max_episode_steps) is int
+    assert type(cfg.acceleration_scale) is float and cfg.leader_is_agent is True

@@ -297,3 +297,18 @@ def test_world_state_is_the_simulated_state():
     W = env.world_state
     assert W.robots.shape == (env.scenario.n_robots, 5)
     assert float(W.t) == pytest.approx(env.scenario.dt)
+
+
+def test_one_badly_shaped_action_names_its_agent():
+    env = carformation_env.parallel_env(**SHORT)
+    env.reset(seed=0)
+    acts = {a: np.zeros(2, np.float32) for a in env.agents}
+    acts["robot_2"] = np.zeros(3, np.float32)
+    with pytest.raises(ValueError, match=r"robot_2.*\(3,\)"):
+        env.step(acts)
+
+
+@pytest.mark.parametrize("config", [5, 2.5, ["paper"]])
+def test_config_of_a_wrong_type_is_a_clear_error(config):
+    with pytest.raises(ValueError, match="config must be"):
+        carformation_env.parallel_env(config=config)
