@@ -213,6 +213,11 @@ class Renderer:
         row = self.height / 2.0 - (xy[..., 1] - cy) * ppm
         return np.stack([col, row], axis=-1)
 
+    def _on_surface(self, px: np.ndarray, margin: float) -> bool:
+        """Whether a shape of half-size ``margin`` px centred at ``px`` touches the surface."""
+        return bool(-margin <= px[0] <= self.width + margin
+                    and -margin <= px[1] <= self.height + margin)
+
     # ------------------------------------------------------------------ drawing
     def _pygame(self) -> Any:
         if self._pg is None:
@@ -277,6 +282,8 @@ class Renderer:
             if not np.all(np.isfinite((ox, oy, r))):
                 continue
             centre = self._to_px(np.array([ox, oy]), cx, cy, ppm)
+            if not self._on_surface(centre, r * ppm):
+                continue  # off the picture (pixel coordinates may not fit pygame's 16 bits)
             rad = max(1, int(round(r * ppm)))
             c = (int(round(centre[0])), int(round(centre[1])))
             pg.draw.circle(surf, COLORS["obstacle"], c, rad)
@@ -299,8 +306,10 @@ class Renderer:
         order = [i for i in range(n) if i != int(frame.leader)]
         if 0 <= int(frame.leader) < n:
             order.append(int(frame.leader))
+        reach = (length + width) * ppm  # beyond it a car centre's body is off the picture
         for i in order:
-            if np.all(np.isfinite(robots[i, :4])):
+            if np.all(np.isfinite(robots[i, :4])) and self._on_surface(
+                    self._to_px(robots[i, :2], cx, cy, ppm), reach):
                 self._draw_robot(pg, surf, robots[i], length, width, wheelbase, cx, cy, ppm,
                                  colour_of(i))
         self._draw_scale_bar(pg, surf, ppm)

@@ -176,3 +176,12 @@ def test_render_human_opens_and_closes_a_window():
     renderer = Renderer()
     renderer.render_human(make_frame(), fps=0)
     renderer.close()
+
+
+def test_far_away_obstacles_and_robots_are_skipped_not_overflowing():
+    # pygame.gfxdraw takes 16-bit pixel coordinates: 1 km away at 64 px/m is far beyond them.
+    near = make_frame(slots=None, trails=None)
+    far = near._replace(obstacles=np.array([[8.0, 6.0, 0.4], [1000.0, 0.0, 0.3]]),
+                        robots=np.vstack([near.robots, [[-900.0, 5.0, 0.0, 0.0, 0.5]]]))
+    img = Renderer(view=VIEW).render_rgb(far)
+    assert np.array_equal(img, Renderer(view=VIEW).render_rgb(near))
