@@ -1,4 +1,5 @@
-# Five robots in convoy behind a leader on a circle of 5 m radius.
+# Five robots behind a leader on a circle of 5 m radius. They start in convoy; with no obstacle
+# the switching loosens the formation to double line (at 3.05 s) and arrowhead (6.1 s).
 scenario:
   name: circle
   n_robots: 5
