@@ -13,7 +13,8 @@ make the chain string-unstable (errata 18, 20; spec section 7).
 The chain is hierarchical but evaluated in one gather by predecessor index: each follower uses its
 predecessor's *current* measured state, so no sequential loop over robots is needed.
 
-Built-in formations (any N >= 2; 0-based robot indices):
+Built-in formations (defined for any N >= 2; the paper's controller holds chains of about
+15-20 robots, ``docs/model.md`` *Chain length*; 0-based robot indices):
 
 ``arrowhead``
     Robots 1 and 2 follow the leader, robot k >= 3 follows k - 2; odd robots on the left wing
