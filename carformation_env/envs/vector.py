@@ -80,8 +80,8 @@ from carformation_env.envs.parallel import (
     step_rewards,
 )
 
-__all__ = ["BatchedCore", "CarFormationVectorEnv", "CarFormationVecEnv", "sb3_backend",
-           "INFO_KEYS"]
+__all__ = ["BatchedCore", "CarFormationVectorEnv", "CarFormationVecEnv", "sb3_backend",  # noqa: F822
+           "INFO_KEYS"]  # CarFormationVecEnv: made on first use by the module's __getattr__
 
 INFO_KEYS = ("formation_error", "nearest_robot_distance", "nearest_obstacle_clearance",
              "collision", "body_overlap", "too_close", "obstacle_collision", "base_command",
@@ -375,152 +375,168 @@ def _env_info(ainfo: dict) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------- SB3 VecEnv
-try:
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
-except ImportError:  # pragma: no cover - SB3 is an optional dependency
-    _SB3VecEnv = None
+# Defined on first use (module ``__getattr__``), so that importing this module, e.g. by
+# ``gymnasium.make_vec``, does not import stable-baselines3 and torch (about 2 s).
+_SB3_CLASS: type | None = None
 
 
-if _SB3VecEnv is not None:
+def _sb3_vec_env_class() -> type:
+    """The class :class:`CarFormationVecEnv` (a subclass of SB3's ``VecEnv``), made once."""
+    global _SB3_CLASS
+    if _SB3_CLASS is not None:
+        return _SB3_CLASS
+    try:
+        from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
+    except ImportError:  # pragma: no cover - SB3 is an optional dependency
+        raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install '
+                          '"carformation-env[training]" (torch==2.13.0 first, see README)'
+                          ) from None
 
     class CarFormationVecEnv(_SB3VecEnv):
-        """Parameter-sharing SB3 VecEnv on :class:`BatchedCore` (see the module docstring).
+            """Parameter-sharing SB3 VecEnv on :class:`BatchedCore` (see the module docstring).
 
-        Args:
-            n_envs: environments B; ``num_envs = B * A`` slots.
-            env_kwargs: keyword arguments of :func:`carformation_env.parallel_env`.
-            monitor: write Monitor-style ``info["episode"]`` on done.
-            full_info: every slot's info dict holds its agent's full info every step.
-        """
+            Args:
+                n_envs: environments B; ``num_envs = B * A`` slots.
+                env_kwargs: keyword arguments of :func:`carformation_env.parallel_env`.
+                monitor: write Monitor-style ``info["episode"]`` on done.
+                full_info: every slot's info dict holds its agent's full info every step.
+            """
 
-        def __init__(self, n_envs: int, env_kwargs: dict | None = None, *,
-                     monitor: bool = True, full_info: bool = False):
-            self.core = BatchedCore(n_envs, **dict(env_kwargs or {}))
-            self.n_envs = self.core.num_envs
-            self.agents = list(self.core.possible_agents)
-            self.agents_per_env = self.core.n_agents
-            self.monitor = bool(monitor)
-            self.full_info = bool(full_info)
-            self.render_mode = None
-            super().__init__(self.n_envs * self.agents_per_env,
-                             self.core.single_observation_space,
-                             self.core.single_action_space)
-            self._env_seeds: list[int | None] = [None] * self.n_envs
-            self._actions: np.ndarray | None = None
-            self._ep_return = np.zeros((self.n_envs, self.agents_per_env))
-            self._ep_length = np.zeros(self.n_envs, dtype=np.int64)
-            self._t_start = time.time()
-            self.last_infos: dict | None = None
+            def __init__(self, n_envs: int, env_kwargs: dict | None = None, *,
+                         monitor: bool = True, full_info: bool = False):
+                self.core = BatchedCore(n_envs, **dict(env_kwargs or {}))
+                self.n_envs = self.core.num_envs
+                self.agents = list(self.core.possible_agents)
+                self.agents_per_env = self.core.n_agents
+                self.monitor = bool(monitor)
+                self.full_info = bool(full_info)
+                self.render_mode = None
+                super().__init__(self.n_envs * self.agents_per_env,
+                                 self.core.single_observation_space,
+                                 self.core.single_action_space)
+                self._env_seeds: list[int | None] = [None] * self.n_envs
+                self._actions: np.ndarray | None = None
+                self._ep_return = np.zeros((self.n_envs, self.agents_per_env))
+                self._ep_length = np.zeros(self.n_envs, dtype=np.int64)
+                self._t_start = time.time()
+                self.last_infos: dict | None = None
 
-        def slot(self, env_index: int, agent: str) -> int:
-            """The slot of ``agent`` in environment ``env_index``."""
-            return env_index * self.agents_per_env + self.agents.index(agent)
+            def slot(self, env_index: int, agent: str) -> int:
+                """The slot of ``agent`` in environment ``env_index``."""
+                return env_index * self.agents_per_env + self.agents.index(agent)
 
-        def seed(self, seed: int | None = None) -> list[int | None]:
-            """Seed environment k with ``seed + k`` at the next ``reset()``; per-slot seeds."""
-            if seed is None:
-                seed = int(np.random.default_rng().integers(0, 2**31 - 1))
-            self._env_seeds = [int(seed) + k for k in range(self.n_envs)]
-            self._seeds = list(np.repeat(self._env_seeds, self.agents_per_env).tolist())
-            return list(self._seeds)
+            def seed(self, seed: int | None = None) -> list[int | None]:
+                """Seed environment k with ``seed + k`` at the next ``reset()``; per-slot seeds."""
+                if seed is None:
+                    seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+                self._env_seeds = [int(seed) + k for k in range(self.n_envs)]
+                self._seeds = list(np.repeat(self._env_seeds, self.agents_per_env).tolist())
+                return list(self._seeds)
 
-        def reset(self) -> np.ndarray:
-            obs, n_clipped = self.core.reset(self._env_seeds)
-            self._env_seeds = [None] * self.n_envs
-            self._ep_return[:] = 0.0
-            self._ep_length[:] = 0
-            self._reset_seeds()
-            self._reset_options()
-            self.reset_infos = [{} for _ in range(self.num_envs)]
-            return obs.reshape(self.num_envs, -1)
+            def reset(self) -> np.ndarray:
+                obs, n_clipped = self.core.reset(self._env_seeds)
+                self._env_seeds = [None] * self.n_envs
+                self._ep_return[:] = 0.0
+                self._ep_length[:] = 0
+                self._reset_seeds()
+                self._reset_options()
+                self.reset_infos = [{} for _ in range(self.num_envs)]
+                return obs.reshape(self.num_envs, -1)
 
-        def step_async(self, actions: np.ndarray) -> None:
-            self._actions = np.asarray(actions)
+            def step_async(self, actions: np.ndarray) -> None:
+                self._actions = np.asarray(actions)
 
-        def step_wait(self):
-            if self._actions is None:
-                raise RuntimeError("step_async() must be called before step_wait()")
-            A = self.agents_per_env
-            actions = self._actions.reshape(self.n_envs, A, 2)
-            self._actions = None
-            obs, rew, term, trunc, ainfo = self.core.step(actions)
-            self.last_infos = ainfo
-            self._ep_return += rew
-            self._ep_length += 1
-            done_env = trunc | term.any(axis=1)
-            n = self.num_envs
-            infos: list[dict[str, Any]] = [{} for _ in range(n)]
-            ended = np.flatnonzero(done_env)
-            if self.full_info:
-                for s in range(n):
-                    infos[s] = self.core.agent_info(ainfo, s // A, s % A)
-            if ended.size:
-                now = round(time.time() - self._t_start, 6)
-                for b in ended.tolist():
-                    for j in range(A):
-                        s = b * A + j
-                        info = infos[s] or self.core.agent_info(ainfo, b, j)
-                        info["TimeLimit.truncated"] = not bool(term[b, j])
-                        info["terminal_observation"] = obs[b, j].copy()
-                        if self.monitor:
-                            info["episode"] = {"r": float(self._ep_return[b, j]),
-                                               "l": int(self._ep_length[b]), "t": now}
-                        infos[s] = info
-                r_obs, _ = self.core.reset(None, ended)
-                obs = obs.copy()
-                obs[ended] = r_obs
-                self._ep_return[ended] = 0.0
-                self._ep_length[ended] = 0
-            dones = np.repeat(done_env, A)
-            return (obs.reshape(n, -1), rew.reshape(n).astype(np.float32), dones, infos)
+            def step_wait(self):
+                if self._actions is None:
+                    raise RuntimeError("step_async() must be called before step_wait()")
+                A = self.agents_per_env
+                actions = self._actions.reshape(self.n_envs, A, 2)
+                self._actions = None
+                obs, rew, term, trunc, ainfo = self.core.step(actions)
+                self.last_infos = ainfo
+                self._ep_return += rew
+                self._ep_length += 1
+                done_env = trunc | term.any(axis=1)
+                n = self.num_envs
+                infos: list[dict[str, Any]] = [{} for _ in range(n)]
+                ended = np.flatnonzero(done_env)
+                if self.full_info:
+                    for s in range(n):
+                        infos[s] = self.core.agent_info(ainfo, s // A, s % A)
+                if ended.size:
+                    now = round(time.time() - self._t_start, 6)
+                    for b in ended.tolist():
+                        for j in range(A):
+                            s = b * A + j
+                            info = infos[s] or self.core.agent_info(ainfo, b, j)
+                            info["TimeLimit.truncated"] = not bool(term[b, j])
+                            info["terminal_observation"] = obs[b, j].copy()
+                            if self.monitor:
+                                info["episode"] = {"r": float(self._ep_return[b, j]),
+                                                   "l": int(self._ep_length[b]), "t": now}
+                            infos[s] = info
+                    r_obs, _ = self.core.reset(None, ended)
+                    obs = obs.copy()
+                    obs[ended] = r_obs
+                    self._ep_return[ended] = 0.0
+                    self._ep_length[ended] = 0
+                dones = np.repeat(done_env, A)
+                return (obs.reshape(n, -1), rew.reshape(n).astype(np.float32), dones, infos)
 
-        # -------------------------------------------------------------- attributes / methods
-        def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-            """``getattr`` on the (shared) template ParallelEnv, once per slot asked for."""
-            value = getattr(self.core.template, attr_name)
-            return [value for _ in self._get_indices(indices)]
+            # -------------------------------------------------------------- attributes / methods
+            def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+                """``getattr`` on the (shared) template ParallelEnv, once per slot asked for."""
+                value = getattr(self.core.template, attr_name)
+                return [value for _ in self._get_indices(indices)]
 
-        def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-            """Set an attribute on the template ParallelEnv (shared by every environment)."""
-            setattr(self.core.template, attr_name, value)
+            def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+                """Set an attribute on the template ParallelEnv (shared by every environment)."""
+                setattr(self.core.template, attr_name, value)
 
-        def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-            """Call a method of the template ParallelEnv once; its result for each slot."""
-            result = getattr(self.core.template, method_name)(*method_args, **method_kwargs)
-            return [result for _ in self._get_indices(indices)]
+            def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+                """Call a method of the template ParallelEnv once; its result for each slot."""
+                result = getattr(self.core.template, method_name)(*method_args, **method_kwargs)
+                return [result for _ in self._get_indices(indices)]
 
-        def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
-            """True for SB3's ``Monitor`` when episode statistics are written (as the adapter)."""
-            from stable_baselines3.common.monitor import Monitor
+            def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
+                """True for SB3's ``Monitor`` when episode statistics are written (as the
+                adapter)."""
+                from stable_baselines3.common.monitor import Monitor
 
-            wrapped = self.monitor and issubclass(wrapper_class, Monitor)
-            return [wrapped for _ in self._get_indices(indices)]
+                wrapped = self.monitor and issubclass(wrapper_class, Monitor)
+                return [wrapped for _ in self._get_indices(indices)]
 
-        def get_images(self) -> list[np.ndarray | None]:
-            return [None for _ in range(self.n_envs)]
+            def get_images(self) -> list[np.ndarray | None]:
+                return [None for _ in range(self.n_envs)]
 
-        def close(self) -> None:
-            pass
+            def close(self) -> None:
+                pass
 
-        def _get_indices(self, indices):
-            if indices is None:
-                return range(self.num_envs)
-            if isinstance(indices, int | np.integer):
-                return [int(indices)]
-            return [int(i) for i in indices]
+            def _get_indices(self, indices):
+                if indices is None:
+                    return range(self.num_envs)
+                if isinstance(indices, int | np.integer):
+                    return [int(indices)]
+                return [int(i) for i in indices]
 
-else:  # pragma: no cover
-    CarFormationVecEnv = None
+
+    CarFormationVecEnv.__qualname__ = "CarFormationVecEnv"  # pickles as vector.CarFormationVecEnv
+    _SB3_CLASS = CarFormationVecEnv
+    return CarFormationVecEnv
+
+
+def __getattr__(name: str) -> Any:
+    if name == "CarFormationVecEnv":
+        return _sb3_vec_env_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def sb3_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
                 render_mode: str | None, monitor: bool):
     """A ``training.vec_env`` backend factory: ``register_backend("batched", sb3_backend)``."""
-    if CarFormationVecEnv is None:  # pragma: no cover
-        raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install stable-baselines3')
     if render_mode is not None:
         raise ValueError("the batched VecEnv does not render; use backend='python' to render")
-    venv = CarFormationVecEnv(n_envs, env_kwargs, monitor=monitor)
+    venv = _sb3_vec_env_class()(n_envs, env_kwargs, monitor=monitor)
     if seed is not None:
         venv.seed(seed)
     return venv

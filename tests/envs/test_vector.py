@@ -160,3 +160,30 @@ def test_sb3_vecenv_under_vecnormalize_and_monitor_flags():
     full.reset()
     _, _, _, infos = full.step(np.zeros((2, 2), np.float32))
     assert "formation_error" in infos[0] and inner.last_infos["collision"].shape == (2, 2)
+
+
+def test_make_vec_does_not_import_sb3_or_torch():
+    import subprocess
+    import sys
+
+    code = ("import sys, gymnasium as gym, carformation_env\n"
+            "v = gym.make_vec('CarFormation-v0', num_envs=2, "
+            "vectorization_mode='vector_entry_point', n_robots=3)\n"
+            "v.reset(seed=0)\n"
+            "print(sorted(m for m in ('stable_baselines3', 'torch') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_sb3_vec_env_class_is_made_once_and_pickles_by_name():
+    pytest.importorskip("stable_baselines3")
+    import pickle
+
+    from carformation_env.envs import vector
+
+    cls = vector.CarFormationVecEnv
+    assert cls is vector.CarFormationVecEnv and cls.__name__ == "CarFormationVecEnv"
+    assert pickle.loads(pickle.dumps(cls)) is cls
+    with pytest.raises(AttributeError, match="no_such_name"):
+        vector.no_such_name  # noqa: B018
