@@ -335,7 +335,10 @@ class CarFormationVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         obs, rew, term, trunc, ainfo = self.core.step(a.reshape(B, self.core.n_agents, 2))
         obs = obs.reshape(B, -1)
-        reward = rew.mean(axis=1)
+        # The core's (B, A) arrays come from a fancy index on the agent axis, which numpy lays
+        # out in Fortran order: a mean over axis 1 would then add sequentially, not pairwise as
+        # the single env's np.mean does (1e-17 apart); C order makes them equal bit for bit.
+        reward = np.ascontiguousarray(rew).mean(axis=1)
         terminated = term.any(axis=1)
         truncated = trunc & ~terminated
         info = _env_info(ainfo)
@@ -365,7 +368,7 @@ class CarFormationVectorEnv(VectorEnv):
 
 def _env_info(ainfo: dict) -> dict[str, Any]:
     return {
-        "formation_error": ainfo["formation_error"].mean(axis=1),
+        "formation_error": np.ascontiguousarray(ainfo["formation_error"]).mean(axis=1),
         "collisions": ainfo["collision"].sum(axis=1),
         "saturated": ainfo["saturated"].sum(axis=1),
         "formation_mode": ainfo["formation_mode"][:, 0].copy(),

@@ -187,3 +187,23 @@ def test_sb3_vec_env_class_is_made_once_and_pickles_by_name():
     assert pickle.loads(pickle.dumps(cls)) is cls
     with pytest.raises(AttributeError, match="no_such_name"):
         vector.no_such_name  # noqa: B018
+
+
+def test_vector_rewards_and_mean_errors_equal_single_envs_bit_for_bit():
+    # 65 robots: 64 agents, where a sequential sum and numpy's pairwise one differ
+    kw = dict(n_robots=65, random_obstacles={"count": 3}, max_episode_steps=50)
+    B = 2
+    v = gymnasium.make_vec("CarFormation-v0", num_envs=B,
+                           vectorization_mode="vector_entry_point", **kw)
+    singles = [gymnasium.make("CarFormation-v0", **kw) for _ in range(B)]
+    v.reset(seed=10)
+    for k, s in enumerate(singles):
+        s.reset(seed=10 + k)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        a = rng.uniform(-1, 1, (B,) + singles[0].action_space.shape).astype(np.float32)
+        _, rv, _, _, iv = v.step(a)
+        for k, s in enumerate(singles):
+            _, r, _, _, i = s.step(a[k])
+            assert r == rv[k]
+            assert i["formation_error"] == iv["formation_error"][k]
