@@ -36,8 +36,8 @@ Gymnasium view and the SB3 adapter of ``training/vec_env.py`` do).
 
 Sub-environment k is ``gymnasium.make("CarFormation-v0", **config)``: observation
 ``(A * D,)``, action ``(2 A,)``, reward the mean of the agents' rewards, terminated when any
-agent terminates, truncated at the step limit (``max_episode_steps``, the spec's 1400 by
-default). ``metadata["autoreset_mode"]`` is ``AutoresetMode.NEXT_STEP`` (Gymnasium's default;
+agent terminates, truncated at the step limit (``max_episode_steps``, by default the
+scenario's duration / dt: 1400 steps for the paper run). ``metadata["autoreset_mode"]`` is ``AutoresetMode.NEXT_STEP`` (Gymnasium's default;
 the step after an episode ends resets that environment, returns its first observation, reward
 0 and no termination) or ``SAME_STEP`` (``autoreset_mode=...``: the finished environment is reset
 in the same step, its last observation and info in ``info["final_obs"]``/``info["final_info"]``
