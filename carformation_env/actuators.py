@@ -107,13 +107,17 @@ def saturate(command, limits) -> tuple[np.ndarray, np.ndarray]:
 def _saturate(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
     """Unchecked kernel of :func:`saturate` (``neg_lim = -lim``)."""
     ratio = np.abs(command) / lim
-    rmax = ratio.max(axis=-1)
+    # max over the two inputs (exact in any order; a reduction over a length-2 axis is slow)
+    rmax = np.maximum(ratio[..., 0], ratio[..., 1])
     rho = np.maximum(rmax, 1.0)
     saturated = rho > 1.0
     # min(max(x, lo), hi) is np.clip's definition, without its Python-level wrapper.
-    scaled = np.minimum(np.maximum(command / rho[..., None], neg_lim), lim)
-    at_limit = saturated[..., None] & (ratio == rmax[..., None])
-    return np.where(at_limit, np.copysign(lim, command), scaled), saturated
+    scaled = np.maximum(command / rho[..., None], neg_lim)
+    np.minimum(scaled, lim, out=scaled)
+    at_limit = ratio == rmax[..., None]
+    at_limit &= saturated[..., None]
+    np.copyto(scaled, np.copysign(lim, command), where=at_limit)
+    return scaled, saturated
 
 
 def lag_init(command) -> LagState:
@@ -188,9 +192,14 @@ def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorP
                                               0.0)
             else:
                 raw = a * prev_out + (command + a * state.previous_input) * h
-    out = np.minimum(np.maximum(raw, neg_lim), lim)  # np.clip(raw, -lim, lim)
-    clipped = (out != raw).any(axis=-1)
-    lagged = (np.abs(out - command) > _LAG_TOL * lim).any(axis=-1)
+    out = np.maximum(raw, neg_lim)  # np.clip(raw, -lim, lim), as min(max(x, lo), hi)
+    np.minimum(out, lim, out=out)
+    # any over the two inputs, as element-wise ors (a reduction over a length-2 axis is slow)
+    ne = out != raw
+    clipped = ne[..., 0] | ne[..., 1]
+    dev = np.abs(out - command)
+    big = dev > _LAG_TOL * lim
+    lagged = big[..., 0] | big[..., 1]
     prev = command.copy() if command.shape == out.shape else np.broadcast_to(
         command, out.shape).copy()
     return out, LagState(out, prev), lagged, clipped

@@ -191,19 +191,47 @@ def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleP
         ct, st, cp, sp = trig
     hsp = 0.5 * sp
     il2 = params.inertia / params.wheelbase**2
-    s2 = sp * sp
-    m_eff = params.mass * (1.0 - 0.75 * s2) + il2 * s2
-    dm_eff = 2.0 * sp * cp * (il2 - 0.75 * params.mass)
-    if control.shape[:-1] == state.shape[:-1]:
-        shape = state.shape
-    else:
+    if (control.shape[:-1] != state.shape[:-1] or state.ndim < 2
+            or state.dtype != np.float64 or control.dtype != np.float64):
+        s2 = sp * sp
+        m_eff = params.mass * (1.0 - 0.75 * s2) + il2 * s2
+        dm_eff = 2.0 * sp * cp * (il2 - 0.75 * params.mass)
         shape = np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (REDUCED_DIM,)
-    out = np.empty(shape)
-    out[..., X] = u * (cp * ct - hsp * st)
-    out[..., Y] = u * (cp * st + hsp * ct)
-    out[..., THETA] = u * sp / params.wheelbase
+        out = np.empty(shape)
+        out[..., X] = u * (cp * ct - hsp * st)
+        out[..., Y] = u * (cp * st + hsp * ct)
+        out[..., THETA] = u * sp / params.wheelbase
+        out[..., PHI] = tau2
+        out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
+        return out
+    # The same operations in the same order as above, into preallocated buffers (out=): the
+    # matching-shape batches of the integrators and the world.
+    out = np.empty(state.shape)
+    a = cp * ct
+    b = hsp * st
+    np.subtract(a, b, out=a)
+    np.multiply(u, a, out=out[..., X])  # u (cos phi cos theta - 1/2 sin phi sin theta)
+    np.multiply(cp, st, out=a)
+    np.multiply(hsp, ct, out=b)
+    np.add(a, b, out=a)
+    np.multiply(u, a, out=out[..., Y])  # u (cos phi sin theta + 1/2 sin phi cos theta)
+    np.multiply(u, sp, out=a)
+    np.divide(a, params.wheelbase, out=out[..., THETA])  # u sin phi / l
     out[..., PHI] = tau2
-    out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
+    s2 = np.multiply(sp, sp, out=b)
+    m_eff = np.multiply(0.75, s2, out=hsp)  # hsp is not used below
+    np.subtract(1.0, m_eff, out=m_eff)
+    np.multiply(params.mass, m_eff, out=m_eff)
+    np.multiply(il2, s2, out=s2)
+    np.add(m_eff, s2, out=m_eff)  # m_eff = M (1 - 3/4 sin^2 phi) + (I/l^2) sin^2 phi
+    dm = np.multiply(2.0, sp, out=a)
+    np.multiply(dm, cp, out=dm)
+    np.multiply(dm, il2 - 0.75 * params.mass, out=dm)  # m_eff'(phi)
+    np.multiply(0.5, dm, out=dm)
+    np.multiply(dm, u, out=dm)
+    np.multiply(dm, tau2, out=dm)
+    np.subtract(tau1, dm, out=dm)
+    np.divide(dm, m_eff, out=out[..., U])  # (tau1 - 1/2 m_eff' u tau2) / m_eff
     return out
 
 

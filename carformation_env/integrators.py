@@ -40,10 +40,31 @@ def rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams) -> 
 
 def _rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams, k1) -> np.ndarray:
     """:func:`rk4` with its first stage ``k1 = deriv(state, control, params)`` given."""
-    k2 = deriv(state + (0.5 * dt) * k1, control, params)
-    k3 = deriv(state + (0.5 * dt) * k2, control, params)
-    k4 = deriv(state + dt * k3, control, params)
-    return state + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    if not (isinstance(state, np.ndarray) and state.dtype == np.float64
+            and isinstance(k1, np.ndarray) and k1.dtype == np.float64 and k1.shape == state.shape):
+        k2 = deriv(state + (0.5 * dt) * k1, control, params)
+        k3 = deriv(state + (0.5 * dt) * k2, control, params)
+        k4 = deriv(state + dt * k3, control, params)
+        return state + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    # Float arrays of one shape: the same operations, with fewer temporaries (each stage's
+    # state is still a new array: ``deriv`` may keep views of it). Addition commutes exactly.
+    h = 0.5 * dt
+
+    def stage(k, c):
+        s = np.multiply(k, c)
+        np.add(state, s, out=s)  # state + c k
+        return s
+
+    k2 = deriv(stage(k1, h), control, params)
+    k3 = deriv(stage(k2, h), control, params)
+    k4 = deriv(stage(k3, dt), control, params)
+    acc = np.add(k2, k3)
+    np.multiply(2.0, acc, out=acc)
+    np.add(k1, acc, out=acc)
+    np.add(acc, k4, out=acc)  # k1 + 2 (k2 + k3) + k4
+    np.multiply(dt / 6.0, acc, out=acc)
+    np.add(state, acc, out=acc)
+    return acc
 
 
 def euler(deriv: Derivative, state, control, dt: float, params: VehicleParams) -> np.ndarray:
