@@ -434,9 +434,12 @@ def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
     return _measured_acceleration(robots, applied, vehicle)
 
 
-def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle) -> np.ndarray:
-    """Unchecked kernel of :func:`measured_acceleration` (the world's own float arrays)."""
-    trig = dynamics._trig(robots)
+def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle, trig=None
+                           ) -> np.ndarray:
+    """Unchecked kernel of :func:`measured_acceleration` (the world's own float arrays;
+    ``trig``: ``dynamics._trig(robots)``, if at hand)."""
+    if trig is None:
+        trig = dynamics._trig(robots)
     a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle, trig)
     c, s = trig[0], trig[1]
     out = np.empty(a_t.shape + (2,))
@@ -553,8 +556,9 @@ class _Targets(NamedTuple):
     meas: np.ndarray
     noisy: bool
     q: np.ndarray | None  # blend progress the slots used (smooth_step of the blend clock)
-    R: np.ndarray | None = None  # dense centre distance table of the robots (geometry)
-    obstacle_dist: tuple | None = None  # geometry._obstacle_distances(pos, obstacles)
+    table: geometry.PairTable | None = None  # dense robot-robot tables (geometry._pair_table)
+    obstacle_dist: geometry.ObstacleTable | None = None  # geometry._obstacle_distances
+    trig: tuple | None = None  # dynamics._trig(robots)
 
 
 def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rng) -> _Targets:
@@ -562,8 +566,9 @@ def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rn
     sensor noise draw, and the slots with their desired velocities and accelerations."""
     robots = state.robots
     batched = robots.ndim == 3
-    vel = dynamics._center_velocity(robots, dynamics._trig(robots))
-    acc = _measured_acceleration(robots, state.applied, scenario.assumed_vehicle)
+    trig = dynamics._trig(robots)  # taken once here, handed on to the tracking law
+    vel = dynamics._center_velocity(robots, trig)
+    acc = _measured_acceleration(robots, state.applied, scenario.assumed_vehicle, trig)
     lp, lv, la = _leader_eval(scenario.leader_path, state.t)
     rate = _scalar(blend_rate(vel[..., 0, :], lv, ctx.preset.switching), batched)
     noise = sensor_noise(state, scenario, rng)
@@ -572,7 +577,7 @@ def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rn
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
-    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None, q)
+    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None, q, trig=trig)
 
 
 def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
@@ -586,11 +591,11 @@ def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
     vel, acc, slot, vd, ad, meas = tg.vel, tg.acc, tg.slot, tg.vd, tg.ad, tg.meas
     pairs = _pairs_for(ctx, robots, neighbors) if ctx.sparse_field else None
     fr = _field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
-                             state.obstacle_radii, pre.field, veh.mass, pairs, tg.R,
+                             state.obstacle_radii, pre.field, veh.mass, pairs, tg.table,
                              tg.obstacle_dist)
     total = ad + fr.acc
     command, V = _tracking_command(robots, slot, vd, total, pre.controller, veh,
-                                   dynamics._trig(robots), vel)
+                                   dynamics._trig(robots) if tg.trig is None else tg.trig, vel)
     bt = pre.switching.blend_time
     if bt > 0:
         # smooth_step(blend_elapsed / bt)[0], as the slots computed it (the same array values)
@@ -768,13 +773,13 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
         # (geometry's and the field's formulas are the same arithmetic).
         table = geometry._pair_table(pos) if pairs is None else None
         overlap, near = geometry._robot_contacts(pos, th, veh.length, veh.width, pairs, table)
-        odist = geometry._obstacle_distances(pos, obs_pos)
+        odist = geometry._obstacle_distances(pos, obs_pos, state.obstacle_radii)
         if obs_pos.shape[-2]:  # geometry.nearest_obstacle_clearance
-            clear = (odist[1] - state.obstacle_radii[..., None, :]).min(-1)
+            clear = geometry._nearest_clearance(odist)
         else:
             clear = np.full(pos.shape[:-1], np.inf)
         tg = _controller_targets(ctx, new_state, scenario, rng)._replace(
-            R=None if table is None else table[2], obstacle_dist=odist)
+            table=table, obstacle_dist=odist)
     else:
         overlap, near = geometry.robot_contacts(pos, th, veh.length, veh.width, pairs)
         clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)

@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from carformation_env import geometry
 from carformation_env.presets import FieldParams
 
 __all__ = ["FieldResult", "field_acceleration", "obstacle_signal", "repulsion_profile"]
@@ -66,22 +67,31 @@ def _taper(gap, cutoff_gap):
     return np.clip(1.0 - gap / cutoff_gap, 0.0, 1.0)
 
 
-def _robot_forces_dense(p, v, params: FieldParams, R=None):
+def _robot_forces_dense(p, v, params: FieldParams, table=None):
     """Agent forces ``(..., N, 2)`` [N]: the pairs in range found from ``(N, N)`` distance
     tables, then summed as :func:`_robot_forces_pairs` (the same pairs in the same order as a
-    cell-list search gives, so both agree bit for bit). ``R``: the centre distance table
-    (``geometry._pair_table(p)[2]``), if at hand."""
+    cell-list search gives, so both agree bit for bit). ``table``: ``geometry._pair_table(p)``,
+    if at hand."""
     n = p.shape[-2]
-    if R is None:
+    if table is None:
         x, y = p[..., 0], p[..., 1]
         dx = x[..., :, None] - x[..., None, :]  # p_i - p_j
         dy = y[..., :, None] - y[..., None, :]
-        R = np.sqrt(dx ** 2 + dy ** 2)
+        table = geometry.PairTable(dx, dy, np.sqrt(dx ** 2 + dy ** 2))
+    R = table.R
     inrange = R < params.robot_cutoff
-    inrange &= ~np.eye(n, dtype=bool)
-    idx = np.nonzero(inrange.reshape(-1, n, n))
-    i = idx[0] * n + idx[1]
-    j = idx[0] * n + idx[2]
+    if not table.batch_last:
+        inrange &= ~geometry._eye(n)
+        idx = np.nonzero(inrange.reshape(-1, n, n))
+        i = idx[0] * n + idx[1]
+        j = idx[0] * n + idx[2]
+        return _robot_forces_pairs(p, v, (i, j), params)
+    # (N, N, ...): the in-range pairs in the row-major order of the natural (..., N, N) table,
+    # f = (env * n + i) * n + j over its flat entries (the same pairs in the same order).
+    inrange &= ~geometry._eye(n, R.ndim - 2)
+    f = np.flatnonzero(geometry._to_natural(inrange, 2))
+    i = f // n  # env * n + i
+    j = (f // (n * n)) * n + f % n  # env * n + j
     return _robot_forces_pairs(p, v, (i, j), params)
 
 
@@ -111,19 +121,78 @@ def _robot_forces_pairs(p, v, pairs, params: FieldParams):
 
 
 def _obstacle_terms(p, obstacle_positions, obstacle_radii, params: FieldParams, dist=None):
-    op = np.asarray(obstacle_positions, dtype=np.float64)
-    orad = np.asarray(obstacle_radii, dtype=np.float64)
+    """``(table, ogap, ocut, oin, g)``: the :class:`geometry.ObstacleTable` of the robots and
+    obstacles (``dist``, if at hand), the gaps c - R_o, the cut-off gap, the in-range mask and
+    the profile g of eq (21), element-wise in the table's layout."""
     if dist is None:
-        od = p[..., :, None, :] - op[..., None, :, :]  # (..., N, K, 2)
-        D = np.sqrt(od[..., 0] ** 2 + od[..., 1] ** 2)
-    else:  # geometry._obstacle_distances(p, op), the same arithmetic
-        od, D = dist
-    clear = D - orad[..., None, :]
+        dist = geometry._obstacle_distances(p, np.asarray(obstacle_positions, dtype=np.float64),
+                                            obstacle_radii)
+    clear = dist.clear
     ogap = clear - params.R_o
     ocut = params.obstacle_cutoff - params.R_o
     oin = clear < params.obstacle_cutoff
     g = np.where(oin, repulsion_profile(ogap, ocut, params.delta), 0.0)
-    return od, D, ogap, ocut, oin, g
+    return dist, ogap, ocut, oin, g
+
+
+# Sums over the K obstacles of batch-last ``(N, K, ...)`` tables, bit for bit as numpy sums
+# the natural ``(..., N, K)`` layout: ``a.sum(-1)`` of a C-contiguous array over a last axis
+# shorter than 8 adds in order from 0 ((0 + a_0) + a_1) + ... (longer axes: pairwise, by
+# copying to that layout); ``np.einsum`` accumulates its products in order from 0 for any K.
+# tests/control/test_field.py checks both against numpy on signed zeros and cancellations.
+_SEQUENTIAL_SUM_BELOW = 8
+
+
+def _to_natural(a):
+    """``(N, K, ...)`` batch-last as a C-contiguous ``(..., N, K)`` array."""
+    return np.ascontiguousarray(a.transpose(tuple(range(2, a.ndim)) + (0, 1)))
+
+
+def _to_batch_last(a):
+    """``(..., N)`` as ``(N, ...)`` (a view)."""
+    return geometry._batch_last(a)
+
+
+def _robots_last(a):
+    """``(N, ...)`` batch-last as a C-contiguous ``(..., N)`` array."""
+    return np.ascontiguousarray(a.transpose(tuple(range(1, a.ndim)) + (0,)))
+
+
+def _sum_k(a):
+    """``(N, K, ...)`` -> ``(N, ...)``, equal to the natural layout's ``.sum(-1)``."""
+    n_k = a.shape[1]
+    if n_k >= _SEQUENTIAL_SUM_BELOW:
+        return _to_batch_last(_to_natural(a).sum(-1))
+    t = a[:, 0] + 0.0 if n_k else np.zeros(a.shape[:1] + a.shape[2:])
+    for k in range(1, n_k):
+        t += a[:, k]
+    return t
+
+
+def _dot_k(c, d):
+    """``sum_k c[:, k] d[:, k]`` of ``(N, K, ...)`` tables (``d`` may broadcast on N), in order
+    from 0 as ``np.einsum`` sums."""
+    n_k = c.shape[1]
+    t = np.zeros(c.shape[:1] + c.shape[2:])
+    if n_k:
+        np.multiply(c[:, 0], d[:, 0], out=t)
+        t += 0.0
+    for k in range(1, n_k):
+        t += c[:, k] * d[:, k]
+    return t
+
+
+def _natural_table(dist):
+    """A batch-last :class:`geometry.ObstacleTable` in the natural layout (the same values)."""
+    d = np.stack((_to_natural(dist.dx), _to_natural(dist.dy)), axis=-1)
+    return geometry.ObstacleTable(d, _to_natural(dist.D), _to_natural(dist.clear))
+
+
+def _per_robot(g, dist):
+    """``g.sum(-1)`` ``(..., N)`` in the natural layout (C-contiguous) for either layout."""
+    if dist.d is not None:
+        return g.sum(-1)
+    return _robots_last(_sum_k(g))
 
 
 def obstacle_signal(positions, obstacle_positions, obstacle_radii, params: FieldParams):
@@ -132,8 +201,8 @@ def obstacle_signal(positions, obstacle_positions, obstacle_radii, params: Field
     Bit-identical to ``field_acceleration(...).obstacle_force_sum`` on the same inputs.
     """
     p = np.asarray(positions, dtype=np.float64)
-    g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params)[-1]
-    return g.sum(-1).sum(-1)
+    dist, *_, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params)
+    return _per_robot(g, dist).sum(-1)
 
 
 def field_acceleration(
@@ -165,24 +234,45 @@ def field_acceleration(
 
 
 def _field_acceleration(p, v, obstacle_positions, obstacle_velocities, obstacle_radii,
-                        params: FieldParams, mass: float, pairs=None, R=None,
+                        params: FieldParams, mass: float, pairs=None, table=None,
                         obstacle_dist=None) -> FieldResult:
-    """:func:`field_acceleration` on float arrays, with the robots' centre distance table ``R``
-    (dense only) and ``obstacle_dist`` (``geometry._obstacle_distances``) if at hand."""
+    """:func:`field_acceleration` on float arrays, with the robots' ``geometry._pair_table``
+    ``table`` (dense only) and ``obstacle_dist`` (``geometry._obstacle_distances``) if at hand."""
     if pairs is not None:
         f_robot = _robot_forces_pairs(p, v, pairs, params)
     else:
-        f_robot = _robot_forces_dense(p, v, params, R)
+        f_robot = _robot_forces_dense(p, v, params, table)
     # Robot-obstacle.
     ov = np.asarray(obstacle_velocities, dtype=np.float64)
-    od, D, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params,
-                                                obstacle_dist)
+    dist, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params,
+                                               obstacle_dist)
+    if dist.d is None and (ov.shape != p.shape[:-2] + (dist.D.shape[1], 2)
+                           or v.shape != p.shape):  # (broadcasting inputs: natural layout)
+        dist = _natural_table(dist)
+        ogap, oin, g = _to_natural(ogap), _to_natural(oin), _to_natural(g)
+    D = dist.D
     Ds = np.where(D > 1e-12, D, 1.0)
-    f_obs = np.einsum("...ik,...ikj->...ij", params.k_po * g / Ds, od)
-    if params.k_do > 0:
-        wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
-        f_obs = f_obs + np.einsum("...ik,...kj->...ij", wo, ov) - wo.sum(-1)[..., None] * v
-    per_robot = g.sum(-1)
+    if dist.d is not None:
+        f_obs = np.einsum("...ik,...ikj->...ij", params.k_po * g / Ds, dist.d)
+        if params.k_do > 0:
+            wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
+            f_obs = f_obs + np.einsum("...ik,...kj->...ij", wo, ov) - wo.sum(-1)[..., None] * v
+    else:
+        # Batch-last (N, K, ...): the same sums over k, in the same order, as the einsums above.
+        c = params.k_po * g / Ds
+        fx, fy = _dot_k(c, dist.dx), _dot_k(c, dist.dy)
+        if params.k_do > 0:
+            wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
+            ws = _sum_k(wo)
+            fx += _dot_k(wo, _to_batch_last(ov[..., 0])[None])
+            fy += _dot_k(wo, _to_batch_last(ov[..., 1])[None])
+            fx -= ws * _to_batch_last(v[..., 0])
+            fy -= ws * _to_batch_last(v[..., 1])
+        f_obs = np.empty(p.shape)
+        back = tuple(range(1, fx.ndim)) + (0,)  # (N, ...) -> (..., N)
+        f_obs[..., 0] = fx.transpose(back)
+        f_obs[..., 1] = fy.transpose(back)
+    per_robot = _per_robot(g, dist)
     inv_m = 1.0 / mass
     ra = f_robot * inv_m
     oa = f_obs * inv_m

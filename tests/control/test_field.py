@@ -78,3 +78,67 @@ def test_batch_equals_single_bit_for_bit():
         s = field_acceleration(p[b], v[b], op[b], ov[b], orad[b], FP, M)
         for x, y in zip(r, s, strict=True):
             assert np.array_equal(x[b], y)
+
+
+def _adversarial(rng, shape):
+    """Normal values over 16 decades, with +0.0 and -0.0 sprinkled in (sums' edge cases)."""
+    x = rng.normal(size=shape) * 10.0 ** rng.integers(-8, 9, size=shape)
+    u = rng.random(shape)
+    x[u < 0.15] = 0.0
+    x[(u >= 0.15) & (u < 0.3)] = -0.0
+    return x
+
+
+@pytest.mark.parametrize("n_k", [0, 1, 2, 3, 5, 7, 8, 9, 13])
+def test_batch_last_sums_equal_numpy_bit_for_bit(n_k):
+    # The batch-last obstacle terms replace .sum(-1) and np.einsum of the natural layout by
+    # in-order sums; this pins the order numpy uses (a numpy change would show here).
+    from carformation_env.control import field
+
+    rng = np.random.default_rng(n_k)
+    for lead in ((40,), (3, 5), ()):
+        a = _adversarial(rng, lead + (7, n_k))
+        d = _adversarial(rng, lead + (7, n_k, 2))  # as the field's p - o
+        o = _adversarial(rng, lead + (n_k, 2))  # as the obstacles' velocities
+        at = np.moveaxis(a, (-2, -1), (0, 1))
+        back = np.moveaxis(field._sum_k(at), 0, -1)
+        assert back.tobytes() == np.ascontiguousarray(a).sum(-1).tobytes()
+        ref_d = np.einsum("...ik,...ikj->...ij", a, d)  # the field's einsums
+        ref_o = np.einsum("...ik,...kj->...ij", a, o)
+        for j in (0, 1):
+            dt = np.moveaxis(d[..., j], (-2, -1), (0, 1))
+            ot = np.moveaxis(o[..., j], -1, 0)[None]
+            dot = np.moveaxis(field._dot_k(at, dt), 0, -1)
+            assert dot.tobytes() == np.ascontiguousarray(ref_d[..., j]).tobytes()
+            dot_o = np.moveaxis(field._dot_k(at, ot), 0, -1)
+            assert dot_o.tobytes() == np.ascontiguousarray(ref_o[..., j]).tobytes()
+
+
+@pytest.mark.parametrize("n_k", [0, 1, 3, 8])
+def test_batch_last_obstacle_terms_equal_natural_layout(n_k):
+    # Above geometry.BATCH_LAST_ABOVE robots the obstacle tables are built batch-last; the
+    # result must equal the natural layout's (forced here on the same inputs) bit for bit.
+    from carformation_env import geometry
+    from carformation_env.control.field import _field_acceleration, _natural_table
+
+    rng = np.random.default_rng(10 + n_k)
+    B, N = 40, 7
+    p = rng.normal(size=(B, N, 2)) * 1.5
+    v = rng.normal(size=(B, N, 2))
+    o = rng.normal(size=(B, n_k, 2)) * 1.5
+    if n_k:
+        o[0, 0] = p[0, 0]  # a robot on an obstacle's centre (D = 0)
+    ov = rng.normal(size=(B, n_k, 2))
+    ov[rng.random(ov.shape) < 0.3] = -0.0
+    r = rng.uniform(0.1, 0.5, size=(B, n_k))
+    table = geometry._obstacle_distances(p, o, r)
+    assert table.d is None  # batch-last at this size
+    for fp in (FP, FieldParams(k_do=0.0)):
+        a = _field_acceleration(p, v, o, ov, r, fp, M, obstacle_dist=table)
+        b = _field_acceleration(p, v, o, ov, r, fp, M, obstacle_dist=_natural_table(table))
+        for x, y in zip(a, b, strict=True):
+            assert x.shape == y.shape and x.tobytes() == y.tobytes()
+        assert obstacle_signal(p, o, r, fp).tobytes() == a.obstacle_force_sum.tobytes()
+    if n_k:
+        near = geometry.nearest_obstacle_clearance(p, o, r)
+        assert geometry._nearest_clearance(table).tobytes() == near.tobytes()
