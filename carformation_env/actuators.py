@@ -104,8 +104,16 @@ def saturate(command, limits) -> tuple[np.ndarray, np.ndarray]:
     return _saturate(command, lim, -lim)
 
 
+_COLUMNS_FROM = 256
+"""Command entries from which the actuator kernels work input by input (columns of the
+``(..., 2)`` arrays): numpy then loops over the batch, not over pairs; below, whole arrays
+(fewer numpy calls). The same operations on the same values either way."""
+
+
 def _saturate(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
     """Unchecked kernel of :func:`saturate` (``neg_lim = -lim``)."""
+    if command.size >= _COLUMNS_FROM and command.ndim >= 2 and lim.shape == (2,):
+        return _saturate_columns(command, lim, neg_lim)
     ratio = np.abs(command) / lim
     # max over the two inputs (exact in any order; a reduction over a length-2 axis is slow)
     rmax = np.maximum(ratio[..., 0], ratio[..., 1])
@@ -117,6 +125,28 @@ def _saturate(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
     at_limit = ratio == rmax[..., None]
     at_limit &= saturated[..., None]
     np.copyto(scaled, np.copysign(lim, command), where=at_limit)
+    return scaled, saturated
+
+
+def _saturate_columns(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
+    """:func:`_saturate` input by input (``lim`` of shape (2,)): eq (13), the same operations."""
+    c0, c1 = command[..., 0], command[..., 1]
+    r0 = np.abs(c0)
+    np.divide(r0, lim[0], out=r0)  # |tau_k| / tau_k,max
+    r1 = np.abs(c1)
+    np.divide(r1, lim[1], out=r1)
+    rmax = np.maximum(r0, r1)
+    rho = np.maximum(rmax, 1.0)
+    saturated = rho > 1.0
+    scaled = np.empty(command.shape)
+    for k, (ck, rk) in enumerate(((c0, r0), (c1, r1))):
+        sk = scaled[..., k]
+        np.divide(ck, rho, out=sk)  # U / rho, clipped to the limits
+        np.maximum(sk, neg_lim[k], out=sk)
+        np.minimum(sk, lim[k], out=sk)
+        at_limit = rk == rmax
+        at_limit &= saturated
+        np.copyto(sk, np.copysign(lim[k], ck), where=at_limit)
     return scaled, saturated
 
 
@@ -192,14 +222,26 @@ def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorP
                                               0.0)
             else:
                 raw = a * prev_out + (command + a * state.previous_input) * h
-    out = np.maximum(raw, neg_lim)  # np.clip(raw, -lim, lim), as min(max(x, lo), hi)
-    np.minimum(out, lim, out=out)
+    columns = raw.size >= _COLUMNS_FROM and raw.ndim >= 2 and lim.shape == (2,)
+    # np.clip(raw, -lim, lim), as min(max(x, lo), hi)
+    if columns:  # input by input (see _COLUMNS_FROM)
+        out = np.empty(raw.shape)
+        for k in (0, 1):
+            np.maximum(raw[..., k], neg_lim[k], out=out[..., k])
+            np.minimum(out[..., k], lim[k], out=out[..., k])
+    else:
+        out = np.maximum(raw, neg_lim)
+        np.minimum(out, lim, out=out)
     # any over the two inputs, as element-wise ors (a reduction over a length-2 axis is slow)
     ne = out != raw
     clipped = ne[..., 0] | ne[..., 1]
     dev = np.abs(out - command)
-    big = dev > _LAG_TOL * lim
-    lagged = big[..., 0] | big[..., 1]
+    if columns:
+        lagged = dev[..., 0] > _LAG_TOL * lim[0]
+        lagged |= dev[..., 1] > _LAG_TOL * lim[1]
+    else:
+        big = dev > _LAG_TOL * lim
+        lagged = big[..., 0] | big[..., 1]
     prev = command.copy() if command.shape == out.shape else np.broadcast_to(
         command, out.shape).copy()
     return out, LagState(out, prev), lagged, clipped

@@ -117,7 +117,10 @@ def _robot_forces_pairs(p, v, pairs, params: FieldParams):
         ws = np.bincount(i, w, minlength=m)
         fx = fx + np.bincount(i, w * fv[j, 0], minlength=m) - ws * fv[:, 0]
         fy = fy + np.bincount(i, w * fv[j, 1], minlength=m) - ws * fv[:, 1]
-    return np.stack((fx, fy), axis=-1).reshape(shape)
+    out = np.empty(fx.shape + (2,))  # np.stack((fx, fy), axis=-1)
+    out[:, 0] = fx
+    out[:, 1] = fy
+    return out.reshape(shape)
 
 
 def _obstacle_terms(p, obstacle_positions, obstacle_radii, params: FieldParams, dist=None):

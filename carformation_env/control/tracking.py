@@ -37,15 +37,16 @@ def outer_loop(pos, vel, pos_d, vel_d, acc_d, gains: ControllerParams) -> np.nda
     The position error ``pos - pos_d`` is clipped to the norm ``gains.position_error_bound``.
     """
     e = np.asarray(pos, dtype=np.float64) - pos_d
+    ex, ey = e[..., 0], e[..., 1]
     bound = gains.position_error_bound
     if np.isfinite(bound):
-        n = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2)
+        n = np.sqrt(ex ** 2 + ey ** 2)
         scale = bound / np.maximum(n, bound)
-        e = e * scale[..., None]
+        ex, ey = ex * scale, ey * scale  # e * scale, by component
     ev = np.asarray(vel, dtype=np.float64) - vel_d
     V = np.empty(np.broadcast_shapes(e.shape, ev.shape, np.shape(acc_d)))
-    V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * e[..., 0]
-    V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * e[..., 1]
+    V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * ex
+    V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * ey
     return V
 
 
