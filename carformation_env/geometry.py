@@ -142,7 +142,9 @@ def _pair_table(p: np.ndarray) -> PairTable:
     yt = np.ascontiguousarray(_batch_last(y))
     dx = xt[:, None] - xt[None]  # [i, j, ...] = x_i - x_j
     dy = yt[:, None] - yt[None]
-    return PairTable(dx, dy, np.sqrt(dx ** 2 + dy ** 2), True)
+    R = np.square(dx)  # sqrt(dx ** 2 + dy ** 2) in place (x ** 2 is np.square(x))
+    R += np.square(dy)
+    return PairTable(dx, dy, np.sqrt(R, out=R), True)
 
 
 _EYES: dict[tuple, np.ndarray] = {}
@@ -213,7 +215,9 @@ def _obstacle_distances(p: np.ndarray, o: np.ndarray, radii: np.ndarray) -> Obst
 
     dx = bl(p[..., 0])[:, None] - bl(o[..., 0])[None]
     dy = bl(p[..., 1])[:, None] - bl(o[..., 1])[None]
-    D = np.sqrt(dx ** 2 + dy ** 2)
+    D = np.square(dx)  # sqrt(dx ** 2 + dy ** 2) in place
+    D += np.square(dy)
+    np.sqrt(D, out=D)
     return ObstacleTable(None, D, D - bl(radii)[None], dx, dy)
 
 

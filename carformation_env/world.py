@@ -99,6 +99,9 @@ __all__ = [
     "NEAREST_SEARCH_RADIUS",
 ]
 
+_COLUMNS_FROM = 256
+"""Entries of an ``(..., N, 2)`` array from which small-axis copies go column by column."""
+
 SPARSE_ABOVE = 64
 """Robots per environment above which neighbour pairs come from cell lists, not (N, N) tables."""
 NEAREST_SEARCH_RADIUS = 2.0
@@ -295,20 +298,25 @@ def _flat_index(idx, n: int):
     return idx + (np.arange(idx.shape[0]) * n)[:, None]
 
 
-def _rows(arr, idx):
-    """``arr[..., idx, :]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
+def _rows(arr, idx, flat=None):
+    """``arr[..., idx, :]`` for ``idx (N,)``, or per environment for ``idx (B, N)`` (``flat``:
+    ``_flat_index(idx, N)``, if at hand)."""
     if idx.ndim == 1:
         return arr[..., idx, :]
-    n = arr.shape[-2]
+    if flat is None:
+        flat = _flat_index(idx, arr.shape[-2])
     # take(axis=0): the same gather as fancy indexing with the flat indices, much cheaper
-    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1]).take(_flat_index(idx, n), axis=0)
+    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1]).take(flat, axis=0)
 
 
-def _cols(arr, idx):
-    """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
+def _cols(arr, idx, flat=None):
+    """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)`` (``flat``:
+    ``_flat_index(idx, N)``, if at hand)."""
     if idx.ndim == 1:
         return arr[..., idx]
-    return np.ascontiguousarray(arr).reshape(-1).take(_flat_index(idx, arr.shape[-1]))
+    if flat is None:
+        flat = _flat_index(idx, arr.shape[-1])
+    return np.ascontiguousarray(arr).reshape(-1).take(flat)
 
 
 def _scalar(x, batched: bool):
@@ -454,11 +462,13 @@ def _switch_state(state: WorldState) -> SwitchState:
 
 
 def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
-                  vel=None, acc=None, rate=1.0, noise=None):
+                  vel=None, acc=None, rate=1.0, noise=None, trig=None):
     """Slots ``(..., N, 2)``; given vel/acc, ``(slot, desired velocity, desired acceleration,
     measured predecessor (..., N, 7), blend progress q (...) or None)``, the predecessor's
     measurement plus ``noise`` ``(..., N, 7)`` if given (columns as
-    ``ControlInfo.measured_predecessor``)."""
+    ``ControlInfo.measured_predecessor``). ``trig``: ``dynamics._trig(robots)``, if at hand
+    (without noise, the predecessors' cos and sin theta are gathered from it: the same
+    ``np.cos`` / ``np.sin`` of the same values on the same strided column views)."""
     if robots.ndim == 2:
         # One environment: evaluated as a batch of one and the axis dropped, because numpy
         # scalars take other code paths than arrays (x ** 2 on a float64 scalar calls pow and
@@ -467,24 +477,36 @@ def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
                             np.asarray([blend_elapsed], dtype=np.float64),
                             None if vel is None else vel[None],
                             None if acc is None else acc[None], np.asarray([rate]),
-                            None if noise is None else noise[None])
+                            None if noise is None else noise[None],
+                            None if trig is None else tuple(a[None] for a in trig))
         return out[0] if vel is None else tuple(None if a is None else a[0] for a in out)
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
-    pr = _rows(robots, pi)
-    pv = _rows(vel, pi) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
-    pa = _rows(acc, pi) if acc is not None else pv
+    flat = _flat_index(pi, robots.shape[-2]) if pi.ndim > 1 else None
+    pr = _rows(robots, pi, flat)
+    pv = _rows(vel, pi, flat) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
+    pa = _rows(acc, pi, flat) if acc is not None else pv
     pp, pth = pr[..., :2], pr[..., 2]
+    pred_trig = None
     if noise is not None:  # what the follower measures of its predecessor
         pp = pp + noise[..., 0:2]
         pth = pth + noise[..., 2]
         pv = pv + noise[..., 3:5]
         pa = pa + noise[..., 5:7]
+    elif trig is not None:
+        pred_trig = (_cols(trig[0], pi, flat), _cols(trig[1], pi, flat))
     slot, vd, ad, q = _blend_targets(pp, pth, pv, pa, blend_offset,
                                      ctx.offsets[mode], blend_elapsed,
-                                     ctx.preset.switching.blend_time, rate)
+                                     ctx.preset.switching.blend_time, rate, pred_trig)
     if vel is None:
         return slot
-    return slot, vd, ad, np.concatenate((pp, pth[..., None], pv, pa), axis=-1), q
+    if pp.size < _COLUMNS_FROM:
+        meas = np.concatenate((pp, pth[..., None], pv, pa), axis=-1)
+    else:  # the same copies, column by column (numpy loops over the batch, not over 2 or 3)
+        meas = np.empty(pth.shape + (7,))
+        for k, col in enumerate((pp[..., 0], pp[..., 1], pth, pv[..., 0], pv[..., 1],
+                                 pa[..., 0], pa[..., 1])):
+            meas[..., k] = col
+    return slot, vd, ad, meas, q
 
 
 def _check_rng(rng) -> np.random.Generator:
@@ -573,7 +595,7 @@ def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rn
     rate = _scalar(blend_rate(vel[..., 0, :], lv, ctx.preset.switching), batched)
     noise = sensor_noise(state, scenario, rng)
     slot, vd, ad, meas, q = _slot_targets(ctx, robots, state.mode, state.blend_offset,
-                                          state.blend_elapsed, vel, acc, rate, noise)
+                                          state.blend_elapsed, vel, acc, rate, noise, trig)
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la

@@ -87,12 +87,22 @@ def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration,
 
 
 def _blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration, offset_from,
-                   offset_to, elapsed, blend_time: float, rate=1.0):
+                   offset_to, elapsed, blend_time: float, rate=1.0, pred_trig=None):
     """:func:`blend_targets` and the blend progress q ``(...)`` it used (None for
-    ``blend_time <= 0``)."""
-    c, s = np.cos(pred_heading), np.sin(pred_heading)
+    ``blend_time <= 0``); ``pred_trig``: ``(cos, sin)`` of ``pred_heading``, if at hand."""
+    if pred_trig is None:
+        c, s = np.cos(pred_heading), np.sin(pred_heading)
+    else:
+        c, s = pred_trig
     mu = np.asarray(offset_to, dtype=np.float64)
-    to = np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]), axis=-1)
+    # R(theta_p) mu_to
+    tx, ty = c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]
+    if tx.ndim and tx.shape == ty.shape:  # np.stack's copies, into the columns
+        to = np.empty(tx.shape + (2,))
+        to[..., 0] = tx
+        to[..., 1] = ty
+    else:
+        to = np.stack((tx, ty), axis=-1)
     if blend_time <= 0:
         return pred_position + to, np.asarray(pred_velocity) + 0.0, \
             np.asarray(pred_acceleration) + 0.0, None
@@ -117,7 +127,12 @@ def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
     if th.size == 0:
         return mode
     signal = np.asarray(signal, dtype=np.float64)
-    level = np.sum(signal[..., None] > th, axis=-1)
+    if signal.ndim and th.size <= 4:  # count of thresholds below the signal, as int sums
+        level = (signal > th[0]).astype(np.intp)
+        for t in th[1:]:
+            level += signal > t
+    else:
+        level = np.sum(signal[..., None] > th, axis=-1)
     lower = th[np.minimum(np.maximum(mode - 1, 0), th.size - 1)] * params.hysteresis
     loosen = (mode > 0) & (signal < lower) & (np.asarray(mode_time) >= params.dwell_time)
     return np.where(level > mode, level, np.where(loosen, mode - 1, mode)).astype(np.intp)
