@@ -180,8 +180,10 @@ class BatchedCore:
                 raise ValueError(f"actions must have shape {shape}, got {np.shape(actions)}")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (no NaN or inf)")
-        clipped_a = np.clip(a, -1.0, 1.0)
-        action_clipped = np.any(clipped_a != a, axis=-1)
+        clipped_a = np.maximum(a, -1.0)  # np.clip(a, -1, 1), as min(max(a, -1), 1)
+        np.minimum(clipped_a, 1.0, out=clipped_a)
+        changed = clipped_a != a
+        action_clipped = changed[..., 0] | changed[..., 1]  # any over the two inputs
         cfg = self.config
         sc = self.scenario
         rows = self.rows
