@@ -64,7 +64,12 @@ def repulsion_profile(gap, cutoff_gap, delta: float):
 def _taper(gap, cutoff_gap):
     if np.isinf(cutoff_gap):
         return np.ones_like(gap)
-    return np.clip(1.0 - gap / cutoff_gap, 0.0, 1.0)
+    w = np.divide(gap, cutoff_gap, out=np.empty(np.shape(gap)))
+    np.subtract(1.0, w, out=w)
+    # np.clip(w, 0, 1) as min(max(w, 0), 1): the two differ only for w = -0.0 (np.clip keeps
+    # it), and 1.0 - x is never -0.0 in round-to-nearest.
+    np.maximum(w, 0.0, out=w)
+    return np.minimum(w, 1.0, out=w)
 
 
 def _robot_forces_dense(p, v, params: FieldParams, table=None):
@@ -86,37 +91,43 @@ def _robot_forces_dense(p, v, params: FieldParams, table=None):
         i = idx[0] * n + idx[1]
         j = idx[0] * n + idx[2]
         return _robot_forces_pairs(p, v, (i, j), params)
-    # (N, N, ...): the in-range pairs in the row-major order of the natural (..., N, N) table,
-    # f = (env * n + i) * n + j over its flat entries (the same pairs in the same order).
+    # (N, N, ...): the in-range pairs in the table's order, f = (i * n + j) * envs + env over
+    # its flat entries. The sums are per robot (np.bincount over env * n + i, in the pairs'
+    # order), and for one robot i of one environment its pairs come in increasing j in this
+    # order as in the natural (env, i, j) one: each robot's sum is the same, bit for bit.
     inrange &= ~geometry._eye(n, R.ndim - 2)
-    f = np.flatnonzero(geometry._to_natural(inrange, 2))
-    i = f // n  # env * n + i
-    j = (f // (n * n)) * n + f % n  # env * n + j
-    return _robot_forces_pairs(p, v, (i, j), params)
+    f = np.flatnonzero(inrange)
+    envs = inrange[0, 0].size
+    env = f % envs
+    ij = f // envs
+    base = env * n
+    return _robot_forces_pairs(p, v, (base + ij // n, base + ij % n), params)
 
 
 def _robot_forces_pairs(p, v, pairs, params: FieldParams):
     """Agent forces ``(..., N, 2)`` [N] summed over the given neighbour pairs only."""
     shape = p.shape
-    fp = p.reshape(-1, 2)
-    fv = v.reshape(-1, 2)
-    m = fp.shape[0]
+    m = p.size // 2
+    # by component (the same values as the rows of p.reshape(-1, 2) and v.reshape(-1, 2))
+    px, py = p[..., 0].reshape(-1), p[..., 1].reshape(-1)
+    vx, vy = v[..., 0].reshape(-1), v[..., 1].reshape(-1)
     i, j = pairs
-    diff = fp[i] - fp[j]
-    R = np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2)
+    dx = px[i] - px[j]  # p_i - p_j
+    dy = py[i] - py[j]
+    R = np.sqrt(dx ** 2 + dy ** 2)
     gap = R - params.R_R
     cut = params.robot_cutoff - params.R_R
     inrange = R < params.robot_cutoff
     spring = params.k_p * repulsion_profile(gap, cut, params.delta)
     Rs = np.where(R > 1e-12, R, 1.0)
     coef = np.where(inrange, spring / Rs, 0.0)
-    fx = np.bincount(i, coef * diff[:, 0], minlength=m)
-    fy = np.bincount(i, coef * diff[:, 1], minlength=m)
+    fx = np.bincount(i, coef * dx, minlength=m)
+    fy = np.bincount(i, coef * dy, minlength=m)
     if params.k_d > 0:
         w = np.where(inrange, params.k_d * _taper(np.maximum(gap, 0.0), cut), 0.0)
         ws = np.bincount(i, w, minlength=m)
-        fx = fx + np.bincount(i, w * fv[j, 0], minlength=m) - ws * fv[:, 0]
-        fy = fy + np.bincount(i, w * fv[j, 1], minlength=m) - ws * fv[:, 1]
+        fx = fx + np.bincount(i, w * vx[j], minlength=m) - ws * vx
+        fy = fy + np.bincount(i, w * vy[j], minlength=m) - ws * vy
     out = np.empty(fx.shape + (2,))  # np.stack((fx, fy), axis=-1)
     out[:, 0] = fx
     out[:, 1] = fy
