@@ -109,7 +109,16 @@ def _blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration
     q, dq, ddq = smooth_step(np.asarray(elapsed) / blend_time)
     k = np.asarray(rate, dtype=np.float64) / blend_time
     d = to - offset_from
-    slot = pred_position + offset_from + q[..., None, None] * d
+    pp = np.asarray(pred_position)
+    if pp.size >= 256 and pp.shape == d.shape and not pp.flags.c_contiguous:
+        # (p_p + d_from) + q d, the first sum by component (p_p is a strided view of the
+        # gathered states: a whole-array sum would loop over pairs)
+        slot = np.empty(d.shape)
+        np.add(pp[..., 0], offset_from[..., 0], out=slot[..., 0])
+        np.add(pp[..., 1], offset_from[..., 1], out=slot[..., 1])
+        slot += q[..., None, None] * d
+    else:
+        slot = pred_position + offset_from + q[..., None, None] * d
     vel = pred_velocity + (dq * k)[..., None, None] * d
     acc = pred_acceleration + (ddq * k * k)[..., None, None] * d
     return slot, vel, acc, q

@@ -36,15 +36,18 @@ def outer_loop(pos, vel, pos_d, vel_d, acc_d, gains: ControllerParams) -> np.nda
 
     The position error ``pos - pos_d`` is clipped to the norm ``gains.position_error_bound``.
     """
-    e = np.asarray(pos, dtype=np.float64) - pos_d
-    ex, ey = e[..., 0], e[..., 1]
+    pos = np.asarray(pos, dtype=np.float64)
+    pos_d = np.asarray(pos_d, dtype=np.float64)
+    # pos - pos_d by component (pos is usually a strided view of the states: a whole-array
+    # difference would loop over pairs)
+    ex, ey = pos[..., 0] - pos_d[..., 0], pos[..., 1] - pos_d[..., 1]
     bound = gains.position_error_bound
     if np.isfinite(bound):
         n = np.sqrt(ex ** 2 + ey ** 2)
         scale = bound / np.maximum(n, bound)
         ex, ey = ex * scale, ey * scale  # e * scale, by component
     ev = np.asarray(vel, dtype=np.float64) - vel_d
-    V = np.empty(np.broadcast_shapes(e.shape, ev.shape, np.shape(acc_d)))
+    V = np.empty(np.broadcast_shapes(pos.shape, pos_d.shape, ev.shape, np.shape(acc_d)))
     V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * ex
     V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * ey
     return V
