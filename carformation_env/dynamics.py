@@ -307,9 +307,11 @@ def body_accelerations(state, control, params: VehicleParams | None = None):
     return _body_accelerations(s, c, params)
 
 
-def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams, trig=None):
+def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams, trig=None,
+                        yaw: bool = True):
     """Unchecked kernel of :func:`body_accelerations` (float arrays of broadcasting shapes;
-    ``trig`` as :func:`_trig` of ``s``, if at hand)."""
+    ``trig`` as :func:`_trig` of ``s``, if at hand; ``yaw=False``: theta_ddot is not computed
+    and None is returned in its place)."""
     M, I, l = params.mass, params.inertia, params.wheelbase
     ph, u = s[..., PHI], s[..., U]
     tau1, tau2 = c[..., 0], c[..., 1]
@@ -324,6 +326,8 @@ def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams, tri
     a_t = -u * u * sp * sp / (2 * l) + (l * l * cp * tau1 - 0.25 * (4 * I + M * l * l) * u * sp
                                          * tau2) / D
     a_n = u * u * sp * cp / l + (0.5 * l * l * sp * tau1 + 0.5 * M * l * l * u * cp * tau2) / D
+    if not yaw:
+        return a_t, a_n, None
     th_dd = (l * sp * tau1 + M * l * u * cp * tau2) / D
     return a_t, a_n, th_dd
 

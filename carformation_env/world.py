@@ -448,7 +448,7 @@ def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle, tri
     ``trig``: ``dynamics._trig(robots)``, if at hand)."""
     if trig is None:
         trig = dynamics._trig(robots)
-    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle, trig)
+    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle, trig, yaw=False)
     c, s = trig[0], trig[1]
     out = np.empty(a_t.shape + (2,))
     np.subtract(c * a_t, s * a_n, out=out[..., 0])
@@ -734,11 +734,12 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
                                            scenario.actuator)
     # The state was checked when it was made and ``applied`` comes out of the checked actuator
     # chain: integrate without re-validating (same scheme as ``integrators.step``).
+    # The angles' cos and sin the controller and the observation of this state already took
+    # (``dynamics._trig``): RK4's first stage and the leader's velocity for the blend rate.
+    trig = dynamics._trig(robots)
     if scenario.integrator == "rk4" and scenario.substeps == 1:
-        # RK4's first stage at the state, with the angles' cos and sin the controller and the
-        # observation of this state already took (``dynamics._trig``).
-        k1 = dynamics._reduced_derivative(robots, applied, scenario.vehicle,
-                                          dynamics._trig(robots))
+        # RK4's first stage at the state.
+        k1 = dynamics._reduced_derivative(robots, applied, scenario.vehicle, trig)
         new_robots = integrators._rk4(dynamics._reduced_derivative, robots, applied, dt,
                                       scenario.vehicle, k1)
     else:
@@ -757,7 +758,8 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
     if ctx.schedule_t.size:
         i = np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right") - 1
         forced = np.where(i >= 0, ctx.schedule_mode[np.maximum(i, 0)], ctx.init_mode)
-    rate = _scalar(blend_rate(dynamics._center_velocity(robots[..., 0, :]),
+    rate = _scalar(blend_rate(dynamics._center_velocity(robots[..., 0, :],
+                                                        tuple(a[..., 0] for a in trig)),
                               _leader_eval(scenario.leader_path, state.t)[1],
                               ctx.preset.switching), batched)
     sw, changed = switch_update(_switch_state(state), signal, dt, ctx.preset.switching,
