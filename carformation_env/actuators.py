@@ -139,14 +139,21 @@ def _saturate_columns(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray)
     rho = np.maximum(rmax, 1.0)
     saturated = rho > 1.0
     scaled = np.empty(command.shape)
+    if (rmax <= 1.0).all():
+        # No command scaled: rho = 1 everywhere, U / 1 is U exactly and no entry is at_limit,
+        # so only the clip to the limits is left (it still acts where |U| / lim rounded to 1).
+        for k, ck in enumerate((c0, c1)):
+            sk = np.maximum(ck, neg_lim[k])
+            scaled[..., k] = np.minimum(sk, lim[k], out=sk)
+        return scaled, saturated
     for k, (ck, rk) in enumerate(((c0, r0), (c1, r1))):
-        sk = scaled[..., k]
-        np.divide(ck, rho, out=sk)  # U / rho, clipped to the limits
+        sk = np.divide(ck, rho)  # U / rho, clipped to the limits (contiguous, then stored)
         np.maximum(sk, neg_lim[k], out=sk)
         np.minimum(sk, lim[k], out=sk)
         at_limit = rk == rmax
         at_limit &= saturated
         np.copyto(sk, np.copysign(lim[k], ck), where=at_limit)
+        scaled[..., k] = sk
     return scaled, saturated
 
 
@@ -227,8 +234,8 @@ def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorP
     if columns:  # input by input (see _COLUMNS_FROM)
         out = np.empty(raw.shape)
         for k in (0, 1):
-            np.maximum(raw[..., k], neg_lim[k], out=out[..., k])
-            np.minimum(out[..., k], lim[k], out=out[..., k])
+            ok = np.maximum(raw[..., k], neg_lim[k])
+            out[..., k] = np.minimum(ok, lim[k], out=ok)
     else:
         out = np.maximum(raw, neg_lim)
         np.minimum(out, lim, out=out)
