@@ -67,9 +67,10 @@ def linearizing_command(state, V, vehicle: VehicleParams, u_min: float) -> np.nd
 
 
 def _linearizing_command(state: np.ndarray, V, vehicle: VehicleParams, u_min: float,
-                         trig=None) -> np.ndarray:
+                         trig=None, vel=None) -> np.ndarray:
     """:func:`linearizing_command` on a float array, with ``(cos theta, sin theta, cos phi,
-    sin phi)`` of it (``dynamics._trig``) if at hand."""
+    sin phi)`` of it (``dynamics._trig``) and its centre velocities (``(xd, yd)`` below:
+    ``dynamics._center_velocity``, the same formula on the same values) if at hand."""
     th = state[..., 2]
     ph = state[..., 3]
     u = state[..., 4]
@@ -78,9 +79,12 @@ def _linearizing_command(state: np.ndarray, V, vehicle: VehicleParams, u_min: fl
         cp, sp = np.cos(ph), np.sin(ph)
     else:
         ct, st, cp, sp = trig
-    hsp = 0.5 * sp
-    xd = u * (cp * ct - hsp * st)
-    yd = u * (cp * st + hsp * ct)
+    if vel is None:
+        hsp = 0.5 * sp
+        xd = u * (cp * ct - hsp * st)
+        yd = u * (cp * st + hsp * ct)
+    else:
+        xd, yd = vel[..., 0], vel[..., 1]
     thd = u * sp / vehicle.wheelbase
     ax = V[..., 0] + yd * thd
     ay = V[..., 1] - xd * thd
@@ -122,4 +126,4 @@ def _tracking_command(state: np.ndarray, pos_d, vel_d, acc_d, gains: ControllerP
         vel = dynamics._center_velocity(state, trig)
     V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
                    np.asarray(acc_d, dtype=np.float64), gains)
-    return _linearizing_command(state, V, vehicle, gains.u_min, trig), V
+    return _linearizing_command(state, V, vehicle, gains.u_min, trig, vel), V
