@@ -104,16 +104,57 @@ def saturate(command, limits) -> tuple[np.ndarray, np.ndarray]:
     return _saturate(command, lim, -lim)
 
 
+_COLUMNS_FROM = 256
+"""Command entries from which the actuator kernels work input by input (columns of the
+``(..., 2)`` arrays): numpy then loops over the batch, not over pairs; below, whole arrays
+(fewer numpy calls). The same operations on the same values either way."""
+
+
 def _saturate(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
     """Unchecked kernel of :func:`saturate` (``neg_lim = -lim``)."""
+    if command.size >= _COLUMNS_FROM and command.ndim >= 2 and lim.shape == (2,):
+        return _saturate_columns(command, lim, neg_lim)
     ratio = np.abs(command) / lim
-    rmax = ratio.max(axis=-1)
+    # max over the two inputs (exact in any order; a reduction over a length-2 axis is slow)
+    rmax = np.maximum(ratio[..., 0], ratio[..., 1])
     rho = np.maximum(rmax, 1.0)
     saturated = rho > 1.0
     # min(max(x, lo), hi) is np.clip's definition, without its Python-level wrapper.
-    scaled = np.minimum(np.maximum(command / rho[..., None], neg_lim), lim)
-    at_limit = saturated[..., None] & (ratio == rmax[..., None])
-    return np.where(at_limit, np.copysign(lim, command), scaled), saturated
+    scaled = np.maximum(command / rho[..., None], neg_lim)
+    np.minimum(scaled, lim, out=scaled)
+    at_limit = ratio == rmax[..., None]
+    at_limit &= saturated[..., None]
+    np.copyto(scaled, np.copysign(lim, command), where=at_limit)
+    return scaled, saturated
+
+
+def _saturate_columns(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
+    """:func:`_saturate` input by input (``lim`` of shape (2,)): eq (13), the same operations."""
+    c0, c1 = command[..., 0], command[..., 1]
+    r0 = np.abs(c0)
+    np.divide(r0, lim[0], out=r0)  # |tau_k| / tau_k,max
+    r1 = np.abs(c1)
+    np.divide(r1, lim[1], out=r1)
+    rmax = np.maximum(r0, r1)
+    rho = np.maximum(rmax, 1.0)
+    saturated = rho > 1.0
+    scaled = np.empty(command.shape)
+    if (rmax <= 1.0).all():
+        # No command scaled: rho = 1 everywhere, U / 1 is U exactly and no entry is at_limit,
+        # so only the clip to the limits is left (it still acts where |U| / lim rounded to 1).
+        for k, ck in enumerate((c0, c1)):
+            sk = np.maximum(ck, neg_lim[k])
+            scaled[..., k] = np.minimum(sk, lim[k], out=sk)
+        return scaled, saturated
+    for k, (ck, rk) in enumerate(((c0, r0), (c1, r1))):
+        sk = np.divide(ck, rho)  # U / rho, clipped to the limits (contiguous, then stored)
+        np.maximum(sk, neg_lim[k], out=sk)
+        np.minimum(sk, lim[k], out=sk)
+        at_limit = rk == rmax
+        at_limit &= saturated
+        np.copyto(sk, np.copysign(lim[k], ck), where=at_limit)
+        scaled[..., k] = sk
+    return scaled, saturated
 
 
 def lag_init(command) -> LagState:
@@ -188,9 +229,26 @@ def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorP
                                               0.0)
             else:
                 raw = a * prev_out + (command + a * state.previous_input) * h
-    out = np.minimum(np.maximum(raw, neg_lim), lim)  # np.clip(raw, -lim, lim)
-    clipped = (out != raw).any(axis=-1)
-    lagged = (np.abs(out - command) > _LAG_TOL * lim).any(axis=-1)
+    columns = raw.size >= _COLUMNS_FROM and raw.ndim >= 2 and lim.shape == (2,)
+    # np.clip(raw, -lim, lim), as min(max(x, lo), hi)
+    if columns:  # input by input (see _COLUMNS_FROM)
+        out = np.empty(raw.shape)
+        for k in (0, 1):
+            ok = np.maximum(raw[..., k], neg_lim[k])
+            out[..., k] = np.minimum(ok, lim[k], out=ok)
+    else:
+        out = np.maximum(raw, neg_lim)
+        np.minimum(out, lim, out=out)
+    # any over the two inputs, as element-wise ors (a reduction over a length-2 axis is slow)
+    ne = out != raw
+    clipped = ne[..., 0] | ne[..., 1]
+    dev = np.abs(out - command)
+    if columns:
+        lagged = dev[..., 0] > _LAG_TOL * lim[0]
+        lagged |= dev[..., 1] > _LAG_TOL * lim[1]
+    else:
+        big = dev > _LAG_TOL * lim
+        lagged = big[..., 0] | big[..., 1]
     prev = command.copy() if command.shape == out.shape else np.broadcast_to(
         command, out.shape).copy()
     return out, LagState(out, prev), lagged, clipped

@@ -99,6 +99,9 @@ __all__ = [
     "NEAREST_SEARCH_RADIUS",
 ]
 
+_COLUMNS_FROM = 256
+"""Entries of an ``(..., N, 2)`` array from which small-axis copies go column by column."""
+
 SPARSE_ABOVE = 64
 """Robots per environment above which neighbour pairs come from cell lists, not (N, N) tables."""
 NEAREST_SEARCH_RADIUS = 2.0
@@ -295,20 +298,25 @@ def _flat_index(idx, n: int):
     return idx + (np.arange(idx.shape[0]) * n)[:, None]
 
 
-def _rows(arr, idx):
-    """``arr[..., idx, :]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
+def _rows(arr, idx, flat=None):
+    """``arr[..., idx, :]`` for ``idx (N,)``, or per environment for ``idx (B, N)`` (``flat``:
+    ``_flat_index(idx, N)``, if at hand)."""
     if idx.ndim == 1:
         return arr[..., idx, :]
-    n = arr.shape[-2]
+    if flat is None:
+        flat = _flat_index(idx, arr.shape[-2])
     # take(axis=0): the same gather as fancy indexing with the flat indices, much cheaper
-    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1]).take(_flat_index(idx, n), axis=0)
+    return np.ascontiguousarray(arr).reshape(-1, arr.shape[-1]).take(flat, axis=0)
 
 
-def _cols(arr, idx):
-    """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)``."""
+def _cols(arr, idx, flat=None):
+    """``arr[..., idx]`` for ``idx (N,)``, or per environment for ``idx (B, N)`` (``flat``:
+    ``_flat_index(idx, N)``, if at hand)."""
     if idx.ndim == 1:
         return arr[..., idx]
-    return np.ascontiguousarray(arr).reshape(-1).take(_flat_index(idx, arr.shape[-1]))
+    if flat is None:
+        flat = _flat_index(idx, arr.shape[-1])
+    return np.ascontiguousarray(arr).reshape(-1).take(flat)
 
 
 def _scalar(x, batched: bool):
@@ -434,10 +442,13 @@ def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
     return _measured_acceleration(robots, applied, vehicle)
 
 
-def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle) -> np.ndarray:
-    """Unchecked kernel of :func:`measured_acceleration` (the world's own float arrays)."""
-    trig = dynamics._trig(robots)
-    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle, trig)
+def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle, trig=None
+                           ) -> np.ndarray:
+    """Unchecked kernel of :func:`measured_acceleration` (the world's own float arrays;
+    ``trig``: ``dynamics._trig(robots)``, if at hand)."""
+    if trig is None:
+        trig = dynamics._trig(robots)
+    a_t, a_n, _ = dynamics._body_accelerations(robots, applied, vehicle, trig, yaw=False)
     c, s = trig[0], trig[1]
     out = np.empty(a_t.shape + (2,))
     np.subtract(c * a_t, s * a_n, out=out[..., 0])
@@ -451,11 +462,13 @@ def _switch_state(state: WorldState) -> SwitchState:
 
 
 def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
-                  vel=None, acc=None, rate=1.0, noise=None):
+                  vel=None, acc=None, rate=1.0, noise=None, trig=None):
     """Slots ``(..., N, 2)``; given vel/acc, ``(slot, desired velocity, desired acceleration,
     measured predecessor (..., N, 7), blend progress q (...) or None)``, the predecessor's
     measurement plus ``noise`` ``(..., N, 7)`` if given (columns as
-    ``ControlInfo.measured_predecessor``)."""
+    ``ControlInfo.measured_predecessor``). ``trig``: ``dynamics._trig(robots)``, if at hand
+    (without noise, the predecessors' cos and sin theta are gathered from it: the same
+    ``np.cos`` / ``np.sin`` of the same values on the same strided column views)."""
     if robots.ndim == 2:
         # One environment: evaluated as a batch of one and the axis dropped, because numpy
         # scalars take other code paths than arrays (x ** 2 on a float64 scalar calls pow and
@@ -464,24 +477,36 @@ def _slot_targets(ctx: _Context, robots, mode, blend_offset, blend_elapsed,
                             np.asarray([blend_elapsed], dtype=np.float64),
                             None if vel is None else vel[None],
                             None if acc is None else acc[None], np.asarray([rate]),
-                            None if noise is None else noise[None])
+                            None if noise is None else noise[None],
+                            None if trig is None else tuple(a[None] for a in trig))
         return out[0] if vel is None else tuple(None if a is None else a[0] for a in out)
     pi = np.maximum(ctx.tables.predecessor[mode], 0)
-    pr = _rows(robots, pi)
-    pv = _rows(vel, pi) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
-    pa = _rows(acc, pi) if acc is not None else pv
+    flat = _flat_index(pi, robots.shape[-2]) if pi.ndim > 1 else None
+    pr = _rows(robots, pi, flat)
+    pv = _rows(vel, pi, flat) if vel is not None else np.zeros(pr.shape[:-1] + (2,))
+    pa = _rows(acc, pi, flat) if acc is not None else pv
     pp, pth = pr[..., :2], pr[..., 2]
+    pred_trig = None
     if noise is not None:  # what the follower measures of its predecessor
         pp = pp + noise[..., 0:2]
         pth = pth + noise[..., 2]
         pv = pv + noise[..., 3:5]
         pa = pa + noise[..., 5:7]
+    elif trig is not None:
+        pred_trig = (_cols(trig[0], pi, flat), _cols(trig[1], pi, flat))
     slot, vd, ad, q = _blend_targets(pp, pth, pv, pa, blend_offset,
                                      ctx.offsets[mode], blend_elapsed,
-                                     ctx.preset.switching.blend_time, rate)
+                                     ctx.preset.switching.blend_time, rate, pred_trig)
     if vel is None:
         return slot
-    return slot, vd, ad, np.concatenate((pp, pth[..., None], pv, pa), axis=-1), q
+    if pp.size < _COLUMNS_FROM:
+        meas = np.concatenate((pp, pth[..., None], pv, pa), axis=-1)
+    else:  # the same copies, column by column (numpy loops over the batch, not over 2 or 3)
+        meas = np.empty(pth.shape + (7,))
+        for k, col in enumerate((pp[..., 0], pp[..., 1], pth, pv[..., 0], pv[..., 1],
+                                 pa[..., 0], pa[..., 1])):
+            meas[..., k] = col
+    return slot, vd, ad, meas, q
 
 
 def _check_rng(rng) -> np.random.Generator:
@@ -553,8 +578,9 @@ class _Targets(NamedTuple):
     meas: np.ndarray
     noisy: bool
     q: np.ndarray | None  # blend progress the slots used (smooth_step of the blend clock)
-    R: np.ndarray | None = None  # dense centre distance table of the robots (geometry)
-    obstacle_dist: tuple | None = None  # geometry._obstacle_distances(pos, obstacles)
+    table: geometry.PairTable | None = None  # dense robot-robot tables (geometry._pair_table)
+    obstacle_dist: geometry.ObstacleTable | None = None  # geometry._obstacle_distances
+    trig: tuple | None = None  # dynamics._trig(robots)
 
 
 def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rng) -> _Targets:
@@ -562,17 +588,18 @@ def _controller_targets(ctx: _Context, state: WorldState, scenario: Scenario, rn
     sensor noise draw, and the slots with their desired velocities and accelerations."""
     robots = state.robots
     batched = robots.ndim == 3
-    vel = dynamics._center_velocity(robots, dynamics._trig(robots))
-    acc = _measured_acceleration(robots, state.applied, scenario.assumed_vehicle)
+    trig = dynamics._trig(robots)  # taken once here, handed on to the tracking law
+    vel = dynamics._center_velocity(robots, trig)
+    acc = _measured_acceleration(robots, state.applied, scenario.assumed_vehicle, trig)
     lp, lv, la = _leader_eval(scenario.leader_path, state.t)
     rate = _scalar(blend_rate(vel[..., 0, :], lv, ctx.preset.switching), batched)
     noise = sensor_noise(state, scenario, rng)
     slot, vd, ad, meas, q = _slot_targets(ctx, robots, state.mode, state.blend_offset,
-                                          state.blend_elapsed, vel, acc, rate, noise)
+                                          state.blend_elapsed, vel, acc, rate, noise, trig)
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
-    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None, q)
+    return _Targets(vel, acc, slot, vd, ad, meas, noise is not None, q, trig=trig)
 
 
 def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
@@ -586,11 +613,11 @@ def _scripted(ctx: _Context, state: WorldState, scenario: Scenario, neighbors,
     vel, acc, slot, vd, ad, meas = tg.vel, tg.acc, tg.slot, tg.vd, tg.ad, tg.meas
     pairs = _pairs_for(ctx, robots, neighbors) if ctx.sparse_field else None
     fr = _field_acceleration(pos, vel, state.obstacle_positions, state.obstacle_velocities,
-                             state.obstacle_radii, pre.field, veh.mass, pairs, tg.R,
+                             state.obstacle_radii, pre.field, veh.mass, pairs, tg.table,
                              tg.obstacle_dist)
     total = ad + fr.acc
     command, V = _tracking_command(robots, slot, vd, total, pre.controller, veh,
-                                   dynamics._trig(robots), vel)
+                                   dynamics._trig(robots) if tg.trig is None else tg.trig, vel)
     bt = pre.switching.blend_time
     if bt > 0:
         # smooth_step(blend_elapsed / bt)[0], as the slots computed it (the same array values)
@@ -707,11 +734,12 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
                                            scenario.actuator)
     # The state was checked when it was made and ``applied`` comes out of the checked actuator
     # chain: integrate without re-validating (same scheme as ``integrators.step``).
+    # The angles' cos and sin the controller and the observation of this state already took
+    # (``dynamics._trig``): RK4's first stage and the leader's velocity for the blend rate.
+    trig = dynamics._trig(robots)
     if scenario.integrator == "rk4" and scenario.substeps == 1:
-        # RK4's first stage at the state, with the angles' cos and sin the controller and the
-        # observation of this state already took (``dynamics._trig``).
-        k1 = dynamics._reduced_derivative(robots, applied, scenario.vehicle,
-                                          dynamics._trig(robots))
+        # RK4's first stage at the state.
+        k1 = dynamics._reduced_derivative(robots, applied, scenario.vehicle, trig)
         new_robots = integrators._rk4(dynamics._reduced_derivative, robots, applied, dt,
                                       scenario.vehicle, k1)
     else:
@@ -730,7 +758,8 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
     if ctx.schedule_t.size:
         i = np.searchsorted(ctx.schedule_t, t_new + 1e-9, side="right") - 1
         forced = np.where(i >= 0, ctx.schedule_mode[np.maximum(i, 0)], ctx.init_mode)
-    rate = _scalar(blend_rate(dynamics._center_velocity(robots[..., 0, :]),
+    rate = _scalar(blend_rate(dynamics._center_velocity(robots[..., 0, :],
+                                                        tuple(a[..., 0] for a in trig)),
                               _leader_eval(scenario.leader_path, state.t)[1],
                               ctx.preset.switching), batched)
     sw, changed = switch_update(_switch_state(state), signal, dt, ctx.preset.switching,
@@ -768,13 +797,13 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
         # (geometry's and the field's formulas are the same arithmetic).
         table = geometry._pair_table(pos) if pairs is None else None
         overlap, near = geometry._robot_contacts(pos, th, veh.length, veh.width, pairs, table)
-        odist = geometry._obstacle_distances(pos, obs_pos)
+        odist = geometry._obstacle_distances(pos, obs_pos, state.obstacle_radii)
         if obs_pos.shape[-2]:  # geometry.nearest_obstacle_clearance
-            clear = (odist[1] - state.obstacle_radii[..., None, :]).min(-1)
+            clear = geometry._nearest_clearance(odist)
         else:
             clear = np.full(pos.shape[:-1], np.inf)
         tg = _controller_targets(ctx, new_state, scenario, rng)._replace(
-            R=None if table is None else table[2], obstacle_dist=odist)
+            table=table, obstacle_dist=odist)
     else:
         overlap, near = geometry.robot_contacts(pos, th, veh.length, veh.width, pairs)
         clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)

@@ -36,16 +36,20 @@ def outer_loop(pos, vel, pos_d, vel_d, acc_d, gains: ControllerParams) -> np.nda
 
     The position error ``pos - pos_d`` is clipped to the norm ``gains.position_error_bound``.
     """
-    e = np.asarray(pos, dtype=np.float64) - pos_d
+    pos = np.asarray(pos, dtype=np.float64)
+    pos_d = np.asarray(pos_d, dtype=np.float64)
+    # pos - pos_d by component (pos is usually a strided view of the states: a whole-array
+    # difference would loop over pairs)
+    ex, ey = pos[..., 0] - pos_d[..., 0], pos[..., 1] - pos_d[..., 1]
     bound = gains.position_error_bound
     if np.isfinite(bound):
-        n = np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2)
+        n = np.sqrt(ex ** 2 + ey ** 2)
         scale = bound / np.maximum(n, bound)
-        e = e * scale[..., None]
+        ex, ey = ex * scale, ey * scale  # e * scale, by component
     ev = np.asarray(vel, dtype=np.float64) - vel_d
-    V = np.empty(np.broadcast_shapes(e.shape, ev.shape, np.shape(acc_d)))
-    V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * e[..., 0]
-    V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * e[..., 1]
+    V = np.empty(np.broadcast_shapes(pos.shape, pos_d.shape, ev.shape, np.shape(acc_d)))
+    V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * ex
+    V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * ey
     return V
 
 
@@ -63,9 +67,10 @@ def linearizing_command(state, V, vehicle: VehicleParams, u_min: float) -> np.nd
 
 
 def _linearizing_command(state: np.ndarray, V, vehicle: VehicleParams, u_min: float,
-                         trig=None) -> np.ndarray:
+                         trig=None, vel=None) -> np.ndarray:
     """:func:`linearizing_command` on a float array, with ``(cos theta, sin theta, cos phi,
-    sin phi)`` of it (``dynamics._trig``) if at hand."""
+    sin phi)`` of it (``dynamics._trig``) and its centre velocities (``(xd, yd)`` below:
+    ``dynamics._center_velocity``, the same formula on the same values) if at hand."""
     th = state[..., 2]
     ph = state[..., 3]
     u = state[..., 4]
@@ -74,9 +79,12 @@ def _linearizing_command(state: np.ndarray, V, vehicle: VehicleParams, u_min: fl
         cp, sp = np.cos(ph), np.sin(ph)
     else:
         ct, st, cp, sp = trig
-    hsp = 0.5 * sp
-    xd = u * (cp * ct - hsp * st)
-    yd = u * (cp * st + hsp * ct)
+    if vel is None:
+        hsp = 0.5 * sp
+        xd = u * (cp * ct - hsp * st)
+        yd = u * (cp * st + hsp * ct)
+    else:
+        xd, yd = vel[..., 0], vel[..., 1]
     thd = u * sp / vehicle.wheelbase
     ax = V[..., 0] + yd * thd
     ay = V[..., 1] - xd * thd
@@ -118,4 +126,4 @@ def _tracking_command(state: np.ndarray, pos_d, vel_d, acc_d, gains: ControllerP
         vel = dynamics._center_velocity(state, trig)
     V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
                    np.asarray(acc_d, dtype=np.float64), gains)
-    return _linearizing_command(state, V, vehicle, gains.u_min, trig), V
+    return _linearizing_command(state, V, vehicle, gains.u_min, trig, vel), V
