@@ -37,11 +37,12 @@ Gymnasium view and the SB3 adapter of ``training/vec_env.py`` do).
 Sub-environment k is ``gymnasium.make("CarFormation-v0", **config)``: observation
 ``(A * D,)``, action ``(2 A,)``, reward the mean of the agents' rewards, terminated when any
 agent terminates, truncated at the step limit (``max_episode_steps``, by default the
-scenario's duration / dt: 1400 steps for the paper run). ``metadata["autoreset_mode"]`` is ``AutoresetMode.NEXT_STEP`` (Gymnasium's default;
-the step after an episode ends resets that environment, returns its first observation, reward
-0 and no termination) or ``SAME_STEP`` (``autoreset_mode=...``: the finished environment is reset
-in the same step, its last observation and info in ``info["final_obs"]``/``info["final_info"]``
-with the mask ``info["_final_obs"]``). ``reset(seed=s)`` seeds environment k with ``s + k``
+scenario's duration / dt: 1400 steps for the paper run). ``metadata["autoreset_mode"]`` is
+``AutoresetMode.NEXT_STEP`` (Gymnasium's default; the step after an episode ends resets that
+environment, returns its first observation, reward 0 and no termination) or ``SAME_STEP``
+(``autoreset_mode=...``: the finished environment is reset in the same step, its last
+observation and info in ``info["final_obs"]``/``info["final_info"]`` with the mask
+``info["_final_obs"]``). ``reset(seed=s)`` seeds environment k with ``s + k``
 (or a list of seeds); ``options={"reset_mask": mask}`` resets only the masked environments.
 Infos are dicts of ``(B,)`` arrays: ``formation_error`` (mean over agents), ``collisions``,
 ``saturated`` (counts), ``formation_mode`` (index into ``mode_names``), ``time``, and
@@ -56,7 +57,9 @@ environment ends for all its slots when it truncates or any agent terminates, on
 Monitor-style ``episode = {"r", "l", "t"}``, automatic reset). Per-slot infos are empty dicts
 except on done slots, which carry the agent's full info; ``full_info=True`` gives every slot its
 full info each step (a Python loop over slots; off by default); ``last_infos`` always holds the
-per-agent arrays ``(B, A[, 2])`` of the last step.
+per-agent arrays ``(B, A[, 2])`` of the last step. The class is made on first use (the module's
+``__getattr__``), so importing this module, as ``gymnasium.make_vec`` does, imports neither
+stable-baselines3 nor torch.
 
 ## Version history
 
