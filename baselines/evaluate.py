@@ -406,7 +406,7 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m baselines.evaluate",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", help="scripted, zero, random or a model .zip")
+    ap.add_argument("--policy", help="scripted, zero, random, lagcomp:K or a model .zip")
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--seeds", default="0-9", type=parse_seeds)
     ap.add_argument("--out", type=Path, required=True)

@@ -104,9 +104,14 @@ class EnvConfig:
             raise ValueError(
                 f"EnvConfig.action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}"
             )
-        if len(self.residual_scale) != 2:
+        rs = self.residual_scale
+        if isinstance(rs, (int, float)) and not isinstance(rs, bool):
+            object.__setattr__(self, "residual_scale", (float(rs), float(rs)))  # one number: both
+        elif isinstance(rs, list):
+            object.__setattr__(self, "residual_scale", tuple(rs))
+        if not isinstance(self.residual_scale, tuple) or len(self.residual_scale) != 2:
             raise ValueError(
-                f"EnvConfig.residual_scale must be two numbers (N, rad/s), "
+                f"EnvConfig.residual_scale must be one number or two numbers (N, rad/s), "
                 f"got {self.residual_scale!r}"
             )
         for v in self.residual_scale:

@@ -16,12 +16,14 @@ pred_velocity       2     predecessor's velocity relative to own [m/s]          
 pred_heading        2     (cos, sin) of predecessor heading minus own heading            +-1
 slot_position       2     own slot (desired position) relative to own centre [m]         +-10
 slot_velocity       2     slot velocity relative to own velocity [m/s]                   +-5
-obstacles           6K    K nearest obstacles in range: rel. position [m], rel. velocity  see text
-                          [m/s], radius [m], mask (1 = present); sorted by clearance
-robots              6K    K nearest robots in range: rel. position, rel. velocity,        see text
-                          body radius (half diagonal) [m], mask
+obstacles           6K    K nearest obstacles in range: rel. position [m], rel. velocity  +-10,
+                          [m/s], radius [m], mask (1 = present); sorted by clearance     +-5, 0..5,
+                                                                                         0..1
+robots              6K    K nearest robots in range: rel. position, rel. velocity,        as
+                          body radius (half diagonal) [m], mask                          obstacles
 mode                M     one-hot formation mode                                          0..1
-base_command        2     residual mode only: scripted command / limits (before eq 13)    +-5
+base_command        2     residual mode only: scripted command / limits (before eq 13;    +-5
+                          after it with ``residual_base="saturated"``, then within +-1)
 ==================  ====  =============================================================  =========
 
 The leader has no predecessor: its ``pred_*`` entries are zero and its slot is its path point.

@@ -67,7 +67,8 @@ then every agent is removed. Collisions are penalised and reported, agents stay 
 `formation_error` [m], `nearest_robot_distance` [m], `nearest_obstacle_clearance` [m],
 `collision`, `body_overlap`, `too_close`, `obstacle_collision` (bool), `base_command` and
 `applied_command` [(N, rad/s)], `saturated`, `lagged`, `steering_limited`, `action_clipped` (bool),
-`obs_clipped` (int), `formation_mode` (str), `time` [s].
+`obs_clipped` (int), `formation_mode` (str), `time` [s]: those of `step()`. The infos of
+`reset()` hold only `formation_mode` and `obs_clipped`.
 
 ## Arguments
 

@@ -18,7 +18,8 @@ docstring is the full manual); this view adds only:
 * **truncated**: True at the step limit;
 * **info**: `{"agents": {name: per-agent info}, "formation_error": mean [m],
   "collisions": number of agents in collision, "saturated": number of saturated agents,
-  "formation_mode": str, "time": s}`.
+  "formation_mode": str, "time": s}` from `step()`; `reset()` gives `{"agents": {name: reset
+  info}}` only.
 
 `render_mode` is `"rgb_array"` or `"human"` as in the PettingZoo env; `RecordVideo` works.
 

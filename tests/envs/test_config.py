@@ -66,6 +66,8 @@ def test_flags_must_be_booleans(name, value):
 
 def test_one_residual_scale_sets_both_channels_and_a_bad_one_names_it():
     assert EnvConfig.from_kwargs(residual_scale=0.3).residual_scale == (0.3, 0.3)
+    assert EnvConfig(residual_scale=0.2).residual_scale == (0.2, 0.2)
+    assert EnvConfig(residual_scale=[0.2, 0.4]) == EnvConfig(residual_scale=(0.2, 0.4))
     with pytest.raises(ValueError, match="residual_scale"):
         EnvConfig.from_kwargs(residual_scale="big")
 
