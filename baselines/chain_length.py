@@ -47,7 +47,8 @@ def run(n: int, formation: str, seed: int, steps: int) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.chain_length", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m baselines.chain_length",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="3,5,7,9,12,15,20,30,40")
     parser.add_argument("--seeds", default="0-2")
     parser.add_argument("--steps", type=int, default=800, help="steps per run (dt = 0.05 s)")

@@ -44,7 +44,8 @@ def render_frame(out: Path, t: float = FRAME_TIME) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.docs_figures", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m baselines.docs_figures",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
     args = parser.parse_args(argv)
     from baselines import paper_run, plots

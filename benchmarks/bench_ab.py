@@ -36,7 +36,8 @@ def _rate(fn, seconds: float, clock) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python benchmarks/bench_ab.py", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python benchmarks/bench_ab.py",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("case", help="p<N> (ParallelEnv, N robots) or b<B> (BatchedCore, B envs)")
     parser.add_argument("--seconds", type=float, default=1.0)
     parser.add_argument("--clock", choices=("cpu", "wall"), default="cpu")

@@ -70,7 +70,8 @@ def peak_memory_mb(n_robots: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_batched", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_batched",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
     parser.add_argument("--batches", default="1,4,16,64,256,1024,4096")
     parser.add_argument("--sizes", default="7,100,1000,3000,10000")

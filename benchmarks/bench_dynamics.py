@@ -209,7 +209,8 @@ def format_accuracy(rows) -> str:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_dynamics", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_dynamics",
+                                 description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="timeit repeats (best is kept)")
     ap.add_argument("--dt", type=float, default=0.05, help="step length [s]")
     ap.add_argument("--accuracy", action="store_true",

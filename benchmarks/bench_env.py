@@ -129,7 +129,8 @@ def bench_vmas(seconds: float, batch: int) -> float | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_env", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_env",
+                                     description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=2.0, help="time per measurement")
     parser.add_argument("--batches", default="1,16,256", help="VMAS batch sizes")
     parser.add_argument("--no-peers", action="store_true", help="skip MPE2 and VMAS")
