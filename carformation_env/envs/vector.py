@@ -113,7 +113,11 @@ class BatchedCore:
         self.num_envs = int(num_envs)
         self.possible_agents = list(t.possible_agents)
         self.n_agents = len(self.possible_agents)
-        self.rows = t._agent_rows
+        # The agents' robot rows are always the contiguous range first..N-1: as a slice, every
+        # per-agent output below is a view (no copy; C-ordered rows, unlike a fancy index).
+        rows = t._agent_rows
+        self.rows = slice(int(rows[0]), int(rows[-1]) + 1)
+        assert np.array_equal(np.arange(t.n_robots)[self.rows], rows)
         self.mode_names = t._mode_names
         self.single_observation_space = t.observation_space(self.possible_agents[0])
         self.single_action_space = t.action_space(self.possible_agents[0])
