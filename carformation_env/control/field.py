@@ -29,6 +29,7 @@ dense result to rounding). The obstacle term is O(N K).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -112,6 +113,12 @@ def _robot_forces_pairs(p, v, pairs, params: FieldParams):
     px, py = p[..., 0].reshape(-1), p[..., 1].reshape(-1)
     vx, vy = v[..., 0].reshape(-1), v[..., 1].reshape(-1)
     i, j = pairs
+    if i.size == 0:  # no pair: every bincount below is +0.0, so fx = (0 + 0) - 0 * v_x
+        out = np.zeros((m, 2))
+        if params.k_d > 0:
+            out[:, 0] = 0.0 - 0.0 * vx
+            out[:, 1] = 0.0 - 0.0 * vy
+        return out.reshape(shape)
     dx = px[i] - px[j]  # p_i - p_j
     dy = py[i] - py[j]
     R = np.sqrt(dx ** 2 + dy ** 2)
@@ -196,6 +203,51 @@ def _dot_k(c, d):
     return t
 
 
+def _obstacle_forces_in_range(dist, ov, v, params: FieldParams):
+    """The obstacle forces ``(..., N, 2)`` and per-robot signal ``(..., N)`` of a batch-last
+    table (K < 8, finite distances and obstacle velocities) from its in-range entries only.
+
+    Out of range g = w_o = 0, so every term c d and w_o v_k of an out-of-range entry is +-0.0
+    (finite factors), and the in-order sums from 0 that numpy computes (see _sum_k, _dot_k) add
+    those zeros to a running sum that is never -0.0: dropping them changes no bit. The in-range
+    terms are summed per robot with np.bincount in the table's (n, k, env) order, i.e. in
+    increasing k for each robot, as the dense sums do."""
+    clear = dist.clear
+    n, n_k = clear.shape[:2]
+    lead = clear.shape[2:]
+    envs = math.prod(lead)
+    m = n * envs
+    t = np.flatnonzero(clear < params.obstacle_cutoff)  # (n * K + k) * envs + env
+    env = t % envs
+    nk = t // envs
+    robot = (nk // n_k) * envs + env  # n * envs + env: the (N, ...) flat robot index
+    ogap = clear.reshape(-1)[t] - params.R_o
+    ocut = params.obstacle_cutoff - params.R_o
+    g = repulsion_profile(ogap, ocut, params.delta)
+    D = dist.D.reshape(-1)[t]
+    c = params.k_po * g / np.where(D > 1e-12, D, 1.0)
+
+    def per_robot_sum(w):  # float even for no entry (np.bincount then returns int zeros)
+        return np.bincount(robot, w, minlength=m) if t.size else np.zeros(m)
+
+    fx = per_robot_sum(c * dist.dx.reshape(-1)[t])
+    fy = per_robot_sum(c * dist.dy.reshape(-1)[t])
+    if params.k_do > 0:
+        wo = params.k_do * _taper(np.maximum(ogap, 0.0), ocut)
+        ws = per_robot_sum(wo)
+        ok = env * n_k + nk % n_k  # (env, k) flat index of the natural (..., K) obstacles
+        fx += per_robot_sum(wo * ov[..., 0].reshape(-1)[ok])
+        fy += per_robot_sum(wo * ov[..., 1].reshape(-1)[ok])
+        fx -= ws * np.ascontiguousarray(_to_batch_last(v[..., 0])).reshape(-1)
+        fy -= ws * np.ascontiguousarray(_to_batch_last(v[..., 1])).reshape(-1)
+    f_obs = np.empty(lead + (n, 2))
+    back = tuple(range(1, len(lead) + 1)) + (0,)  # (N, ...) -> (..., N)
+    f_obs[..., 0] = fx.reshape((n,) + lead).transpose(back)
+    f_obs[..., 1] = fy.reshape((n,) + lead).transpose(back)
+    per_robot = _robots_last(per_robot_sum(g).reshape((n,) + lead))
+    return f_obs, per_robot
+
+
 def _natural_table(dist):
     """A batch-last :class:`geometry.ObstacleTable` in the natural layout (the same values)."""
     d = np.stack((_to_natural(dist.dx), _to_natural(dist.dy)), axis=-1)
@@ -258,6 +310,17 @@ def _field_acceleration(p, v, obstacle_positions, obstacle_velocities, obstacle_
         f_robot = _robot_forces_dense(p, v, params, table)
     # Robot-obstacle.
     ov = np.asarray(obstacle_velocities, dtype=np.float64)
+    if obstacle_dist is None:
+        obstacle_dist = geometry._obstacle_distances(
+            p, np.asarray(obstacle_positions, dtype=np.float64), obstacle_radii)
+    if (obstacle_dist.d is None and ov.shape == p.shape[:-2] + (obstacle_dist.D.shape[1], 2)
+            and v.shape == p.shape and obstacle_dist.D.shape[1] < _SEQUENTIAL_SUM_BELOW
+            and np.isfinite(obstacle_dist.D).all() and np.isfinite(ov).all()):
+        f_obs, per_robot = _obstacle_forces_in_range(obstacle_dist, ov, v, params)
+        inv_m = 1.0 / mass
+        ra = f_robot * inv_m
+        oa = f_obs * inv_m
+        return FieldResult(ra + oa, ra, oa, per_robot, per_robot.sum(-1))
     dist, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params,
                                                obstacle_dist)
     if dist.d is None and (ov.shape != p.shape[:-2] + (dist.D.shape[1], 2)
