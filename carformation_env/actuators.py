@@ -308,9 +308,10 @@ def clamp_steering(state, phi_max: float) -> np.ndarray:
     return _clamp_steering(state, phi_max)
 
 
-def _clamp_steering(state: np.ndarray, phi_max: float) -> np.ndarray:
-    """Unchecked kernel of :func:`clamp_steering` (a float ``(..., 5)`` array, in a new array)."""
-    out = state.copy()
+def _clamp_steering(state: np.ndarray, phi_max: float, in_place: bool = False) -> np.ndarray:
+    """Unchecked kernel of :func:`clamp_steering` (a float ``(..., 5)`` array, in a new array;
+    ``in_place``: in ``state`` itself, for a caller's own fresh array)."""
+    out = state if in_place else state.copy()
     # np.clip(phi, -phi_max, phi_max), written as its definition min(max(x, lo), hi).
     out[..., PHI] = np.minimum(np.maximum(state[..., PHI], -phi_max), phi_max)
     return out

@@ -746,7 +746,9 @@ def _step(state: WorldState, command, scenario: Scenario, control_info, rng=None
         new_robots = integrators.integrate(dynamics._reduced_derivative, robots, applied, dt,
                                            scenario.vehicle, method=scenario.integrator,
                                            substeps=scenario.substeps)
-    new_robots = actuators._clamp_steering(new_robots, scenario.actuator.phi_max)
+    # (the integrators return a new array: clamped in place)
+    new_robots = actuators._clamp_steering(new_robots, scenario.actuator.phi_max,
+                                           in_place=new_robots is not robots)
     t_new = (state.step_count + 1) * dt
     # Switching: decided on the signal at the pre-step state.
     if control_info is not None:
