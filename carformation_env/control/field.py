@@ -75,9 +75,9 @@ def _taper(gap, cutoff_gap):
 
 def _robot_forces_dense(p, v, params: FieldParams, table=None):
     """Agent forces ``(..., N, 2)`` [N]: the pairs in range found from ``(N, N)`` distance
-    tables, then summed as :func:`_robot_forces_pairs` (the same pairs in the same order as a
-    cell-list search gives, so both agree bit for bit). ``table``: ``geometry._pair_table(p)``,
-    if at hand."""
+    tables, then summed as :func:`_robot_forces_pairs` (the same pairs as a cell-list search
+    gives, each robot's in increasing j, so both agree bit for bit: the sums are per robot).
+    ``table``: ``geometry._pair_table(p)``, if at hand."""
     n = p.shape[-2]
     if table is None:
         x, y = p[..., 0], p[..., 1]

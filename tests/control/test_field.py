@@ -138,8 +138,10 @@ def test_batch_last_obstacle_terms_equal_natural_layout(n_k):
         ov_inf[1, 0, 0] = np.inf  # not finite: the dense batch-last sums, not the in-range ones
     for fp in (FP, FieldParams(k_do=0.0)):
         for vel in (ov, ov_inf):
-            a = _field_acceleration(p, v, o, vel, r, fp, M, obstacle_dist=table)
-            b = _field_acceleration(p, v, o, vel, r, fp, M, obstacle_dist=_natural_table(table))
+            with np.errstate(invalid="ignore"):  # inf * 0 out of range: NaN in both layouts
+                a = _field_acceleration(p, v, o, vel, r, fp, M, obstacle_dist=table)
+                b = _field_acceleration(p, v, o, vel, r, fp, M,
+                                        obstacle_dist=_natural_table(table))
             for x, y in zip(a, b, strict=True):
                 assert x.shape == y.shape and x.tobytes() == y.tobytes()
         assert obstacle_signal(p, o, r, fp).tobytes() == a.obstacle_force_sum.tobytes()
