@@ -20,7 +20,9 @@ import numpy as np
 
 from carformation_env.dynamics import (
     CONTROL_DIM,
+    PHI,
     REDUCED_DIM,
+    THETA,
     _reduced_derivative,
     check_array,
 )
@@ -55,8 +57,20 @@ def _rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams, k1
         np.add(state, s, out=s)  # state + c k
         return s
 
-    k2 = deriv(stage(k1, h), control, params)
-    k3 = deriv(stage(k2, h), control, params)
+    if deriv is _reduced_derivative and k1.ndim >= 2:
+        # The reduced model's phi_dot is tau2 in every stage, so stages 2 and 3 have the same
+        # phi = phi + (dt/2) tau2, bit for bit: its cos and sin are taken once, on the strided
+        # column view exactly as _reduced_derivative takes them.
+        s2 = stage(k1, h)
+        ph2, th2 = s2[..., PHI], s2[..., THETA]
+        cp, sp = np.cos(ph2), np.sin(ph2)
+        k2 = _reduced_derivative(s2, control, params, (np.cos(th2), np.sin(th2), cp, sp))
+        s3 = stage(k2, h)
+        th3 = s3[..., THETA]
+        k3 = _reduced_derivative(s3, control, params, (np.cos(th3), np.sin(th3), cp, sp))
+    else:
+        k2 = deriv(stage(k1, h), control, params)
+        k3 = deriv(stage(k2, h), control, params)
     k4 = deriv(stage(k3, dt), control, params)
     acc = np.add(k2, k3)
     np.multiply(2.0, acc, out=acc)
