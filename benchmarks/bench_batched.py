@@ -2,13 +2,14 @@
 
 Usage::
 
-    python -m benchmarks.bench_batched [--seconds 1] [--batches 1,16,256,1024,4096]
+    python -m benchmarks.bench_batched [--seconds 1] [--rounds 1] [--batches 1,16,256,1024,4096]
         [--sizes 7,100,1000,3000,10000] [--no-peers] [--clock wall|cpu] [--json out.json]
         [--plot out.png]
     python -m benchmarks.bench_batched --replot out.json --plot out.png
 
 Prints three markdown tables (wall-clock rates, measured in this process one after another, so
-read the ratios rather than the absolute numbers on a shared machine):
+read the ratios rather than the absolute numbers on a shared machine; each rate is the fastest
+0.1 s window of its measurement, and with ``--rounds R`` the fastest of R rounds):
 
 1. **one environment, 7 robots**: the bare numpy RK4 step of 7 cars (``integrators.step``, the
    dynamics alone), our PettingZoo ParallelEnv (zero residual, full pipeline), MPE2
@@ -69,10 +70,90 @@ def peak_memory_mb(n_robots: int) -> float:
     return peak / 2**20
 
 
+def measure(args: argparse.Namespace) -> dict:
+    """One round of every measurement (rates in calls per second of the chosen clock)."""
+    s = args.seconds
+    res: dict = {"seconds": s, "clock": args.clock, "single": {}, "batched": [], "sizes": []}
+    single = res["single"]
+    single["bare RK4 step, 7 cars (dynamics only)"] = bench_bare_rk4(s)
+    single["ours: ParallelEnv, 7 robots (full pipeline)"] = bench_ours(s)
+    single["ours: BatchedCore B=1, 7 robots"] = bench_core(s, 1)
+    if not args.no_peers:
+        mpe = bench_mpe2(s)
+        if mpe is not None:
+            single["MPE2 simple_spread, 7 agents"] = mpe
+        v = bench_vmas(s, 1)
+        if v is not None:
+            single["VMAS 7 kinematic bicycles, batch 1"] = v
+    for b in (int(x) for x in args.batches.split(",")):
+        res["batched"].append({"B": b, "ours_calls": bench_core(s, b),
+                               "bare_calls": bench_bare_rk4_batch(s, b),
+                               "vmas_calls": None if args.no_peers else bench_vmas(s, b)})
+    for n in (int(x) for x in args.sizes.split(",")):
+        res["sizes"].append({"N": n, "calls": bench_ours(max(s, 0.5), n_robots=n),
+                             "peak_mb": peak_memory_mb(n)})
+    return res
+
+
+def best_of(rounds: list[dict]) -> dict:
+    """Every rate as the fastest of the rounds (other jobs only slow a round down); memory as
+    the largest peak."""
+    res = rounds[0]
+    res["rounds"] = len(rounds)
+    for other in rounds[1:]:
+        for name, r in other["single"].items():
+            res["single"][name] = max(res["single"].get(name, 0.0), r)
+        for row, o in zip(res["batched"], other["batched"], strict=True):
+            for key in ("ours_calls", "bare_calls", "vmas_calls"):
+                if o[key] is not None:
+                    row[key] = max(row[key], o[key])
+        for row, o in zip(res["sizes"], other["sizes"], strict=True):
+            row["calls"] = max(row["calls"], o["calls"])
+            row["peak_mb"] = max(row["peak_mb"], o["peak_mb"])
+    return res
+
+
+def print_tables(res: dict) -> None:
+    print(f"clock: {res['clock']}, best of {res.get('rounds', 1)} round(s)\n")
+    single = res["single"]
+    print("## One environment, 7 robots\n")
+    print("| what | steps/s | ms/step |")
+    print("|---|---:|---:|")
+    for name, r in single.items():
+        print(f"| {name} | {r:,.0f} | {1e3 / r:.3f} |")
+    ours7 = single["ours: ParallelEnv, 7 robots (full pipeline)"]
+    print()
+    for name in ("MPE2 simple_spread, 7 agents", "VMAS 7 kinematic bicycles, batch 1",
+                 "bare RK4 step, 7 cars (dynamics only)"):
+        if name in single:
+            print(f"* ours ParallelEnv N=7 / {name}: {ours7 / single[name]:.2f}")
+
+    print("\n## B environments x 7 robots (env-steps/s = B x batched calls/s)\n")
+    print("| B | ours: calls/s | ours: env-steps/s | ours: robot-steps/s | bare RK4 "
+          "env-steps/s | VMAS env-steps/s | ours / VMAS |")
+    print("|---:|---:|---:|---:|---:|---:|---:|")
+    for row in res["batched"]:
+        b, ours, bare, vm = row["B"], row["ours_calls"], row["bare_calls"], row["vmas_calls"]
+        vm_s = "-" if vm is None else f"{vm * b:,.0f}"
+        ratio = "-" if vm is None else f"{ours / vm:.2f}"
+        print(f"| {b} | {ours:,.1f} | {ours * b:,.0f} | {ours * b * 7:,.0f} | {bare * b:,.0f} "
+              f"| {vm_s} | {ratio} |")
+
+    print("\n## One environment, N robots (ParallelEnv, full pipeline)\n")
+    print("| N | ms/step | robot-steps/s | peak memory [MB] |")
+    print("|---:|---:|---:|---:|")
+    for row in res["sizes"]:
+        n, r = row["N"], row["calls"]
+        print(f"| {n:,} | {1e3 / r:.2f} | {n * r:,.0f} | {row['peak_mb']:.1f} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_batched",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    parser.add_argument("--rounds", type=int, default=1,
+                        help="repeat every measurement this many times and keep the fastest "
+                             "(spreads each case over minutes on a shared machine)")
     parser.add_argument("--batches", default="1,4,16,64,256,1024,4096")
     parser.add_argument("--sizes", default="7,100,1000,3000,10000")
     parser.add_argument("--no-peers", action="store_true", help="skip MPE2 and VMAS")
@@ -88,63 +169,13 @@ def main(argv: list[str] | None = None) -> int:
         with open(args.replot) as f:
             plot(json.load(f), args.plot or "performance.png")
         return 0
-    s = args.seconds
+    if args.rounds < 1:
+        parser.error(f"--rounds must be at least 1, got {args.rounds}")
     import benchmarks.bench_env as bench_env
 
     bench_env.CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
-    res: dict = {"seconds": s, "clock": args.clock, "single": {}, "batched": [], "sizes": []}
-    print(f"clock: {args.clock}\n")
-
-    # 1. one environment, 7 robots
-    single = res["single"]
-    single["bare RK4 step, 7 cars (dynamics only)"] = bench_bare_rk4(s)
-    single["ours: ParallelEnv, 7 robots (full pipeline)"] = bench_ours(s)
-    single["ours: BatchedCore B=1, 7 robots"] = bench_core(s, 1)
-    if not args.no_peers:
-        mpe = bench_mpe2(s)
-        if mpe is not None:
-            single["MPE2 simple_spread, 7 agents"] = mpe
-        v = bench_vmas(s, 1)
-        if v is not None:
-            single["VMAS 7 kinematic bicycles, batch 1"] = v
-    print("## One environment, 7 robots\n")
-    print("| what | steps/s | ms/step |")
-    print("|---|---:|---:|")
-    for name, r in single.items():
-        print(f"| {name} | {r:,.0f} | {1e3 / r:.3f} |")
-    ours7 = single["ours: ParallelEnv, 7 robots (full pipeline)"]
-    print()
-    for name in ("MPE2 simple_spread, 7 agents", "VMAS 7 kinematic bicycles, batch 1",
-                 "bare RK4 step, 7 cars (dynamics only)"):
-        if name in single:
-            print(f"* ours ParallelEnv N=7 / {name}: {ours7 / single[name]:.2f}")
-
-    # 2. B environments x 7 robots
-    print("\n## B environments x 7 robots (env-steps/s = B x batched calls/s)\n")
-    print("| B | ours: calls/s | ours: env-steps/s | ours: robot-steps/s | bare RK4 "
-          "env-steps/s | VMAS env-steps/s | ours / VMAS |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
-    for b in (int(x) for x in args.batches.split(",")):
-        ours = bench_core(s, b)
-        bare = bench_bare_rk4_batch(s, b)
-        vm = None if args.no_peers else bench_vmas(s, b)
-        row = {"B": b, "ours_calls": ours, "bare_calls": bare, "vmas_calls": vm}
-        res["batched"].append(row)
-        vm_s = "-" if vm is None else f"{vm * b:,.0f}"
-        ratio = "-" if vm is None else f"{ours / vm:.2f}"
-        print(f"| {b} | {ours:,.1f} | {ours * b:,.0f} | {ours * b * 7:,.0f} | {bare * b:,.0f} "
-              f"| {vm_s} | {ratio} |", flush=True)
-
-    # 3. one environment, N robots
-    print("\n## One environment, N robots (ParallelEnv, full pipeline)\n")
-    print("| N | ms/step | robot-steps/s | peak memory [MB] |")
-    print("|---:|---:|---:|---:|")
-    for n in (int(x) for x in args.sizes.split(",")):
-        r = bench_ours(max(s, 0.5), n_robots=n)
-        mem = peak_memory_mb(n)
-        res["sizes"].append({"N": n, "calls": r, "peak_mb": mem})
-        print(f"| {n:,} | {1e3 / r:.2f} | {n * r:,.0f} | {mem:.1f} |", flush=True)
-
+    res = best_of([measure(args) for _ in range(args.rounds)])
+    print_tables(res)
     if args.json:
         with open(args.json, "w") as f:
             json.dump(res, f, indent=1)

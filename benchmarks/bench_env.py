@@ -31,18 +31,33 @@ CLOCK: Callable[[], float] = time.perf_counter
 CPU time only, which other jobs on a shared machine disturb less."""
 
 
+WINDOW = 0.1
+"""Seconds of :data:`CLOCK` per timing window of :func:`_rate`."""
+
+
 def _rate(fn: Callable[[], object], seconds: float, warmup: int = 5) -> float:
-    """Calls per second of ``fn`` over about ``seconds`` of :data:`CLOCK` (after ``warmup``)."""
+    """Calls per second of ``fn``: the fastest of the windows of about :data:`WINDOW` seconds
+    (at least 5) that together take about ``seconds`` of :data:`CLOCK` (after ``warmup`` calls).
+
+    On a shared machine other jobs only ever slow a window down, so the fastest window is the
+    least disturbed estimate (the advice of the ``timeit`` documentation); every case, ours and
+    the peers', is measured the same way.
+    """
     clock = CLOCK
     for _ in range(warmup):
         fn()
-    n, t0 = 0, clock()
-    while True:
-        fn()
-        n += 1
-        dt = clock() - t0
-        if dt >= seconds:
-            return n / dt
+    windows = max(5, round(seconds / WINDOW))
+    best = 0.0
+    for _ in range(windows):
+        n, t0 = 0, clock()
+        while True:
+            fn()
+            n += 1
+            dt = clock() - t0
+            if dt >= seconds / windows:
+                break
+        best = max(best, n / dt)
+    return best
 
 
 def bench_bare_rk4(seconds: float) -> float:
@@ -72,11 +87,14 @@ def bench_ours(seconds: float, n_robots: int = 7, mode: str = "residual",
 
 
 def bench_mpe2(seconds: float) -> float | None:
-    try:
-        from mpe2 import simple_spread_v3
+    try:  # mpe2 1.2 renamed the scenario simple_spread_v4; earlier releases have v3
+        from mpe2 import simple_spread_v4 as simple_spread
     except ImportError:
-        return None
-    env = simple_spread_v3.parallel_env(N=7, max_cycles=10**9, continuous_actions=True)
+        try:
+            from mpe2 import simple_spread_v3 as simple_spread
+        except ImportError:
+            return None
+    env = simple_spread.parallel_env(N=7, max_cycles=10**9, continuous_actions=True)
     env.reset(seed=0)
     acts = {a: env.action_space(a).sample() for a in env.agents}
     return _rate(lambda: env.step(acts), seconds)
