@@ -139,15 +139,26 @@ def test_fixed_formation_recovers_from_perturbation(formation, n):
 def test_switching_loosens_to_arrowhead_without_obstacles(n):
     env = carformation_env.parallel_env(n_robots=n, obstacles=[], initial_formation="convoy")
     env.reset(seed=0)
-    seen = []
-    for _ in range(160):
-        _, _, _, _, info = env.step(_zero(env))
+
+    def check(obs, rew, info):
+        assert all(np.isfinite(i["formation_error"]) for i in info.values())
+
+    seen, info = _mode_sequence(env, 160, check)
+    assert seen == ["convoy", "double_line", "arrowhead"]
+    assert max(i["formation_error"] for i in info.values()) < 0.4
+
+
+def _mode_sequence(env, steps, check):
+    """Step with zero actions; the formation modes in the order they appeared (consecutive
+    repeats dropped) and the last infos; ``check(obs, rew, info)`` runs at every step."""
+    seen, info = [], {}
+    for _ in range(steps):
+        obs, rew, _, _, info = env.step(_zero(env))
         m = info["robot_1"]["formation_mode"]
         if not seen or seen[-1] != m:
             seen.append(m)
-        assert all(np.isfinite(i["formation_error"]) for i in info.values())
-    assert seen == ["convoy", "double_line", "arrowhead"]
-    assert max(i["formation_error"] for i in info.values()) < 0.4
+        check(obs, rew, info)
+    return seen, info
 
 
 _NEAR = [{"position": [4.0, 0.1], "radius": 0.3}, {"position": [6.0, 2.3], "radius": 0.4},
@@ -163,19 +174,17 @@ def test_switching_on_tightens_at_obstacles(formations, n):
     env = carformation_env.parallel_env(n_robots=n, formations=list(formations),
                                         initial_formation=formations[0], obstacles=_NEAR)
     env.reset(seed=0)
-    seen = []
-    for _ in range(160):
-        obs, rew, _, _, info = env.step(_zero(env))
-        m = info["robot_1"]["formation_mode"]
-        if not seen or seen[-1] != m:
-            seen.append(m)
+
+    def check(obs, rew, info):
         assert all(env.observation_space(a).contains(o) for a, o in obs.items())
         assert all(np.isfinite(r) for r in rew.values())
         assert not any(i["collision"] for i in info.values())
         assert max(i["formation_error"] for i in info.values()) < 0.5
         # the one-hot mode block of the observation names the info's mode
         mode_block = obs["robot_1"][-len(formations) - 2:-2]
-        assert formations[int(np.argmax(mode_block))] == m
+        assert formations[int(np.argmax(mode_block))] == info["robot_1"]["formation_mode"]
+
+    seen, _ = _mode_sequence(env, 160, check)
     # tightened level by level up to the tightest formation
     assert seen == list(formations)
 
