@@ -190,26 +190,14 @@ def _sum_k(a):
     return t
 
 
-def _dot_k(c, d):
-    """``sum_k c[:, k] d[:, k]`` of ``(N, K, ...)`` tables (``d`` may broadcast on N), in order
-    from 0 as ``np.einsum`` sums."""
-    n_k = c.shape[1]
-    t = np.zeros(c.shape[:1] + c.shape[2:])
-    if n_k:
-        np.multiply(c[:, 0], d[:, 0], out=t)
-        t += 0.0
-    for k in range(1, n_k):
-        t += c[:, k] * d[:, k]
-    return t
-
-
 def _obstacle_forces_in_range(dist, ov, v, params: FieldParams):
     """The obstacle forces ``(..., N, 2)`` and per-robot signal ``(..., N)`` of a batch-last
     table (K < 8, finite distances and obstacle velocities) from its in-range entries only.
 
     Out of range g = w_o = 0, so every term c d and w_o v_k of an out-of-range entry is +-0.0
-    (finite factors), and the in-order sums from 0 that numpy computes (see _sum_k, _dot_k) add
-    those zeros to a running sum that is never -0.0: dropping them changes no bit. The in-range
+    (finite factors), and the in-order sums from 0 that numpy computes (``.sum(-1)`` over a
+    short axis, see _sum_k, and np.einsum) add those zeros to a running sum that is never -0.0:
+    dropping them changes no bit. The in-range
     terms are summed per robot with np.bincount in the table's (n, k, env) order, i.e. in
     increasing k for each robot, as the dense sums do."""
     clear = dist.clear
@@ -323,33 +311,16 @@ def _field_acceleration(p, v, obstacle_positions, obstacle_velocities, obstacle_
         return FieldResult(ra + oa, ra, oa, per_robot, per_robot.sum(-1))
     dist, ogap, ocut, oin, g = _obstacle_terms(p, obstacle_positions, obstacle_radii, params,
                                                obstacle_dist)
-    if dist.d is None and (ov.shape != p.shape[:-2] + (dist.D.shape[1], 2)
-                           or v.shape != p.shape):  # (broadcasting inputs: natural layout)
+    if dist.d is None:  # batch-last, but K >= 8, not finite or broadcasting: natural layout
         dist = _natural_table(dist)
         ogap, oin, g = _to_natural(ogap), _to_natural(oin), _to_natural(g)
     D = dist.D
     Ds = np.where(D > 1e-12, D, 1.0)
-    if dist.d is not None:
-        f_obs = np.einsum("...ik,...ikj->...ij", params.k_po * g / Ds, dist.d)
-        if params.k_do > 0:
-            wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
-            f_obs = f_obs + np.einsum("...ik,...kj->...ij", wo, ov) - wo.sum(-1)[..., None] * v
-    else:
-        # Batch-last (N, K, ...): the same sums over k, in the same order, as the einsums above.
-        c = params.k_po * g / Ds
-        fx, fy = _dot_k(c, dist.dx), _dot_k(c, dist.dy)
-        if params.k_do > 0:
-            wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
-            ws = _sum_k(wo)
-            fx += _dot_k(wo, _to_batch_last(ov[..., 0])[None])
-            fy += _dot_k(wo, _to_batch_last(ov[..., 1])[None])
-            fx -= ws * _to_batch_last(v[..., 0])
-            fy -= ws * _to_batch_last(v[..., 1])
-        f_obs = np.empty(p.shape)
-        back = tuple(range(1, fx.ndim)) + (0,)  # (N, ...) -> (..., N)
-        f_obs[..., 0] = fx.transpose(back)
-        f_obs[..., 1] = fy.transpose(back)
-    per_robot = _per_robot(g, dist)
+    f_obs = np.einsum("...ik,...ikj->...ij", params.k_po * g / Ds, dist.d)
+    if params.k_do > 0:
+        wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
+        f_obs = f_obs + np.einsum("...ik,...kj->...ij", wo, ov) - wo.sum(-1)[..., None] * v
+    per_robot = g.sum(-1)
     inv_m = 1.0 / mass
     ra = f_robot * inv_m
     oa = f_obs * inv_m

@@ -91,27 +91,16 @@ def _adversarial(rng, shape):
 
 @pytest.mark.parametrize("n_k", [0, 1, 2, 3, 5, 7, 8, 9, 13])
 def test_batch_last_sums_equal_numpy_bit_for_bit(n_k):
-    # The batch-last obstacle terms replace .sum(-1) and np.einsum of the natural layout by
-    # in-order sums; this pins the order numpy uses (a numpy change would show here).
+    # The batch-last obstacle terms replace .sum(-1) of the natural layout by in-order sums;
+    # this pins the order numpy uses (a numpy change would show here).
     from carformation_env.control import field
 
     rng = np.random.default_rng(n_k)
     for lead in ((40,), (3, 5), ()):
         a = _adversarial(rng, lead + (7, n_k))
-        d = _adversarial(rng, lead + (7, n_k, 2))  # as the field's p - o
-        o = _adversarial(rng, lead + (n_k, 2))  # as the obstacles' velocities
         at = np.moveaxis(a, (-2, -1), (0, 1))
         back = np.moveaxis(field._sum_k(at), 0, -1)
         assert back.tobytes() == np.ascontiguousarray(a).sum(-1).tobytes()
-        ref_d = np.einsum("...ik,...ikj->...ij", a, d)  # the field's einsums
-        ref_o = np.einsum("...ik,...kj->...ij", a, o)
-        for j in (0, 1):
-            dt = np.moveaxis(d[..., j], (-2, -1), (0, 1))
-            ot = np.moveaxis(o[..., j], -1, 0)[None]
-            dot = np.moveaxis(field._dot_k(at, dt), 0, -1)
-            assert dot.tobytes() == np.ascontiguousarray(ref_d[..., j]).tobytes()
-            dot_o = np.moveaxis(field._dot_k(at, ot), 0, -1)
-            assert dot_o.tobytes() == np.ascontiguousarray(ref_o[..., j]).tobytes()
 
 
 @pytest.mark.parametrize("n_k", [0, 1, 3, 8])
@@ -135,7 +124,7 @@ def test_batch_last_obstacle_terms_equal_natural_layout(n_k):
     assert table.d is None  # batch-last at this size
     ov_inf = ov.copy()
     if n_k:
-        ov_inf[1, 0, 0] = np.inf  # not finite: the dense batch-last sums, not the in-range ones
+        ov_inf[1, 0, 0] = np.inf  # not finite: the natural layout's sums, not the in-range ones
     for fp in (FP, FieldParams(k_do=0.0)):
         for vel in (ov, ov_inf):
             with np.errstate(invalid="ignore"):  # inf * 0 out of range: NaN in both layouts
