@@ -166,7 +166,7 @@ _SEQUENTIAL_SUM_BELOW = 8
 
 def _to_natural(a):
     """``(N, K, ...)`` batch-last as a C-contiguous ``(..., N, K)`` array."""
-    return np.ascontiguousarray(a.transpose(tuple(range(2, a.ndim)) + (0, 1)))
+    return np.ascontiguousarray(geometry._to_natural(a, 2))
 
 
 def _to_batch_last(a):
