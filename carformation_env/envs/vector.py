@@ -344,9 +344,10 @@ class CarFormationVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         obs, rew, term, trunc, ainfo = self.core.step(a.reshape(B, self.core.n_agents, 2))
         obs = obs.reshape(B, -1)
-        # The core's (B, A) arrays come from a fancy index on the agent axis, which numpy lays
-        # out in Fortran order: a mean over axis 1 would then add sequentially, not pairwise as
-        # the single env's np.mean does (1e-17 apart); C order makes them equal bit for bit.
+        # The single env's reward is np.mean over a contiguous (A,) array (pairwise sums); a
+        # (B, A) array in another memory order (a fancy index on the agent axis gives Fortran
+        # order) is reduced sequentially instead (1e-17 apart). C order makes them equal bit
+        # for bit, whatever layout the core's arrays have.
         reward = np.ascontiguousarray(rew).mean(axis=1)
         terminated = term.any(axis=1)
         truncated = trunc & ~terminated
