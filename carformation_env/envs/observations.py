@@ -115,55 +115,94 @@ def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: boo
 def _to_body(vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> np.ndarray:
     """Rotate world vectors ``(..., 2)`` into body frames; cos/sin broadcast to ``vec[..., 0]``."""
     out = np.empty(np.broadcast_shapes(vec.shape[:-1], np.shape(cos_t)) + (2,))
-    _body_into(out, vec, cos_t, sin_t)
+    _rotate_into(out[..., 0], out[..., 1], vec[..., 0], vec[..., 1], cos_t, sin_t)
     return out
 
 
-def _nearest_obstacles(obstacles, obstacle_vel, pos, vel, ct2, st2, k: int,
-                       obstacle_range: float, out, pv=None):
-    """Rows ``(..., N, k, 6)`` of the k obstacles with the smallest clearance within range,
-    written into ``out``, sorted by clearance (stable); only the selected rows are rotated into
-    the body frame, after one gather of their position, velocity and radius.
-    ``pv``: :func:`_pos_vel` of ``pos``, ``vel``, if at hand."""
-    lead = pos.shape[:-2]
-    n = pos.shape[-2]
-    m = obstacles.shape[-2]
-    kk = min(k, m)
-    out = _rows_buffer(out, lead + (n, k, 6), kk)
-    if k == 0 or m == 0:
-        return out
-    if pv is None:
-        pv = _pos_vel(pos, vel)
-    # World-frame relative position and velocity of every obstacle, (..., N, M, 4), in one
-    # subtraction (the same differences o - p, v_o - v as taken one by one).
-    ob = np.concatenate((obstacles[..., :2], obstacle_vel), axis=-1)
-    rows = ob[..., None, :, :] - pv[..., :, None, :]
-    rad = obstacles[..., 2]
-    gap = np.hypot(rows[..., 0], rows[..., 1]) - rad[..., None, :]
-    key = np.where(gap <= obstacle_range, gap, np.inf)
-    nl = len(lead) + 1  # gather along the obstacles axis, per (..., N)
+def _rotate_into(dst_x, dst_y, x, y, cos_t, sin_t) -> None:
+    """``(dst_x, dst_y)`` = the world vector ``(x, y)`` in the body frame of heading theta
+    (``cos_t``, ``sin_t``), written in place (rounded on assignment to the destination)."""
+    dst_x[...] = cos_t * x + sin_t * y
+    dst_y[...] = -sin_t * x + cos_t * y
+
+
+def _front(a: np.ndarray) -> np.ndarray:
+    """``(..., X)`` as an ``(X, ...)`` view (``np.moveaxis(a, -1, 0)`` without its wrapper)."""
+    return a.transpose((a.ndim - 1,) + tuple(range(a.ndim - 1)))
+
+
+def _flat_offsets(shape: tuple, m: int) -> np.ndarray:
+    """``(arange(prod(shape)) * m).reshape(shape)`` (read-only, cached): the flat offsets of the
+    rows of ``m`` entries of an array whose leading shape is ``shape``."""
+    key = (shape, m)
+    off = _OFFSETS.get(key)
+    if off is None:
+        off = (np.arange(math.prod(shape)) * m).reshape(shape)
+        off.setflags(write=False)
+        if len(_OFFSETS) > 64:
+            _OFFSETS.clear()
+        _OFFSETS[key] = off
+    return off
+
+
+def _selected_rows_into(rows, key, kk: int, px, py, vx, vy, tx, ty, tvx, tvy, ct, st):
+    """Write rows ``(k, 6, ..., N)`` (entry-major) of the ``kk`` targets with the smallest
+    ``key (..., N, M)`` (stable: ties by index): the targets' position ``(tx, ty) (..., M)`` and
+    velocity ``(tvx, tvy)`` relative to the robots' ``(px, py)``, ``(vx, vy) (..., N)``, in the
+    body frames; entries 4 and 5 (size, mask) are left to the caller. Returns the selected keys
+    ``(kk, ..., N)`` and the flat indices ``(kk, ..., N)`` of the targets into ``(..., M)``.
+    Only the selected targets are gathered and rotated (the same values as rotating all)."""
+    lead = px.shape[:-1]
+    m = key.shape[-1]
     if m == 1:
-        sel, ksel, rsel = rows, key, rad[..., None, :]
+        order = np.zeros((1,) + key.shape[:-1], dtype=np.intp)
     else:
-        order = np.argsort(key, axis=-1, kind="stable")[..., :kk]
-        sel = _take(rows, order, nl)
-        ksel = _take(key, order, nl)
-        rsel = _take(rad, order, nl - 1)
-    _pairs_into(out[..., :kk, :], sel, ct2, st2)
-    out[..., :kk, 4] = rsel
-    out[..., :kk, 5] = 1.0
-    mask = np.isfinite(ksel)
+        order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
+        order = np.ascontiguousarray(_front(order))  # (kk, ..., N)
+    idx = order + _flat_offsets(lead + (1,), m) if lead else order
+
+    def gather(a):  # a (..., M) at the selected targets: (kk, ..., N)
+        return np.ascontiguousarray(a).reshape(-1).take(idx)
+
+    sel_key = np.ascontiguousarray(key).reshape(-1).take(
+        order + _flat_offsets(lead + (key.shape[-2],), m))
+    # target minus robot, as the world-frame differences o - p (the same numbers as gathered
+    # after subtracting every target)
+    _rotate_into(rows[:kk, 0], rows[:kk, 1], gather(tx) - px, gather(ty) - py, ct, st)
+    _rotate_into(rows[:kk, 2], rows[:kk, 3], gather(tvx) - vx, gather(tvy) - vy, ct, st)
+    return sel_key, idx
+
+
+def _mask_rows(rows, sel_key, kk: int) -> None:
+    """Rows whose selected key is infinite (out of range) become zeros (as 0 * value)."""
+    mask = np.isfinite(sel_key)
     if not mask.all():
-        out[..., :kk, :] *= mask[..., None].astype(np.float32)
-    return out
+        rows[:kk] *= mask[:, None].astype(np.float32)
 
 
-def _pos_vel(pos, vel) -> np.ndarray:
-    """``(..., N, 4)``: position and velocity side by side (for one gather / one subtraction)."""
-    pv = np.empty(pos.shape[:-1] + (4,))
-    pv[..., 0:2] = pos
-    pv[..., 2:4] = vel
-    return pv
+def _nearest_obstacles_into(rows, obstacles, obstacle_vel, px, py, vx, vy, ct, st,
+                            obstacle_range: float) -> None:
+    """Rows ``(k, 6, ..., N)`` (entry-major) of the k obstacles with the smallest clearance
+    within range, sorted by clearance (stable), padded with zero rows."""
+    lead = px.shape[:-1]
+    if obstacles.shape[:-2] != lead:  # broadcasting obstacles: one table per environment
+        obstacles = np.broadcast_to(obstacles, lead + obstacles.shape[-2:])
+    if obstacle_vel.shape[:-2] != lead:
+        obstacle_vel = np.broadcast_to(obstacle_vel, lead + obstacle_vel.shape[-2:])
+    m = obstacles.shape[-2]
+    kk = min(rows.shape[0], m)
+    rows[kk:] = 0.0
+    if kk == 0:
+        return
+    ox, oy, rad = obstacles[..., 0], obstacles[..., 1], obstacles[..., 2]
+    gap = np.hypot(ox[..., None, :] - px[..., :, None], oy[..., None, :] - py[..., :, None])
+    gap -= rad[..., None, :]
+    key = np.where(gap <= obstacle_range, gap, np.inf)
+    sel_key, idx = _selected_rows_into(rows, key, kk, px, py, vx, vy, ox, oy,
+                                       obstacle_vel[..., 0], obstacle_vel[..., 1], ct, st)
+    rows[:kk, 4] = np.ascontiguousarray(rad).reshape(-1).take(idx)
+    rows[:kk, 5] = 1.0
+    _mask_rows(rows, sel_key, kk)
 
 
 def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float,
@@ -216,16 +255,7 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
     T...)``. One flat gather (``take_along_axis`` builds broadcast index grids)."""
     if nlead == 0:
         return arr.take(idx, axis=0)
-    lead = arr.shape[:nlead]
-    key = (lead, arr.shape[nlead], idx.ndim)
-    off = _OFFSETS.get(key)
-    if off is None:
-        off = (np.arange(math.prod(lead)) * arr.shape[nlead]).reshape(
-            lead + (1,) * (idx.ndim - nlead))
-        off.setflags(write=False)
-        if len(_OFFSETS) > 64:
-            _OFFSETS.clear()
-        _OFFSETS[key] = off
+    off = _flat_offsets(arr.shape[:nlead] + (1,) * (idx.ndim - nlead), arr.shape[nlead])
     flat = np.ascontiguousarray(arr).reshape((-1,) + arr.shape[nlead + 1:])
     # ``take`` along axis 0 is the same gather as ``flat[idx + off]``, without fancy indexing's
     # per-index overhead (about 15x faster for (B, N, k) indices into rows).
@@ -234,65 +264,30 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
 
 _OFFSETS: dict[tuple, np.ndarray] = {}
 
-def _body_into(dst: np.ndarray, vec: np.ndarray, cos_t: np.ndarray, sin_t: np.ndarray) -> None:
-    """``dst[..., 0:2] = _to_body(vec, cos_t, sin_t)`` without the temporary stack."""
-    x = vec[..., 0]
-    y = vec[..., 1]
-    dst[..., 0] = cos_t * x + sin_t * y
-    dst[..., 1] = -sin_t * x + cos_t * y
 
-
-def _pairs_into(dst, rel, ct2, st2) -> None:
-    """``dst[..., 0:4]`` = the relative position and velocity ``rel (..., N, k, 4)`` rotated into
-    the body frames (``ct2, st2 (..., N, 1)``): both vectors of every row in one
-    :func:`_body_into` call (the same products and sums)."""
-    shape = rel.shape[:-1] + (2, 2)  # splitting the last axis: reshape is a view (writes land)
-    _body_into(dst[..., 0:4].reshape(shape), rel.reshape(shape), ct2[..., None], st2[..., None])
-
-
-def _rows_buffer(out, shape, kk: int):
-    """``out`` (or new zeros) of ``shape (..., k, 6)``, rows ``kk:`` (padding) set to 0."""
-    if out is None:
-        return np.zeros(shape)
-    out[..., kk:, :] = 0.0
-    return out
-
-
-def _nearest_robots_dense(pos, vel, ct, st, body_radius, k: int, robot_range: float,
-                          out=None, pv=None):
-    """Rows ``(..., N, k, 6)`` of the k nearest robots within range, from ``(N, N)`` tables
-    (written into ``out`` if given).
-
-    Only the k selected neighbours are rotated into the body frame (same values as rotating
-    every pair and selecting after)."""
-    n = pos.shape[-2]
-    lead = pos.shape[:-2]
-    out = _rows_buffer(out, lead + (n, k, 6), min(k, n))
-    if k == 0 or n == 0:
-        return out
-    x, y = pos[..., 0], pos[..., 1]
+def _nearest_robots_dense_into(rows, px, py, vx, vy, ct, st, body_radius,
+                               robot_range: float) -> None:
+    """Rows ``(k, 6, ..., N)`` (entry-major) of the k nearest robots within range, from
+    ``(N, N)`` tables, padded with zero rows."""
+    n = px.shape[-1]
+    lead = px.shape[:-1]
+    kk = min(rows.shape[0], n)
+    rows[kk:] = 0.0
+    if kk == 0:
+        return
     # The (N, N) table of hypot(p_j - p_i), from its upper triangle only: p_i - p_j is exactly
     # -(p_j - p_i) and hypot ignores the signs, so the table is symmetric bit for bit.
     iu, ju, up, lo = _triangle(n)
-    d = np.hypot(x[..., ju] - x[..., iu], y[..., ju] - y[..., iu])
+    d = np.hypot(px[..., ju] - px[..., iu], py[..., ju] - py[..., iu])
     d = np.where(d <= robot_range, d, np.inf)
     key = np.full(lead + (n * n,), np.inf)
     key[..., up] = d
     key[..., lo] = d
     key = key.reshape(lead + (n, n))
-    kk = min(k, n)
-    order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
-    if pv is None:
-        pv = _pos_vel(pos, vel)
-    rel = _take(pv, order, len(lead))  # (..., N, kk, 4): neighbour's position and velocity
-    rel -= pv[..., :, None, :]
-    mask = np.isfinite(_take(key, order, len(lead) + 1))
-    _pairs_into(out[..., :kk, :], rel, ct[..., None], st[..., None])
-    out[..., :kk, 4] = body_radius
-    out[..., :kk, 5] = 1.0
-    if not mask.all():
-        out[..., :kk, :] *= mask[..., None].astype(np.float32)
-    return out
+    sel_key, _ = _selected_rows_into(rows, key, kk, px, py, vx, vy, px, py, vx, vy, ct, st)
+    rows[:kk, 4] = body_radius
+    rows[:kk, 5] = 1.0
+    _mask_rows(rows, sel_key, kk)
 
 
 _TRIANGLES: dict[int, tuple] = {}
@@ -358,70 +353,75 @@ def observe(
     robots = np.asarray(robots, dtype=np.float64)
     n = robots.shape[-2]
     lead = robots.shape[:-2]
+    nl = len(lead)
     sl = _slices(layout)
-    # Entries are computed in float64 and rounded once, on assignment, into the float32 buffer.
-    out = np.empty(lead + (n, layout.size), dtype=np.float32)
-    pos = robots[..., :2]
+    # Built entry-major, E[entry] of shape (..., N), so that every write is a contiguous
+    # (..., N) block (numpy's inner loops run over all robots, not over the entries of one
+    # robot), and transposed to (..., N, D) once at the end. Entries are computed in float64
+    # and rounded once, on assignment, into the float32 buffer.
+    E = np.empty((layout.size,) + lead + (n,), dtype=np.float32)
     vel = center_velocity(robots) if velocity is None else velocity
+    px, py = np.ascontiguousarray(robots[..., 0]), np.ascontiguousarray(robots[..., 1])
+    vx, vy = np.ascontiguousarray(vel[..., 0]), np.ascontiguousarray(vel[..., 1])
     th = robots[..., THETA]
     ct, st, _, sp = _trig(robots)
-    out[..., 0] = robots[..., U]
-    out[..., 1] = robots[..., U] * sp / wheelbase  # theta_dot
-    out[..., 2] = robots[..., PHI]
-    out[..., 3:5] = last_applied_norm
+    E[0] = robots[..., U]
+    E[1] = robots[..., U] * sp / wheelbase  # theta_dot
+    E[2] = robots[..., PHI]
+    E[3:5] = _front(np.asarray(last_applied_norm))
     predecessor = np.asarray(predecessor)
     has_pred = np.broadcast_to(predecessor >= 0, lead + (n,))
-    pidx = np.broadcast_to(np.where(predecessor >= 0, predecessor, 0), lead + (n,))
-    hp = has_pred[..., None]
-    nl = len(lead)
     if measured_predecessor is None:
-        p_pos = _take(pos, pidx, nl)
+        pidx = np.broadcast_to(np.where(predecessor >= 0, predecessor, 0), lead + (n,))
+        p_pos = _take(robots[..., :2], pidx, nl)
         p_vel = _take(vel, pidx, nl)
         p_th = _take(th, pidx, nl)
     else:
         m = np.asarray(measured_predecessor, dtype=np.float64)
         p_pos, p_th, p_vel = m[..., 0:2], m[..., 2], m[..., 3:5]
-    _body_into(out[..., sl["pred_position"]], p_pos - pos, ct, st)
-    _body_into(out[..., sl["pred_velocity"]], p_vel - vel, ct, st)
+    i = sl["pred_position"].start
+    _rotate_into(E[i], E[i + 1], p_pos[..., 0] - px, p_pos[..., 1] - py, ct, st)
+    i = sl["pred_velocity"].start
+    _rotate_into(E[i], E[i + 1], p_vel[..., 0] - vx, p_vel[..., 1] - vy, ct, st)
     dth = p_th - th
-    out[..., sl["pred_heading"].start] = np.cos(dth)
-    out[..., sl["pred_heading"].start + 1] = np.sin(dth)
+    i = sl["pred_heading"].start
+    E[i] = np.cos(dth)
+    E[i + 1] = np.sin(dth)
     if not has_pred.all():
-        out[..., 5:11] *= hp  # no predecessor: zeros (as 0 * value)
-    _body_into(out[..., sl["slot_position"]], slot_pos - pos, ct, st)
-    _body_into(out[..., sl["slot_velocity"]], slot_vel - vel, ct, st)
-    ct2, st2 = ct[..., None], st[..., None]
-    pv = _pos_vel(pos, vel) if layout.n_obstacles or (layout.n_robots and n <= DENSE_LIMIT) \
-        else None
+        E[5:11] *= has_pred  # no predecessor: zeros (as 0 * value)
+    i = sl["slot_position"].start
+    _rotate_into(E[i], E[i + 1], slot_pos[..., 0] - px, slot_pos[..., 1] - py, ct, st)
+    i = sl["slot_velocity"].start
+    _rotate_into(E[i], E[i + 1], slot_vel[..., 0] - vx, slot_vel[..., 1] - vy, ct, st)
     if layout.n_obstacles:
-        dst = out[..., sl["obstacles"]].reshape(lead + (n, layout.n_obstacles, 6))
-        rows = _nearest_obstacles(np.asarray(obstacles, dtype=np.float64),
-                                  np.asarray(obstacle_vel, dtype=np.float64), pos, vel, ct2, st2,
-                                  layout.n_obstacles, obstacle_range, dst, pv)
-        if not np.shares_memory(rows, out):
-            out[..., sl["obstacles"]] = rows.reshape(lead + (n, -1))
+        rows = E[sl["obstacles"]].reshape((layout.n_obstacles, 6) + lead + (n,))
+        _nearest_obstacles_into(rows, np.asarray(obstacles, dtype=np.float64),
+                                np.asarray(obstacle_vel, dtype=np.float64), px, py, vx, vy,
+                                ct, st, obstacle_range)
     if layout.n_robots:
         if n > DENSE_LIMIT:
-            rows = _nearest_robots_sparse(pos, vel, ct, st, body_radius, layout.n_robots,
-                                          robot_range, pairs)
+            rows = _nearest_robots_sparse(robots[..., :2], vel, ct, st, body_radius,
+                                          layout.n_robots, robot_range, pairs)
+            E[sl["robots"]] = _front(rows.reshape(lead + (n, -1)))
         else:
-            dst = out[..., sl["robots"]].reshape(lead + (n, layout.n_robots, 6))
-            rows = _nearest_robots_dense(pos, vel, ct, st, body_radius, layout.n_robots,
-                                         robot_range, dst, pv)
-        if not np.shares_memory(rows, out):
-            out[..., sl["robots"]] = rows.reshape(lead + (n, -1))
+            rows = E[sl["robots"]].reshape((layout.n_robots, 6) + lead + (n,))
+            _nearest_robots_dense_into(rows, px, py, vx, vy, ct, st, body_radius, robot_range)
     if layout.n_modes:
-        out[..., sl["mode"]] = np.arange(layout.n_modes) == np.asarray(mode)[..., None, None]
+        modes = np.arange(layout.n_modes).reshape((-1,) + (1,) * (nl + 1))
+        E[sl["mode"]] = modes == np.asarray(mode)[..., None]
     if layout.base_command:
-        out[..., sl["base_command"]] = base_command_norm
+        E[sl["base_command"]] = _front(np.asarray(base_command_norm))
     # NaN never reaches an observation: it is counted as clipped and reported (set to 0).
     # Clipping the rounded values gives the same observation as rounding the clipped ones (the
     # bounds are float32 numbers); an entry is counted as clipped if its float32 value is out.
     # np.clip by its definition, min(max(x, lo), hi) (NaN stays NaN), without the wrapper and
     # its slower float32 loop.
-    clipped = np.maximum(out, layout.low)
+    # The transpose to (..., N, D) is the first clip's read (one pass over E).
+    natural = E.transpose(tuple(range(1, nl + 2)) + (0,))
+    clipped = np.empty(lead + (n, layout.size), dtype=np.float32)
+    np.maximum(natural, layout.low, out=clipped)
     np.minimum(clipped, layout.high, out=clipped)
-    changed = clipped != out
+    changed = clipped != natural
     if changed.any():
         n_clipped = np.count_nonzero(changed.reshape(lead + (-1,)), axis=-1)
         clipped[np.isnan(clipped)] = 0.0
