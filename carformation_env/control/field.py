@@ -197,9 +197,8 @@ def _obstacle_forces_in_range(dist, ov, v, params: FieldParams):
     Out of range g = w_o = 0, so every term c d and w_o v_k of an out-of-range entry is +-0.0
     (finite factors), and the in-order sums from 0 that numpy computes (``.sum(-1)`` over a
     short axis, see _sum_k, and np.einsum) add those zeros to a running sum that is never -0.0:
-    dropping them changes no bit. The in-range
-    terms are summed per robot with np.bincount in the table's (n, k, env) order, i.e. in
-    increasing k for each robot, as the dense sums do."""
+    dropping them changes no bit. The in-range terms are summed per robot with np.bincount in
+    the table's (n, k, env) order, i.e. in increasing k for each robot, as the dense sums do."""
     clear = dist.clear
     n, n_k = clear.shape[:2]
     lead = clear.shape[2:]

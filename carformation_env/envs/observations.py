@@ -131,6 +131,9 @@ def _front(a: np.ndarray) -> np.ndarray:
     return a.transpose((a.ndim - 1,) + tuple(range(a.ndim - 1)))
 
 
+_OFFSETS: dict[tuple, np.ndarray] = {}
+
+
 def _flat_offsets(shape: tuple, m: int) -> np.ndarray:
     """``(arange(prod(shape)) * m).reshape(shape)`` (read-only, cached): the flat offsets of the
     rows of ``m`` entries of an array whose leading shape is ``shape``."""
@@ -154,11 +157,8 @@ def _selected_rows_into(rows, key, kk: int, px, py, vx, vy, tx, ty, tvx, tvy, ct
     Only the selected targets are gathered and rotated (the same values as rotating all)."""
     lead = px.shape[:-1]
     m = key.shape[-1]
-    if m == 1:
-        order = np.zeros((1,) + key.shape[:-1], dtype=np.intp)
-    else:
-        order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
-        order = np.ascontiguousarray(_front(order))  # (kk, ..., N)
+    order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
+    order = np.ascontiguousarray(_front(order))  # (kk, ..., N)
     idx = order + _flat_offsets(lead + (1,), m) if lead else order
 
     def gather(a):  # a (..., M) at the selected targets: (kk, ..., N)
@@ -260,9 +260,6 @@ def _take(arr: np.ndarray, idx: np.ndarray, nlead: int) -> np.ndarray:
     # ``take`` along axis 0 is the same gather as ``flat[idx + off]``, without fancy indexing's
     # per-index overhead (about 15x faster for (B, N, k) indices into rows).
     return flat.take(idx + off, axis=0)
-
-
-_OFFSETS: dict[tuple, np.ndarray] = {}
 
 
 def _nearest_robots_dense_into(rows, px, py, vx, vy, ct, st, body_radius,
