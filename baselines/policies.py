@@ -12,8 +12,10 @@ Every policy has::
   matches the scripted run except on steps where eq (13) saturates, since clipping per channel
   differs from eq (13)'s joint scaling). It reads the env's current world state.
 * :class:`ZeroResidual`: zeros (residual mode: the scripted run, bit for bit).
-* :class:`LagCompensation`: a hand-made residual (lead compensation of the actuator lag on the
-  saturated base), a reference for what a residual can do; ``lagcomp:K`` on the command line.
+* :class:`LagCompensation`: a hand-made residual (lead compensation of the actuator lag: the
+  env's ``residual_base="lagcomp"`` with a zero residual), a reference for what a residual can
+  do; ``lagcomp:K`` on the command line.
+* :class:`LowPass`: a hand-made residual that low-passes the command (``lowpass:ALPHA``).
 * :class:`RandomPolicy`: uniform in [-1, 1]^2, from its own ``np.random.Generator(seed)``.
 * :class:`SB3Policy`: a saved stable-baselines3 model (``model.zip`` or a checkpoint), with the
   VecNormalize observation statistics saved beside it (``vecnormalize.pkl``, or the checkpoint's
@@ -31,12 +33,13 @@ from typing import Any
 import numpy as np
 
 __all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "LagCompensation",
-           "RandomPolicy", "SB3Policy", "make_policy"]
+           "LowPass", "RandomPolicy", "SB3Policy", "make_policy"]
 
 
-INTERFACE_KEYS = ("residual_scale", "residual_base", "acceleration_scale", "leader_is_agent",
-                  "n_obstacles_observed", "n_robots_observed", "obstacle_sensing_range",
-                  "robot_sensing_range")
+INTERFACE_KEYS = ("residual_scale", "residual_base", "lagcomp_gain", "acceleration_scale",
+                  "leader_is_agent", "n_obstacles_observed", "n_robots_observed",
+                  "obstacle_sensing_range", "robot_sensing_range", "observe_plant",
+                  "history_length")
 """Env fields that define what an agent sees and does (not the world): a trained policy is
 evaluated with the values it was trained with."""
 
@@ -85,38 +88,55 @@ class ScriptedPolicy(Policy):
         return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
 
 
-class LagCompensation(Policy):
+class LagCompensation(ZeroResidual):
     """A hand-made residual, not learned: lead compensation of the actuator lag.
 
-    With the residual on the saturated base (``env_overrides``: ``residual_base="saturated"``,
-    ``residual_scale`` (1, 1)), the command is ``sat(tau_s) + k (sat(tau_s) - tau_applied)``:
-    the input the lag would need to reach the scripted command in one step is
+    The env's ``residual_base="lagcomp"`` with gain ``k`` (``env_overrides``), and a zero
+    residual on top: the command is ``sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits,
+    limits)``. The input the lag would need to reach the scripted command in one step is
     ``sat(tau_s) + a/(1-a) (sat(tau_s) - tau_applied)``, a = exp(-dt/tau_f), i.e. k = 1.5, 3.5
     and 5.5 for tau_f = 0.1, 0.2, 0.3 s; one fixed ``k`` is a compromise, and the limits clip
-    the rest. Reads the env's scripted command and applied input (like :class:`ScriptedPolicy`),
-    not the observation. ``make_policy("lagcomp:K")``.
+    the rest. ``make_policy("lagcomp:K")``.
     """
-
-    action_mode = "residual"
-    env_overrides = {"residual_base": "saturated", "residual_scale": (1.0, 1.0)}
 
     def __init__(self, k: float = 2.0):
         if not np.isfinite(k) or k < 0:
             raise ValueError(f"LagCompensation k must be finite and >= 0, got {k!r}")
         self.k = float(k)
         self.name = f"lagcomp:{k:g}"
+        self.env_overrides = {"residual_base": "lagcomp", "lagcomp_gain": self.k}
+
+
+class LowPass(Policy):
+    """A hand-made residual that low-passes the command: on the saturated base, the residual
+    ``-alpha (base - applied)`` makes the command ``(1 - alpha) sat(tau_s) + alpha tau_applied``,
+    between the scripted command and the input already applied (what the session-2 PPO policy
+    learned; a reference for the reward's ranking test). Reads the observation's
+    ``base_command`` and ``last_command`` entries. ``make_policy("lowpass:ALPHA")``."""
+
+    action_mode = "residual"
+
+    def __init__(self, alpha: float = 0.5):
+        if not np.isfinite(alpha) or not 0 <= alpha <= 1:
+            raise ValueError(f"LowPass alpha must be in [0, 1], got {alpha!r}")
+        self.alpha = float(alpha)
+        self.name = f"lowpass:{alpha:g}"
+        self.env_overrides = {"residual_base": "saturated", "residual_scale": (1.0, 1.0)}
+
+    def reset(self, env: Any, seed: int | None = None) -> None:
+        super().reset(env, seed)
+        sl = env.observation_layout
+        self._base, self._applied = sl["base_command"], sl["last_command"]
+        self._scale = np.asarray(env.scenario.actuator.limits) / np.asarray(
+            env.config.residual_scale)
+
+    def act_array(self, obs: np.ndarray) -> np.ndarray:
+        """Actions ``(..., 2)`` from observations ``(..., D)`` (normalised by the limits)."""
+        d = obs[..., self._base] - obs[..., self._applied]
+        return np.clip(-self.alpha * d * self._scale, -1.0, 1.0).astype(np.float32)
 
     def act(self, observations):
-        from carformation_env.actuators import saturate
-
-        env = self.env
-        if env.config.residual_base != "saturated":
-            raise ValueError("LagCompensation needs residual_base='saturated' (env_overrides)")
-        lim = np.asarray(env.scenario.actuator.limits, dtype=np.float64)
-        base = saturate(env.base_command, lim)[0]
-        res = self.k * (base - env.world_state.applied) / np.asarray(env.config.residual_scale)
-        res = np.clip(res, -1.0, 1.0).astype(np.float32)
-        return {a: res[env.agent_name_mapping[a]] for a in observations}
+        return {a: self.act_array(o) for a, o in observations.items()}
 
 
 class RandomPolicy(Policy):
@@ -209,7 +229,8 @@ class SB3Policy(Policy):
 
 
 def make_policy(spec: str, seed: int = 0) -> Policy:
-    """``"scripted"``, ``"zero"``, ``"random"``, ``"lagcomp:K"`` or a saved SB3 model's path."""
+    """``"scripted"``, ``"zero"``, ``"random"``, ``"lagcomp:K"``, ``"lowpass:ALPHA"`` or a saved
+    SB3 model's path."""
     if spec == "scripted":
         return ScriptedPolicy()
     if spec == "zero":
@@ -222,7 +243,14 @@ def make_policy(spec: str, seed: int = 0) -> Policy:
         except ValueError:
             raise ValueError(f"policy lagcomp:K needs a number K, got {spec!r}") from None
         return LagCompensation(k)
+    if spec.startswith("lowpass:"):
+        try:
+            alpha = float(spec.split(":", 1)[1])
+        except ValueError:
+            raise ValueError(f"policy lowpass:ALPHA needs a number, got {spec!r}") from None
+        return LowPass(alpha)
     if Path(spec).exists():
         return SB3Policy(spec)
-    raise ValueError(f"policy must be scripted, zero, random, lagcomp:K or a model path; "
+    raise ValueError(f"policy must be scripted, zero, random, lagcomp:K, lowpass:ALPHA or a "
+                     f"model path; "
                      f"got {spec!r}")

@@ -116,6 +116,14 @@ def test_env_core_equals_parallel_envs_with_noise_and_mismatch(mode):
     assert not np.array_equal(core.world.robots[0], core.world.robots[2])
 
 
+def test_env_core_equals_parallel_envs_on_the_lagcomp_base_with_plant_and_history():
+    kw = dict(residual_base="lagcomp", lagcomp_gain=2.5, observe_plant=True, history_length=3,
+              actuator={"lag_time_constant": 0.2}, perturbation={"position": 0.2},
+              rewards={"effort": 0.01, "residual_saturation": 0.5}, max_episode_steps=1000)
+    core, _ = _rollout_pair(kw, 3, 40, reset_at=((1, 20),))
+    assert core.history.shape == (3, 7, 3, 4)
+
+
 def test_env_core_large_formation_sparse_path_equals_parallel_env():
     kw = dict(n_robots=80, perturbation={"position": 0.3}, max_episode_steps=100)
     core, _ = _rollout_pair(kw, 2, 6, reset_at=((0, 3),))
@@ -237,9 +245,9 @@ def test_stable_baselines3_ppo_runs_on_the_batched_vecenv():
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
 
-    from carformation_env.envs.vector import sb3_backend
+    from training.vec_env import BACKENDS
 
-    venv = sb3_backend(2, dict(n_robots=3, max_episode_steps=10), 0, None, True)
+    venv = BACKENDS["batched"](2, dict(n_robots=3, max_episode_steps=10), 0, None, True)
     model = PPO("MlpPolicy", venv, n_steps=8, batch_size=16, n_epochs=1, seed=0)
     model.learn(32)
     assert model.num_timesteps >= 32

@@ -38,7 +38,19 @@ from typing import Any
 
 __all__ = ["DEFAULTS", "load_config", "build_model", "zero_init_action_head", "main"]
 
-ALGOS = ("ppo", "sac")
+ALGOS: dict[str, tuple[str, str, str]] = {
+    "ppo": ("stable_baselines3", "PPO", "MlpPolicy"),
+    "sac": ("stable_baselines3", "SAC", "MlpPolicy"),
+    "td3": ("stable_baselines3", "TD3", "MlpPolicy"),
+    "ars": ("sb3_contrib", "ARS", "LinearPolicy"),
+    "recurrentppo": ("sb3_contrib", "RecurrentPPO", "MlpLstmPolicy"),
+    "tqc": ("sb3_contrib", "TQC", "MlpPolicy"),
+}
+"""The algorithms the trainer takes by name: (module, class, default policy). ``sb3_contrib``
+(ARS, RecurrentPPO, TQC) is part of the ``training`` extra. The config's section of the same
+name holds the constructor's keyword arguments."""
+ON_POLICY = ("ppo", "recurrentppo")
+"""Algorithms whose actor can be frozen for a critic warm-up (``critic_warmup_updates``)."""
 MODES = ("residual", "torque", "acceleration")
 
 DEFAULTS: dict[str, Any] = {
@@ -53,17 +65,24 @@ DEFAULTS: dict[str, Any] = {
     "progress_bar": True,
     "verbose": 0,
     "checkpoint_freq": 50_000,
+    "policy": None,
+    "stagger_resets": True,
+    "critic_warmup_updates": 0,
     "vec_normalize": {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0},
     "env": {},
     "env_variants": None,
-    "ppo": {},
-    "sac": {},
+    **{name: {} for name in ALGOS},
 }
 """Every allowed top-level config key with its default. ``checkpoint_freq`` is in agent-steps
 (0: no checkpoints); ``vec_normalize`` is VecNormalize's keyword arguments, or null for none;
 ``env_variants`` is null or a list of env overrides (mappings merged over ``env``): then
 ``n_envs`` environments of each variant train side by side (``training.vec_env.ConcatVecEnv``),
-environment k of the whole seeded seed + k."""
+environment k of the whole seeded seed + k. ``policy`` is the SB3 policy class name (None: the
+algorithm's default in :data:`ALGOS`); ``stagger_resets`` cuts each environment's first episode
+at a random length so rollouts are not phase-locked (``training.vec_env``);
+``critic_warmup_updates`` = K > 0 freezes the actor (policy network, action head, log-std) for
+the first K updates of an on-policy algorithm, so the value function learns the base
+controller's returns before the policy moves."""
 
 
 def load_config(path: str | Path | None) -> dict[str, Any]:
@@ -85,7 +104,13 @@ def load_config(path: str | Path | None) -> dict[str, Any]:
 
 def _check(cfg: dict[str, Any]) -> None:
     if cfg["algo"] not in ALGOS:
-        raise ValueError(f"algo must be one of {ALGOS}, got {cfg['algo']!r}")
+        raise ValueError(f"algo must be one of {sorted(ALGOS)}, got {cfg['algo']!r}")
+    k = cfg["critic_warmup_updates"]
+    if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+        raise ValueError(f"critic_warmup_updates must be an int >= 0, got {k!r}")
+    if k and cfg["algo"] not in ON_POLICY:
+        raise ValueError(f"critic_warmup_updates needs an on-policy algorithm {ON_POLICY}, "
+                         f"got algo {cfg['algo']!r}")
     if cfg["mode"] not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {cfg['mode']!r}")
     if "action_mode" in (cfg["env"] or {}):
@@ -135,7 +160,7 @@ def make_env(cfg: dict[str, Any], seed: int | None = None):
     from training.vec_env import make_vec_env
 
     return make_vec_env(cfg["n_envs"], env_kwargs(cfg), seed=seed, backend=cfg["backend"],
-                        variants=cfg["env_variants"])
+                        variants=cfg["env_variants"], stagger=bool(cfg["stagger_resets"]))
 
 
 def zero_init_action_head(model: Any) -> None:
@@ -166,20 +191,66 @@ def zero_init_action_head(model: Any) -> None:
 
 
 def _algo_class(name: str):
-    from stable_baselines3 import PPO, SAC
+    import importlib
 
-    return {"ppo": PPO, "sac": SAC}[name]
+    module, cls, _ = ALGOS[name]
+    return getattr(importlib.import_module(module), cls)
 
 
 def build_model(cfg: dict[str, Any], venv: Any, tensorboard_log: str | None = None) -> Any:
     """A fresh SB3 model for ``cfg`` on ``venv`` (zero-initialised head if ``zero_init``)."""
     kwargs = copy.deepcopy(cfg[cfg["algo"]] or {})
-    model = _algo_class(cfg["algo"])("MlpPolicy", venv, seed=cfg["seed"],
+    policy = cfg["policy"] or ALGOS[cfg["algo"]][2]
+    model = _algo_class(cfg["algo"])(policy, venv, seed=cfg["seed"],
                                      tensorboard_log=tensorboard_log, verbose=cfg["verbose"],
                                      **kwargs)
     if cfg["zero_init"]:
         zero_init_action_head(model)
     return model
+
+
+def actor_parameters(model: Any) -> list:
+    """The actor's parameters of an on-policy SB3 model: the policy network of the MLP
+    extractor (and its LSTM, for RecurrentPPO), the action head and the log-std."""
+    import torch
+
+    pol = model.policy
+    mods = [pol.mlp_extractor.policy_net, pol.action_net]
+    if getattr(pol, "lstm_actor", None) is not None:
+        mods.append(pol.lstm_actor)
+    params = [p for m in mods for p in m.parameters()]
+    if isinstance(getattr(pol, "log_std", None), torch.nn.Parameter):
+        params.append(pol.log_std)
+    return params
+
+
+def critic_warmup_callback(updates: int):
+    """An SB3 callback that freezes :func:`actor_parameters` (``requires_grad = False``) for the
+    first ``updates`` updates and unfreezes them before the next rollout."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CriticWarmup(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.rollouts = 0
+
+        def _on_training_start(self) -> None:
+            self._set(False)
+
+        def _on_rollout_start(self) -> None:
+            # called after each update but the last: updates done = rollouts started - 1
+            if self.rollouts == updates:
+                self._set(True)
+            self.rollouts += 1
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _set(self, flag: bool) -> None:
+            for p in actor_parameters(self.model):
+                p.requires_grad_(flag)
+
+    return CriticWarmup()
 
 
 def stats_path_for(checkpoint: str | Path) -> Path:
@@ -204,7 +275,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m training.train",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--config", type=Path, help="YAML config (training/configs/*.yaml)")
-    ap.add_argument("--algo", choices=ALGOS)
+    ap.add_argument("--algo", choices=sorted(ALGOS))
     ap.add_argument("--mode", choices=MODES, help="action mode")
     ap.add_argument("--timesteps", type=int, help="total agent-steps")
     ap.add_argument("--seed", type=int)
@@ -278,6 +349,8 @@ def main(argv: list[str] | None = None) -> int:
             save_path=str(out / "checkpoints"), name_prefix="model",
             save_vecnormalize=cfg["vec_normalize"] is not None,
             save_replay_buffer=cfg["algo"] == "sac"))
+    if cfg["critic_warmup_updates"] and reset:
+        callbacks.append(critic_warmup_callback(cfg["critic_warmup_updates"]))
     start_steps = model.num_timesteps
     t0 = time.perf_counter()
     if remaining > 0:

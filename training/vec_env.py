@@ -26,6 +26,14 @@ Semantics (``docs/training.md`` has the long form):
   episode) and ``episode = {"r": return, "l": length, "t": seconds since the VecEnv was made}``
   (what SB3's ``Monitor`` writes; ``r`` is the sum of that slot's rewards), and the returned
   observation is the first one of the environment's next episode (automatic reset).
+* **Staggered resets** (``stagger=True``; the trainer's ``stagger_resets``, on by default).
+  All environments reset together and the episodes have one length, so without it every
+  rollout of ``n_steps`` covers the same window of every episode (with 1400-step episodes and
+  ``n_steps`` 256 the same 13 s). With it, environment k's first episode is cut (as a time-limit
+  truncation: ``TimeLimit.truncated = True``, bootstrapped) after L_k steps, L_k uniform in [1,
+  episode_steps] from a generator of its own (:func:`first_episode_lengths`), so later episodes
+  are spread over every phase. The environments' own generators, and so their episodes, are
+  unchanged.
 * **Statistics.** Because of ``episode``, SB3 logs ``rollout/ep_rew_mean`` without a monitor and
   ``VecNormalize`` (which passes infos through) reports raw returns; ``env_is_wrapped(Monitor)``
   is True for that reason (False with ``monitor=False``). Wrapping in ``VecMonitor`` also works
@@ -48,7 +56,10 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-__all__ = ["ParallelVecEnv", "ConcatVecEnv", "make_vec_env", "BACKENDS", "register_backend"]
+from carformation_env.envs.vector import BatchedCore
+
+__all__ = ["ParallelVecEnv", "BatchedVecEnv", "ConcatVecEnv", "make_vec_env", "BACKENDS",
+           "register_backend", "first_episode_lengths"]
 
 
 def _slot_indices(indices: VecEnvIndices, num_envs: int) -> Iterable[int]:
@@ -69,7 +80,8 @@ class ParallelVecEnv(VecEnv):
         monitor: write SB3 ``Monitor`` episode statistics (``info["episode"]``) on done.
     """
 
-    def __init__(self, env_fns: Sequence[Callable[[], Any]], *, monitor: bool = True):
+    def __init__(self, env_fns: Sequence[Callable[[], Any]], *, monitor: bool = True,
+                 stagger: bool = False):
         if len(env_fns) < 1:
             raise ValueError("ParallelVecEnv needs at least one environment")
         self.envs = [fn() for fn in env_fns]
@@ -105,6 +117,8 @@ class ParallelVecEnv(VecEnv):
         self._ep_return = np.zeros(self.num_envs, dtype=np.float64)
         self._ep_length = np.zeros(self.num_envs, dtype=np.int64)
         self._t_start = time.time()
+        self.stagger = bool(stagger)
+        self._first_len = np.zeros(self.n_envs, dtype=np.int64)
 
     # ---------------------------------------------------------------- layout
     def slot(self, env_index: int, agent: str) -> int:
@@ -150,6 +164,9 @@ class ParallelVecEnv(VecEnv):
         for k in range(self.n_envs):
             infos = self._reset_env(k, self._env_seeds[k])
             self.reset_infos[self._slots(k)] = infos
+        if self.stagger:
+            self._first_len = first_episode_lengths(self._env_seeds,
+                                                    self.envs[0].config.episode_steps)
         self._env_seeds = [None] * self.n_envs
         self._reset_seeds()
         self._reset_options()
@@ -185,8 +202,10 @@ class ParallelVecEnv(VecEnv):
                 terminated[j] = bool(term[a])
                 truncated[j] = bool(trunc[a])
                 infos[s] = dict(info.get(a, {}))
-            if terminated.any() or truncated.any() or not env.agents:
+            cut = 0 < self._first_len[k] <= self._ep_length[base]
+            if terminated.any() or truncated.any() or not env.agents or cut:
                 ended = True
+                self._first_len[k] = 0
             if ended:
                 now = round(time.time() - self._t_start, 6)
                 for j in range(self.agents_per_env):
@@ -360,8 +379,162 @@ class ConcatVecEnv(VecEnv):
         return _slot_indices(indices, self.num_envs)
 
 
+class BatchedVecEnv(VecEnv):
+    """Parameter-sharing VecEnv on :class:`~carformation_env.envs.vector.BatchedCore`: every
+    environment and robot in one array step, with the slots, seeding, episode ends, infos and
+    ``stagger`` of :class:`ParallelVecEnv` (tested step for step equal to it). Per-slot infos
+    are empty dicts except on done slots, which carry the agent's full info; ``full_info=True``
+    gives every slot its full info each step (a Python loop over slots; off by default);
+    ``last_infos`` always holds the per-agent arrays ``(B, A[, 2])`` of the last step. No
+    rendering.
+
+    Args:
+        n_envs: environments B; ``num_envs = B * A`` slots.
+        env_kwargs: keyword arguments of :func:`carformation_env.parallel_env`.
+        monitor: write Monitor-style ``info["episode"]`` on done.
+        full_info: every slot's info dict holds its agent's full info every step.
+        stagger: cut each environment's first episode after a random number of steps (see
+            the module docstring).
+    """
+
+    def __init__(self, n_envs: int, env_kwargs: dict | None = None, *,
+                 monitor: bool = True, full_info: bool = False, stagger: bool = False):
+        self.core = BatchedCore(n_envs, **dict(env_kwargs or {}))
+        self.stagger = bool(stagger)
+        self._first_len = np.zeros(self.core.num_envs, dtype=np.int64)
+        self.n_envs = self.core.num_envs
+        self.agents = list(self.core.possible_agents)
+        self.agents_per_env = self.core.n_agents
+        self.monitor = bool(monitor)
+        self.full_info = bool(full_info)
+        self.render_mode = None
+        super().__init__(self.n_envs * self.agents_per_env,
+                         self.core.single_observation_space,
+                         self.core.single_action_space)
+        self._env_seeds: list[int | None] = [None] * self.n_envs
+        self._actions: np.ndarray | None = None
+        self._ep_return = np.zeros((self.n_envs, self.agents_per_env))
+        self._ep_length = np.zeros(self.n_envs, dtype=np.int64)
+        self._t_start = time.time()
+        self.last_infos: dict | None = None
+
+    def slot(self, env_index: int, agent: str) -> int:
+        """The slot of ``agent`` in environment ``env_index``."""
+        return env_index * self.agents_per_env + self.agents.index(agent)
+
+    def seed(self, seed: int | None = None) -> list[int | None]:
+        """Seed environment k with ``seed + k`` at the next ``reset()``; per-slot seeds."""
+        if seed is None:
+            seed = int(np.random.default_rng().integers(0, 2**31 - 1))
+        self._env_seeds = [int(seed) + k for k in range(self.n_envs)]
+        self._seeds = list(np.repeat(self._env_seeds, self.agents_per_env).tolist())
+        return list(self._seeds)
+
+    def reset(self) -> np.ndarray:
+        obs, n_clipped = self.core.reset(self._env_seeds)
+        if self.stagger:
+            self._first_len = first_episode_lengths(self._env_seeds, self.core.config.episode_steps)
+        self._env_seeds = [None] * self.n_envs
+        self._ep_return[:] = 0.0
+        self._ep_length[:] = 0
+        self._reset_seeds()
+        self._reset_options()
+        self.reset_infos = [{} for _ in range(self.num_envs)]
+        return obs.reshape(self.num_envs, -1)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_async() must be called before step_wait()")
+        A = self.agents_per_env
+        actions = self._actions.reshape(self.n_envs, A, 2)
+        self._actions = None
+        obs, rew, term, trunc, ainfo = self.core.step(actions)
+        self.last_infos = ainfo
+        self._ep_return += rew
+        self._ep_length += 1
+        cut = (self._first_len > 0) & (self._ep_length >= self._first_len)
+        done_env = trunc | term.any(axis=1) | cut
+        self._first_len[done_env] = 0
+        n = self.num_envs
+        infos: list[dict[str, Any]] = [{} for _ in range(n)]
+        ended = np.flatnonzero(done_env)
+        if self.full_info:
+            for s in range(n):
+                infos[s] = self.core.agent_info(ainfo, s // A, s % A)
+        if ended.size:
+            now = round(time.time() - self._t_start, 6)
+            for b in ended.tolist():
+                for j in range(A):
+                    s = b * A + j
+                    info = infos[s] or self.core.agent_info(ainfo, b, j)
+                    info["TimeLimit.truncated"] = not bool(term[b, j])
+                    info["terminal_observation"] = obs[b, j].copy()
+                    if self.monitor:
+                        info["episode"] = {"r": float(self._ep_return[b, j]),
+                                           "l": int(self._ep_length[b]), "t": now}
+                    infos[s] = info
+            r_obs, _ = self.core.reset(None, ended)
+            obs = obs.copy()
+            obs[ended] = r_obs
+            self._ep_return[ended] = 0.0
+            self._ep_length[ended] = 0
+        dones = np.repeat(done_env, A)
+        return (obs.reshape(n, -1), rew.reshape(n).astype(np.float32), dones, infos)
+
+    # -------------------------------------------------------------- attributes / methods
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        """``getattr`` on the (shared) template ParallelEnv, once per slot asked for."""
+        value = getattr(self.core.template, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set an attribute on the template ParallelEnv (shared by every environment)."""
+        setattr(self.core.template, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        """Call a method of the template ParallelEnv once; its result for each slot."""
+        result = getattr(self.core.template, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
+        """True for SB3's ``Monitor`` when episode statistics are written (as the
+        adapter)."""
+        from stable_baselines3.common.monitor import Monitor
+
+        wrapped = self.monitor and issubclass(wrapper_class, Monitor)
+        return [wrapped for _ in self._get_indices(indices)]
+
+    def get_images(self) -> list[np.ndarray | None]:
+        return [None for _ in range(self.n_envs)]
+
+    def close(self) -> None:
+        pass
+
+    def _get_indices(self, indices):
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int | np.integer):
+            return [int(indices)]
+        return [int(i) for i in indices]
+
+
+def first_episode_lengths(seeds: Sequence[int | None], episode_steps: int) -> np.ndarray:
+    """Each environment's first-episode length for ``stagger``: uniform in [1, episode_steps],
+    environment k's drawn from ``np.random.default_rng([seeds[k], 0x57A6])`` (fresh entropy for
+    a None seed), a generator of its own, so the environment's trajectories do not change."""
+    out = np.empty(len(seeds), dtype=np.int64)
+    for k, s in enumerate(seeds):
+        rng = np.random.default_rng(None if s is None else [int(s), 0x57A6])
+        out[k] = rng.integers(1, episode_steps + 1)
+    return out
+
+
 def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
-                    render_mode: str | None, monitor: bool) -> ParallelVecEnv:
+                    render_mode: str | None, monitor: bool, stagger: bool = False
+                    ) -> ParallelVecEnv:
     import carformation_env
 
     kwargs = dict(env_kwargs)
@@ -369,53 +542,60 @@ def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
     def make() -> Any:
         return carformation_env.parallel_env(render_mode=render_mode, **kwargs)
 
-    venv = ParallelVecEnv([make] * n_envs, monitor=monitor)
+    venv = ParallelVecEnv([make] * n_envs, monitor=monitor, stagger=stagger)
     if seed is not None:
         venv.seed(seed)
     return venv
 
 
 def _batched_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
-                     render_mode: str | None, monitor: bool) -> VecEnv:
-    from carformation_env.envs.vector import sb3_backend
-
-    return sb3_backend(n_envs, env_kwargs, seed, render_mode, monitor)
+                     render_mode: str | None, monitor: bool, stagger: bool = False
+                     ) -> BatchedVecEnv:
+    if render_mode is not None:
+        raise ValueError("the batched VecEnv does not render; use backend='python' to render")
+    venv = BatchedVecEnv(n_envs, env_kwargs, monitor=monitor, stagger=stagger)
+    if seed is not None:
+        venv.seed(seed)
+    return venv
 
 
 BACKENDS: dict[str, Callable[..., VecEnv]] = {"python": _python_backend,
                                              "batched": _batched_backend}
 """VecEnv factories by name. ``"python"``: :class:`ParallelVecEnv` over ``n_envs`` ParallelEnvs
-(renders); ``"batched"``: :class:`carformation_env.envs.vector.CarFormationVecEnv`, all envs and
+(renders); ``"batched"``: :class:`BatchedVecEnv`, all envs and
 robots in one array step (same slots, infos and episode ends, tested step for step equal; no
 rendering)."""
 
 
 def register_backend(name: str, factory: Callable[..., VecEnv]) -> None:
-    """Make ``factory(n_envs, env_kwargs, seed, render_mode, monitor)`` available by ``name``."""
+    """Make ``factory(n_envs, env_kwargs, seed, render_mode, monitor, stagger=False)``
+    available by ``name``."""
     BACKENDS[name] = factory
 
 
 def make_vec_env(n_envs: int, env_kwargs: dict[str, Any] | None = None, *, seed: int | None = None,
                  backend: str = "python", render_mode: str | None = None,
-                 monitor: bool = True, variants: Sequence[dict[str, Any]] | None = None) -> VecEnv:
+                 monitor: bool = True, variants: Sequence[dict[str, Any]] | None = None,
+                 stagger: bool = False) -> VecEnv:
     """The trainer's VecEnv: ``n_envs`` environments built with ``carformation_env.parallel_env(
     **env_kwargs)``, one slot per agent, seeded ``seed + k`` at the first reset.
 
     With ``variants`` (a list of env keyword overrides), ``n_envs`` environments of each variant
     ``{**env_kwargs, **variant}``, side by side in a :class:`ConcatVecEnv` (variant 0's slots
-    first); environment ``k`` of the whole is seeded ``seed + k``."""
+    first); environment ``k`` of the whole is seeded ``seed + k``. ``stagger``: see the module
+    docstring."""
     if not isinstance(n_envs, int) or n_envs < 1:
         raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
     if backend not in BACKENDS:
         raise ValueError(f"unknown VecEnv backend {backend!r}; known: {sorted(BACKENDS)}")
     base = dict(env_kwargs or {})
     if variants is None:
-        return BACKENDS[backend](n_envs, base, seed, render_mode, monitor)
+        return BACKENDS[backend](n_envs, base, seed, render_mode, monitor, stagger=stagger)
     variants = list(variants)
     if not variants or not all(isinstance(v, dict) for v in variants):
         raise ValueError(f"variants must be a non-empty list of mappings, got {variants!r}")
-    venvs = [BACKENDS[backend](n_envs, {**base, **v}, None, render_mode, monitor)
-             for v in variants]
+    venvs = [BACKENDS[backend](n_envs, {**base, **v}, None, render_mode, monitor,
+                               stagger=stagger) for v in variants]
     venv = ConcatVecEnv(venvs)
     if seed is not None:
         venv.seed(seed)

@@ -28,30 +28,50 @@ __all__ = ["ACTION_MODES", "RESIDUAL_BASES", "RewardWeights", "EnvConfig", "load
 
 ActionMode = Literal["torque", "residual", "acceleration"]
 ACTION_MODES: tuple[str, ...] = ("torque", "residual", "acceleration")
-RESIDUAL_BASES: tuple[str, ...] = ("raw", "saturated")
+RESIDUAL_BASES: tuple[str, ...] = ("raw", "saturated", "lagcomp")
 
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the per-agent reward (see the env's manual, ``envs/parallel.py``).
+    """Weights of the per-agent reward (the env's manual, ``envs/parallel.py``, *Rewards*, gives
+    each term's per-step magnitude under the scripted controller; ``envs/rewards.py`` computes
+    them).
 
-    reward_i = - formation * e_i^2 - collision * c_i - effort * |a_i|^2 - saturation * s_i
-    with e_i the distance to the robot's slot [m], c_i = 1 on a step with any collision of robot i,
-    a_i the normalised action in [-1, 1]^2 and s_i = 1 when the actuator saturated (eq 13).
+    reward_i = - formation * min(e_i, formation_cap) - collision * c_i - overlap * o_i
+               - effort * |a_i|^2 - residual_saturation * s_i
+
+    with e_i the distance to the robot's slot [m], c_i = 1 on a step with any collision of robot i
+    (body overlap, centre distance < R_R or obstacle clearance < R_o), o_i = 1 on a step with body
+    overlap, a_i the normalised action in [-1, 1]^2 and s_i = 1 when eq (13) scaled the command
+    *because of the residual* (the command saturated and the residual's base alone would not
+    have): the saturation of the scripted command itself is no agent's doing and costs nothing.
+
+    The formation term is linear and bounded (issue 16): a squared error lets the few steps of a
+    broken formation (e of 5-17 m) outweigh every nominal step, and ranks episodes unlike the
+    per-episode RMS error the evaluation reports (``baselines.reward_ranking`` measures the
+    agreement). With the defaults a collision step (6) and an overlap step (6 more) cost more
+    than the worst formation step (5, at formation_cap = 5 m).
     """
 
     formation: float = 1.0
-    """Weight of the squared formation error [1/m^2]."""
-    collision: float = 10.0
-    """Penalty per step in collision (body overlap, centre distance < R_R, clearance < R_o)."""
-    effort: float = 0.01
-    """Weight of the squared normalised action."""
-    saturation: float = 0.1
-    """Penalty per step in which eq (13) scaled the command."""
+    """Weight of the bounded formation error [1/m]."""
+    formation_cap: float = 5.0
+    """Bound of the formation error in the formation term [m] (> 0)."""
+    collision: float = 6.0
+    """Penalty per agent-step in collision (body overlap, centre distance < R_R, clearance <
+    R_o)."""
+    overlap: float = 6.0
+    """Extra penalty per agent-step with body overlap (on top of ``collision``)."""
+    effort: float = 0.0
+    """Weight of the squared normalised action (optional; 0 by default)."""
+    residual_saturation: float = 0.0
+    """Penalty per agent-step in which eq (13) scaled the command because of the residual
+    (optional; 0 by default)."""
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             check_nonnegative("RewardWeights", f.name, getattr(self, f.name))
+        check_positive("RewardWeights", "formation_cap", self.formation_cap)
 
 
 @dataclass(frozen=True)
@@ -71,11 +91,25 @@ class EnvConfig:
     residual_base: str = "raw"
     """What the residual is added to: "raw", the scripted command as the controller computes it
     (then the sum is saturated by eq (13)); "saturated", the scripted command already saturated
-    by eq (13) (then the sum is saturated again). Where the paper's controller fails its command
-    is many times the limits, and U / rho keeps its direction: a residual added to the raw
-    command has almost no effect there, one added to the saturated command always has its full
-    scale. A zero residual gives the scripted run bit for bit with either (eq (13) is exactly
-    idempotent, ``actuators.saturate``)."""
+    by eq (13) (then the sum is saturated again); "lagcomp", the saturated scripted command plus
+    the lead compensation of the actuator lag with gain ``lagcomp_gain`` (then saturated
+    again). Where the paper's controller fails its command is many times the limits, and
+    U / rho keeps its direction: a residual added to the raw command has almost no effect
+    there, one added to the saturated command always has its full scale. A zero residual gives
+    the scripted run bit for bit on "raw" and "saturated" (eq (13) is exactly idempotent,
+    ``actuators.saturate``), and the lead-compensated run on "lagcomp"."""
+    lagcomp_gain: float = 3.0
+    """k of ``residual_base="lagcomp"`` (dimensionless, >= 0): the base is the saturated
+    scripted command plus the lead compensation of the actuator lag, ``sat(tau_s) +
+    clip(k (sat(tau_s) - tau_applied), -limits, limits)`` (``baselines.policies`` names it
+    ``lagcomp:K``). With lag time constant tau_f the one-step inverse of the lag is k = a/(1-a),
+    a = exp(-dt/tau_f): 1.5, 3.5 and 5.5 at tau_f = 0.1, 0.2, 0.3 s."""
+    observe_plant: bool = False
+    """Add the ``plant`` entry to the observation: the lag's pole a = exp(-dt/tau_f) (0 without
+    lag), which a memoryless residual otherwise cannot know."""
+    history_length: int = 0
+    """H >= 0: add the ``history`` entry, the lag input and applied input (divided by the limits)
+    of the H steps before the last one, newest first (zeros before the episode's start)."""
     acceleration_scale: float = 0.5
     """Scale of the commanded acceleration in "acceleration" mode [m/s^2]."""
     leader_is_agent: bool = False
@@ -122,6 +156,14 @@ class EnvConfig:
                 f"got {self.residual_base!r}"
             )
         check_positive("EnvConfig", "acceleration_scale", self.acceleration_scale)
+        if isinstance(self.lagcomp_gain, bool) or not isinstance(self.lagcomp_gain, int | float):
+            raise ValueError(f"EnvConfig.lagcomp_gain must be a number >= 0, "
+                             f"got {self.lagcomp_gain!r}")
+        check_nonnegative("EnvConfig", "lagcomp_gain", float(self.lagcomp_gain))
+        if isinstance(self.history_length, bool) or not isinstance(self.history_length, int) \
+                or self.history_length < 0:
+            raise ValueError(f"EnvConfig.history_length must be an int >= 0, "
+                             f"got {self.history_length!r}")
         if not isinstance(self.rewards, RewardWeights):
             raise TypeError(f"EnvConfig.rewards must be RewardWeights, got {type(self.rewards)}")
         if self.max_episode_steps is not None and (
@@ -137,7 +179,7 @@ class EnvConfig:
                 raise ValueError(f"EnvConfig.{name} must be an int >= 0, got {v!r}")
         check_positive("EnvConfig", "obstacle_sensing_range", self.obstacle_sensing_range)
         check_positive("EnvConfig", "robot_sensing_range", self.robot_sensing_range)
-        for name in ("leader_is_agent", "terminate_on_collision"):
+        for name in ("leader_is_agent", "terminate_on_collision", "observe_plant"):
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ValueError(f"EnvConfig.{name} must be True or False, got {v!r}")

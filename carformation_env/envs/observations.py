@@ -22,9 +22,24 @@ obstacles           6K    K nearest obstacles in range: rel. position [m], rel. 
 robots              6K    K nearest robots in range: rel. position, rel. velocity,        as
                           body radius (half diagonal) [m], mask                          obstacles
 mode                M     one-hot formation mode                                          0..1
-base_command        2     residual mode only: scripted command / limits (before eq 13;    +-5
-                          after it with ``residual_base="saturated"``, then within +-1)
+base_command        2     residual mode only: the command the residual is added to,      +-5
+                          / limits (``residual_base``: "raw" the scripted command before
+                          eq 13; "saturated" after it, within +-1; "lagcomp" after it
+                          plus the lag compensation, within +-2)
+lag_input           2     the actuator state: the lag's input over the last step (the     +-1
+                          command after eq 13, before the lag) / limits
+acceleration        2     own measured centre acceleration [m/s^2], body frame            +-5
+plant               1     ``observe_plant`` only: the lag's pole exp(-dt/tau_f), 0        0..1
+                          without lag
+history             4H    ``history_length`` H > 0 only: (lag_input, last_command) of     +-1
+                          the H steps before, newest first; zeros before the start
 ==================  ====  =============================================================  =========
+
+What a residual needs: ``last_command`` (the input the plant got), ``lag_input`` (what the lag
+is driving it towards), ``base_command`` (what the residual is added to) and ``acceleration``
+(the plant's response) are the actuator chain's state and its effect; ``plant`` and ``history``
+let a policy tell lag apart from mass or noise, which a memoryless policy otherwise cannot
+(issue 16). ``ObservationLayout.slices()`` maps every entry's name to its slice.
 
 The leader has no predecessor: its ``pred_*`` entries are zero and its slot is its path point.
 Padded obstacle/robot rows are all zero (mask 0).
@@ -57,6 +72,8 @@ class ObservationLayout(NamedTuple):
     n_robots: int
     n_modes: int
     base_command: bool
+    plant: bool = False
+    history: int = 0
 
     @property
     def size(self) -> int:
@@ -70,9 +87,10 @@ class ObservationLayout(NamedTuple):
         return out
 
 
-def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: bool
-                ) -> ObservationLayout:
-    """Build the layout for K obstacles, K robots, M modes (and the base command if set)."""
+def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: bool, *,
+                plant: bool = False, history: int = 0) -> ObservationLayout:
+    """Build the layout for K obstacles, K robots, M modes (and the base command, the plant's
+    lag pole and H steps of actuator history if set)."""
     lows: list[np.ndarray] = []
     highs: list[np.ndarray] = []
     entries: list[tuple[str, int]] = []
@@ -100,6 +118,11 @@ def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: boo
     add("mode", [0.0] * n_modes, [1.0] * n_modes)
     if base_command:
         add("base_command", [-5.0, -5.0], [5.0, 5.0])
+    add("lag_input", [-1, -1], [1, 1])
+    add("acceleration", [-_VEL] * 2, [_VEL] * 2)
+    if plant:
+        add("plant", 0.0, 1.0)
+    add("history", [-1.0] * (4 * history), [1.0] * (4 * history))
     entries = [(n, s) for n, s in entries if s > 0]
     return ObservationLayout(
         tuple(entries),
@@ -109,6 +132,8 @@ def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: boo
         n_robots,
         n_modes,
         base_command,
+        plant,
+        history,
     )
 
 
@@ -322,6 +347,10 @@ def observe(
     pairs=None,
     velocity: np.ndarray | None = None,
     measured_predecessor: np.ndarray | None = None,
+    lag_input_norm: np.ndarray | None = None,
+    acceleration: np.ndarray | None = None,
+    plant: float = 0.0,
+    history: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | int]:
     """All robots' observations, ``(..., N, layout.size)`` float32, and the clipped-entry count.
 
@@ -343,6 +372,11 @@ def observe(
             predecessor [x, y, theta, vx, vy, ax, ay] (``ControlInfo.measured_predecessor``,
             noisy with sensor noise); the ``pred_*`` entries then use it instead of the exact
             state.
+        lag_input_norm: ``(..., N, 2)`` the lag's input over the last step / limits (None:
+            zeros).
+        acceleration: ``(..., N, 2)`` measured centre accelerations, world frame (None: zeros).
+        plant: the lag's pole exp(-dt/tau_f) (the ``plant`` entry).
+        history: ``(..., N, H, 4)`` the ``history`` entry (``layout.history`` = H > 0).
 
     Returns:
         ``(obs, n_clipped)``; ``n_clipped`` is an int, or ``(...)`` ints with batch axes.
@@ -362,10 +396,10 @@ def observe(
     vx, vy = np.ascontiguousarray(vel[..., 0]), np.ascontiguousarray(vel[..., 1])
     th = robots[..., THETA]
     ct, st, _, sp = _trig(robots)
-    E[0] = robots[..., U]
-    E[1] = robots[..., U] * sp / wheelbase  # theta_dot
-    E[2] = robots[..., PHI]
-    E[3:5] = _front(np.asarray(last_applied_norm))
+    E[sl["speed"].start] = robots[..., U]
+    E[sl["yaw_rate"].start] = robots[..., U] * sp / wheelbase  # theta_dot
+    E[sl["steering"].start] = robots[..., PHI]
+    E[sl["last_command"]] = _front(np.asarray(last_applied_norm))
     predecessor = np.asarray(predecessor)
     has_pred = np.broadcast_to(predecessor >= 0, lead + (n,))
     if measured_predecessor is None:
@@ -384,8 +418,8 @@ def observe(
     i = sl["pred_heading"].start
     E[i] = np.cos(dth)
     E[i + 1] = np.sin(dth)
-    if not has_pred.all():
-        E[5:11] *= has_pred  # no predecessor: zeros (as 0 * value)
+    if not has_pred.all():  # no predecessor: zeros (as 0 * value)
+        E[sl["pred_position"].start:sl["pred_heading"].stop] *= has_pred
     i = sl["slot_position"].start
     _rotate_into(E[i], E[i + 1], slot_pos[..., 0] - px, slot_pos[..., 1] - py, ct, st)
     i = sl["slot_velocity"].start
@@ -408,6 +442,20 @@ def observe(
         E[sl["mode"]] = modes == np.asarray(mode)[..., None]
     if layout.base_command:
         E[sl["base_command"]] = _front(np.asarray(base_command_norm))
+    i = sl["lag_input"].start
+    if lag_input_norm is None:
+        E[i:i + 2] = 0.0
+    else:
+        E[i:i + 2] = _front(np.asarray(lag_input_norm))
+    i = sl["acceleration"].start
+    if acceleration is None:
+        E[i:i + 2] = 0.0
+    else:
+        _rotate_into(E[i], E[i + 1], acceleration[..., 0], acceleration[..., 1], ct, st)
+    if layout.plant:
+        E[sl["plant"]] = plant
+    if layout.history:
+        E[sl["history"]] = _front(np.asarray(history).reshape(lead + (n, 4 * layout.history)))
     # NaN never reaches an observation: it is counted as clipped and reported (set to 0).
     # Clipping the rounded values gives the same observation as rounding the clipped ones (the
     # bounds are float32 numbers); an entry is counted as clipped if its float32 value is out.

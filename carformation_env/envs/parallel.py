@@ -26,8 +26,13 @@ ones the scripted controller tracks.
   residual is added to the scripted command after eq (13) instead,
   `tau = sat(tau_scripted) + a * residual_scale`, then the chain (saturating the sum again):
   where the paper's controller fails, its command is many times the limits and a residual on
-  the raw command has almost no authority (U / rho keeps the direction of the sum). A zero
-  action reproduces the scripted run bit for bit with either base.
+  the raw command has almost no authority (U / rho keeps the direction of the sum). With
+  `residual_base="lagcomp"` the base is the saturated scripted command plus the lead
+  compensation of the actuator lag, `sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits,
+  limits)` with k = `lagcomp_gain` (default 3; `baselines.policies`' `lagcomp:K`). A zero
+  action reproduces the scripted run bit for bit on the "raw" and "saturated" bases, and the
+  lead-compensated run on "lagcomp"; the leader, unless it is an agent, always gets the
+  scripted command.
 * `"torque"`: `tau = a * (tau1max, tau2max)`, then the actuator chain.
 * `"acceleration"`: `a * acceleration_scale` [m/s^2] is the V of eq (8)/(11), turned into
   torques by the feedback linearization of eq (10) (closed form, spec section 3), with the
@@ -42,19 +47,38 @@ Per agent, in its body frame (see ``carformation_env.envs.observations`` for the
 entries, their units and bounds): own speed, yaw rate, steering angle and last applied command;
 the predecessor's relative position, velocity and heading; the own slot's relative position and
 velocity (the formation error); the K nearest obstacles and K nearest robots within sensing range
-(relative position, velocity, radius, mask; padded); the formation mode (one-hot); and, in
-residual mode, the scripted base command the residual is added to (divided by the limits; with
-`residual_base="saturated"` after eq (13), so in [-1, 1]; otherwise before it). Values are
-clipped into the Box and the number of clipped entries is reported in `info["obs_clipped"]`; an
-observation never contains NaN.
+(relative position, velocity, radius, mask; padded); the formation mode (one-hot); in residual
+mode, the command the residual is added to (`base_command`, divided by the limits; see
+`residual_base`); the actuator state a residual needs (`lag_input`, the lag's input over the
+last step, beside `last_command`, its output) and the own measured acceleration; optionally the
+lag's pole exp(-dt/tau_f) (`observe_plant=True`) and the actuator state of the H steps before
+(`history_length=H`). `env.observation_layout` maps each entry's name to its slice. Values
+are clipped into the Box and the number of clipped entries is reported in
+`info["obs_clipped"]`; an observation never contains NaN.
 
 ## Rewards
 
-Per agent i and step: `- w_formation * e_i^2 - w_collision * c_i - w_effort * |a_i|^2
-- w_saturation * s_i`, with e_i the distance [m] from robot i to its slot, c_i = 1 if robot i is in
-any collision (body overlap with another robot, centre distance below R_R, or obstacle clearance
-below R_o), a_i the normalised action and s_i = 1 if eq (13) scaled its command. Weights:
-`rewards={"formation": 1.0, "collision": 10.0, "effort": 0.01, "saturation": 0.1}`.
+Per agent i and step, the sum of five terms (`carformation_env.envs.rewards`; each one is in
+`info` as `reward_<term>`):
+
+| term | value | default weight |
+|---|---|---|
+| `formation` | `-w * min(e_i, formation_cap)`, e_i the distance to the slot [m] | 1 /m, cap 5 m |
+| `collision` | `-w` on a step in any collision (body overlap, centre distance < R_R, obstacle clearance < R_o) | 6 |
+| `overlap` | `-w` on a step with body overlap (on top of `collision`) | 6 |
+| `effort` | `-w * |a_i|^2`, a_i the normalised action | 0 |
+| `residual_saturation` | `-w` when eq (13) scaled the command and would not have scaled the residual's base alone (`info["residual_saturated"]`) | 0 |
+
+`rewards={"formation": 1.0, "formation_cap": 5.0, "collision": 6.0, "overlap": 6.0,
+"effort": 0.0, "residual_saturation": 0.0}`. The formation term is linear and bounded, so a
+broken formation (e of 5-17 m) does not outweigh every nominal step, and a collision step costs
+more than the worst formation step. The saturation of the scripted command itself costs
+nothing (no action can avoid it). Per agent-step under the scripted controller the formation
+term is about -0.08 on the paper run and -0.4 to -1.1 in the suite's harder scenarios (lag,
+mismatch, noise, placements), collisions add 0 to -0.33 (`docs/training.md`, *The reward*, has
+the table from `python -m baselines.reward_ranking`); episode returns rank fixed policies
+(scripted, lead compensation with k = 1 ... 5, a low-pass residual) as the evaluation's mean RMS
+error does (`tests/envs/test_reward_ranking.py`).
 
 ## Episode end
 
@@ -66,15 +90,18 @@ then every agent is removed. Collisions are penalised and reported, agents stay 
 
 `formation_error` [m], `nearest_robot_distance` [m], `nearest_obstacle_clearance` [m],
 `collision`, `body_overlap`, `too_close`, `obstacle_collision` (bool), `base_command` and
-`applied_command` [(N, rad/s)], `saturated`, `lagged`, `steering_limited`, `action_clipped` (bool),
-`obs_clipped` (int), `formation_mode` (str), `time` [s]: those of `step()`. The infos of
+`applied_command` [(N, rad/s)], `saturated`, `residual_saturated`, `lagged`, `steering_limited`,
+`action_clipped` (bool), `obs_clipped` (int), `formation_mode` (str), `time` [s], and the reward
+terms `reward_formation`, `reward_collision`, `reward_overlap`, `reward_effort`,
+`reward_residual_saturation`: those of `step()` (`INFO_KEYS`). The infos of
 `reset()` hold only `formation_mode` and `obs_clipped`.
 
 ## Arguments
 
 `parallel_env(render_mode=None, config=None, **kwargs)`: `config` an `EnvConfig`, a mapping or a
 YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `residual_scale`,
-`residual_base`, `acceleration_scale`, `leader_is_agent`, `rewards`, `terminate_on_collision`,
+`residual_base`, `lagcomp_gain`, `observe_plant`, `history_length`, `acceleration_scale`,
+`leader_is_agent`, `rewards`, `terminate_on_collision`,
 `max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
 Unknown keys raise `ValueError` naming the key.
@@ -92,11 +119,18 @@ Unknown keys raise `ValueError` naming the key.
   (None) leave every run bit-identical to before.
 * v0, addition (issue 5): `residual_base` ("raw", the default and the behaviour before, or
   "saturated"; see *Action modes*).
+* v0, change (issue 16): the reward (bounded linear formation term, collision and overlap
+  terms, no penalty for the scripted command's saturation; the old `saturation` weight is gone,
+  `residual_saturation` charges only what the residual causes); the observation's `lag_input`
+  and `acceleration` entries (observations are 4 entries longer) and the optional `plant` and
+  `history`; `residual_base="lagcomp"` and `lagcomp_gain`; the reward terms and
+  `residual_saturated` in `info`.
 """
 
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -106,16 +140,25 @@ from pettingzoo import ParallelEnv
 
 from carformation_env import actuators, world
 from carformation_env.control import tracking
+from carformation_env.envs import rewards
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
 from carformation_env.presets import get_preset
 
-__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "actions_to_command",
-           "merge_saturation",
-           "step_rewards", "observe_world"]
+__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "residual_base",
+           "actions_to_command", "merge_saturation", "step_reward_terms", "lag_pole",
+           "push_history", "observe_world", "INFO_KEYS"]
 
 _TRAIL = 200
 _STATE_BOUND = 100.0
+
+INFO_KEYS: tuple[str, ...] = (
+    "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance", "collision",
+    "body_overlap", "too_close", "obstacle_collision", "base_command", "applied_command",
+    "saturated", "residual_saturated", "lagged", "steering_limited", "action_clipped",
+    "obs_clipped", "formation_mode", "time",
+    *(f"reward_{t}" for t in rewards.REWARD_TERMS))
+"""The per-agent info keys of ``step()``, in order (see *Info*)."""
 
 
 def _obstacle_array(W: world.WorldState) -> np.ndarray:
@@ -123,66 +166,133 @@ def _obstacle_array(W: world.WorldState) -> np.ndarray:
     return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
 
 
-def actions_to_command(base, robots, rows, clipped_a, cfg: EnvConfig, limits, residual_scale,
-                       vehicle, u_min: float) -> tuple[np.ndarray, np.ndarray | None]:
-    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
-    ``(..., A, 2)`` (rows ``rows`` of the robots), the scripted ``base`` ``(..., N, 2)`` and the
-    action mode (see *Action modes*); non-agent robots keep the scripted command.
+def residual_base(base, applied, cfg: EnvConfig, limits) -> tuple[np.ndarray, np.ndarray | None]:
+    """The command ``(..., N, 2)`` the residual is added to (``cfg.residual_base``), from the
+    scripted ``base`` and the input ``applied`` over the last step (both ``(..., N, 2)``).
 
-    Returns ``(command, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
-    scripted command before the residual was added (``residual_base="saturated"``), else None;
-    the env reports it with the actuator chain's own flag."""
+    Returns ``(base_used, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
+    scripted command ("saturated" and "lagcomp" bases), else None.
+
+    * "raw": the scripted command itself.
+    * "saturated": ``sat(tau_s)``, eq (13).
+    * "lagcomp": ``sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits, limits)``, the lead
+      compensation of the actuator lag with k = ``cfg.lagcomp_gain`` (``EnvConfig``).
+    """
+    kind = cfg.residual_base
+    if kind == "raw":
+        return base, None
+    lim = np.asarray(limits, dtype=np.float64)
+    sat, saturated = actuators.saturate(base, lim)
+    if kind == "saturated":
+        return sat, saturated
+    comp = np.minimum(np.maximum(cfg.lagcomp_gain * (sat - applied), -lim), lim)
+    return sat + comp, saturated
+
+
+def actions_to_command(base, base_used, robots, rows, clipped_a, cfg: EnvConfig, limits,
+                       residual_scale, vehicle, u_min: float) -> np.ndarray:
+    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
+    ``(..., A, 2)`` (rows ``rows`` of the robots) and the action mode (see *Action modes*).
+
+    In residual mode the agents' rows are ``base_used + a * residual_scale`` (``base_used`` from
+    :func:`residual_base`); every other robot (the leader, unless it is an agent) keeps the
+    scripted command ``base``."""
     command = base.copy()
     mode = cfg.action_mode
-    saturated = None
     if mode == "residual":
-        if cfg.residual_base == "saturated":
-            # eq (13) on the env's own finite arrays: the unchecked kernel of saturate
-            lim = np.asarray(limits, dtype=np.float64)
-            base_sat, sat_rows = actuators._saturate(base[..., rows, :], lim, -lim)
-            command[..., rows, :] = base_sat + clipped_a * residual_scale
-            saturated = np.zeros(base.shape[:-1], dtype=bool)
-            saturated[..., rows] = sat_rows
-        else:
-            command[..., rows, :] += clipped_a * residual_scale
+        command[..., rows, :] = base_used[..., rows, :] + clipped_a * residual_scale
     elif mode == "torque":
         command[..., rows, :] = clipped_a * limits
     else:  # "acceleration"
         V = clipped_a * cfg.acceleration_scale
         command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
                                                              u_min)
-    return command, saturated
+    return command
 
 
 def merge_saturation(sinfo: world.StepInfo, saturated: np.ndarray | None) -> world.StepInfo:
-    """``sinfo`` with ``saturated`` (from :func:`actions_to_command`) or-ed into its flag."""
+    """``sinfo`` with ``saturated`` (from :func:`residual_base`) or-ed into its flag."""
     if saturated is None:
         return sinfo
     return sinfo._replace(saturated=sinfo.saturated | saturated)
 
 
-def step_rewards(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a) -> np.ndarray:
-    """Every robot's reward ``(..., N)`` of one step (see *Rewards*); effort only for agents."""
-    w = cfg.rewards
-    err = sinfo.formation_error
-    effort = np.zeros(err.shape)
-    effort[..., rows] = np.sum(clipped_a * clipped_a, axis=-1)
-    return (-w.formation * err * err - w.collision * sinfo.collision
-            - w.effort * effort - w.saturation * sinfo.saturated)
+def step_reward_terms(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a, base_used,
+                      limits) -> tuple[rewards.RewardTerms, np.ndarray]:
+    """Every robot's reward terms ``(..., N)`` of one step (see *Rewards*) and the residual-caused
+    saturation flags ``(..., N)``; ``sinfo`` as the world returned it (its ``saturated`` the
+    chain's own eq (13) flag, before :func:`merge_saturation`). In torque and acceleration
+    modes the whole command is the agent's, so every saturation counts as its doing."""
+    if cfg.action_mode == "residual":
+        res_sat = rewards.residual_saturated(sinfo.saturated, base_used, limits)
+    else:
+        res_sat = sinfo.saturated
+    terms = rewards.reward_terms(cfg.rewards, sinfo.formation_error, sinfo.collision,
+                                 sinfo.body_overlap, rows, clipped_a, res_sat)
+    return terms, res_sat
 
 
-def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, limits,
-                  cfg: EnvConfig, body_radius: float, pairs=None):
+def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat,
+                terms: rewards.RewardTerms, n_clipped, mode, t) -> dict[str, np.ndarray]:
+    """Every :data:`INFO_KEYS` entry as an array over all robots, ``(..., N)`` or ``(..., N, 2)``
+    (``sinfo`` after :func:`merge_saturation`; ``n_clipped``, ``mode`` and ``t`` per
+    environment, broadcast to its robots; ``formation_mode`` the mode index). The ParallelEnv
+    and ``BatchedCore`` pick the agents' rows of the same arrays."""
+    shape = sinfo.formation_error.shape
+    per_env = {k: np.broadcast_to(np.asarray(v)[..., None], shape)
+               for k, v in (("obs_clipped", n_clipped), ("formation_mode", mode), ("time", t))}
+    out = {
+        "formation_error": sinfo.formation_error,
+        "nearest_robot_distance": sinfo.nearest_robot_distance,
+        "nearest_obstacle_clearance": sinfo.nearest_obstacle_clearance,
+        "collision": sinfo.collision,
+        "body_overlap": sinfo.body_overlap,
+        "too_close": sinfo.too_close,
+        "obstacle_collision": sinfo.obstacle_collision,
+        "base_command": base_cmd,
+        "applied_command": sinfo.applied,
+        "saturated": sinfo.saturated,
+        "residual_saturated": res_sat,
+        "lagged": sinfo.lagged,
+        "steering_limited": sinfo.steering_limited,
+        "action_clipped": action_clipped,
+        **per_env,
+    }
+    for name, v in zip(rewards.REWARD_TERMS, terms, strict=True):
+        out[f"reward_{name}"] = v
+    return out
+
+
+def lag_pole(sc) -> float:
+    """a = exp(-dt / tau_f) of the scenario's actuator lag (0 without lag): the ``plant``
+    observation entry."""
+    act = sc.actuator
+    if act.lag_mode == "none" or act.lag_time_constant == 0.0:
+        return 0.0
+    return math.exp(-sc.dt / act.lag_time_constant)
+
+
+def push_history(history: np.ndarray | None, W: world.WorldState, limits) -> np.ndarray | None:
+    """The ``history`` entry's buffer ``(..., N, H, 4)`` after a step from ``W``: the lag input
+    and applied input over the step before (divided by the limits) in front, the oldest out."""
+    if history is None:
+        return None
+    new = np.empty_like(history)
+    new[..., 1:, :] = history[..., :-1, :]
+    new[..., 0, :2] = W.lag.previous_input / limits
+    new[..., 0, 2:] = W.applied / limits
+    return new
+
+
+def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base_used, limits,
+                  cfg: EnvConfig, body_radius: float, pairs=None, history=None):
     """Every robot's observation ``(..., N, D)`` float32 and the clipped-entry count.
 
+    ``base_used`` is :func:`residual_base`'s command (observed in residual mode, divided by the
+    limits); ``history`` the buffer of :func:`push_history` (with ``history_length`` > 0).
     With sensor noise the ``pred_*`` entries are the controller's noisy measurement of the
     predecessor (``ctl.measured_predecessor``); otherwise they come from the exact state."""
-    base_norm = None
-    if layout.base_command:  # the command the residual is added to (see *Action modes*)
-        if cfg.residual_base == "saturated":
-            lim = np.asarray(limits, dtype=np.float64)
-            base = actuators._saturate(base, lim, -lim)[0]
-        base_norm = base / limits
+    base_norm = base_used / limits if layout.base_command else None
     # Without noise the measurement is the exact predecessor state (the same gathers the
     # observation would make), so it is passed either way.
     meas = ctl.measured_predecessor
@@ -192,7 +302,9 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, lim
         obstacles, W.obstacle_velocities, W.mode, body_radius=body_radius,
         wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
         robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
-        velocity=ctl.velocity, measured_predecessor=meas)
+        velocity=ctl.velocity, measured_predecessor=meas,
+        lag_input_norm=W.lag.previous_input / limits, acceleration=ctl.acceleration,
+        plant=lag_pole(cfg.scenario), history=history)
 
 
 def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
@@ -245,7 +357,8 @@ class CarFormationParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._mode_names = tuple(world.mode_names(sc))
         self._layout = make_layout(cfg.n_obstacles_observed, cfg.n_robots_observed,
-                                   len(self._mode_names), cfg.action_mode == "residual")
+                                   len(self._mode_names), cfg.action_mode == "residual",
+                                   plant=cfg.observe_plant, history=cfg.history_length)
         self._limits = np.asarray(sc.actuator.limits, dtype=np.float64)
         self._residual_scale = np.asarray(cfg.residual_scale, dtype=np.float64)
         v = sc.vehicle
@@ -266,6 +379,9 @@ class CarFormationParallelEnv(ParallelEnv):
         self._rng: np.random.Generator | None = None
         self._world: world.WorldState | None = None
         self._base: np.ndarray | None = None
+        self._base_used: np.ndarray | None = None
+        self._pre_sat: np.ndarray | None = None
+        self._history: np.ndarray | None = None
         self._ctl: Any = None
         self._steps = 0
         self._trail: np.ndarray | None = None
@@ -284,6 +400,12 @@ class CarFormationParallelEnv(ParallelEnv):
         return self._action_spaces[agent]
 
     @property
+    def observation_layout(self) -> dict[str, slice]:
+        """Each observation entry's name -> its slice of the observation vector (a new dict;
+        see *Observations* and ``envs/observations.py``)."""
+        return self._layout.slices()
+
+    @property
     def np_random(self) -> np.random.Generator:
         """The env's one random generator (made in ``reset(seed=...)``)."""
         if self._rng is None:
@@ -300,6 +422,10 @@ class CarFormationParallelEnv(ParallelEnv):
         self.agents = list(self.possible_agents)
         self._base, self._ctl = world.scripted_command(self._world, self.scenario,
                                                        rng=self._rng)
+        self._base_used, self._pre_sat = residual_base(self._base, self._world.applied,
+                                                       self.config, self._limits)
+        H = self.config.history_length
+        self._history = np.zeros((self.n_robots, H, 4)) if H else None
         if self.render_mode is not None:
             self._trail = np.repeat(self._world.robots[None, :, :2], 1, axis=0)
         obs, n_clipped = self._observe()
@@ -351,14 +477,19 @@ class CarFormationParallelEnv(ParallelEnv):
         clipped_a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip(a, -1, 1), unwrapped
         action_clipped = np.any(clipped_a != a, axis=1)
         cfg = self.config
-        command, pre_sat = actions_to_command(self._base, self._world.robots, rows, clipped_a,
-                                              cfg, self._limits, self._residual_scale,
-                                              self.scenario.assumed_vehicle, self._u_min)
-        base_cmd = self._base
+        base_cmd, base_used, pre_sat = self._base, self._base_used, self._pre_sat
+        command = actions_to_command(base_cmd, base_used, self._world.robots, rows, clipped_a,
+                                     cfg, self._limits, self._residual_scale,
+                                     self.scenario.assumed_vehicle, self._u_min)
+        self._history = push_history(self._history, self._world, self._limits)
         # world.step, then world.scripted_command at the new state (shared work done once).
         self._world, sinfo, self._base, self._ctl = world.step_and_command(
             self._world, command, self.scenario, self._ctl, rng=self._rng)
+        terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
+                                           self._limits)
         sinfo = merge_saturation(sinfo, pre_sat)
+        self._base_used, self._pre_sat = residual_base(self._base, self._world.applied, cfg,
+                                                       self._limits)
         self._steps += 1
         self._collided = sinfo.collision
         if self._trail is not None:
@@ -366,53 +497,25 @@ class CarFormationParallelEnv(ParallelEnv):
                                           self._world.robots[None, :, :2]))
         obs, n_clipped = self._observe(sinfo.neighbors)
 
-        err = sinfo.formation_error
-        collision = sinfo.collision
-        reward_all = step_rewards(cfg, sinfo, rows, clipped_a)
-
+        reward_all = terms.total
         truncate = self._steps >= cfg.episode_steps
-        terminated_rows = collision if cfg.terminate_on_collision else np.zeros(
+        terminated_rows = sinfo.collision if cfg.terminate_on_collision else np.zeros(
             self.n_robots, dtype=bool)
         live = self.agents
-        # Per-agent dicts from whole-array conversions (tolist, one fancy index per entry);
-        # ``rows`` are the live agents' robot rows, in ``self.agents`` order.
         clipped_by_row = np.zeros(self.n_robots, dtype=bool)
         clipped_by_row[rows] = action_clipped
-        mode_name = self._mode_names[self._world.mode]
-        t = float(self._world.t)
+        arrays = info_arrays(sinfo, base_cmd, clipped_by_row, res_sat, terms, n_clipped,
+                             self._world.mode, self._world.t)
+        # Per-agent dicts from whole-array conversions (tolist, one fancy index per key);
+        # ``rows`` are the live agents' robot rows, in ``self.agents`` order.
+        cols = {k: (v[rows] if v.ndim == 2 else v[rows].tolist()) for k, v in arrays.items()}
+        cols["formation_mode"] = [self._mode_names[m] for m in cols["formation_mode"]]
+        info_d = {agent: {k: cols[k][j] for k in INFO_KEYS} for j, agent in enumerate(live)}
         obs_d = dict(zip(live, obs[rows], strict=True))
         rew_d = dict(zip(live, reward_all[rows].tolist(), strict=True))
         term_l = terminated_rows[rows].tolist()
         term_d = dict(zip(live, term_l, strict=True))
         trunc_d = dict.fromkeys(live, bool(truncate))
-        cols = (err[rows].tolist(), sinfo.nearest_robot_distance[rows].tolist(),
-                sinfo.nearest_obstacle_clearance[rows].tolist(), collision[rows].tolist(),
-                sinfo.body_overlap[rows].tolist(), sinfo.too_close[rows].tolist(),
-                sinfo.obstacle_collision[rows].tolist(), base_cmd[rows], sinfo.applied[rows],
-                sinfo.saturated[rows].tolist(), sinfo.lagged[rows].tolist(),
-                sinfo.steering_limited[rows].tolist(), clipped_by_row[rows].tolist())
-        info_d = {
-            agent: {
-                "formation_error": fe,
-                "nearest_robot_distance": nr,
-                "nearest_obstacle_clearance": no,
-                "collision": co,
-                "body_overlap": bo,
-                "too_close": tc,
-                "obstacle_collision": oc,
-                "base_command": bc,
-                "applied_command": ac,
-                "saturated": sa,
-                "lagged": la,
-                "steering_limited": sl,
-                "action_clipped": acl,
-                "obs_clipped": n_clipped,
-                "formation_mode": mode_name,
-                "time": t,
-            }
-            for agent, fe, nr, no, co, bo, tc, oc, bc, ac, sa, la, sl, acl in zip(
-                live, *cols, strict=True)
-        }
         if truncate:
             self.agents = []
         elif any(term_l):
@@ -423,8 +526,9 @@ class CarFormationParallelEnv(ParallelEnv):
 
     # ---------------------------------------------------------------- observations / state
     def _observe(self, pairs=None) -> tuple[np.ndarray, int]:
-        return observe_world(self._layout, self._world, self._ctl, self._base, self._limits,
-                             self.config, self._body_radius, self._pairs_ok(pairs))
+        return observe_world(self._layout, self._world, self._ctl, self._base_used,
+                             self._limits, self.config, self._body_radius, self._pairs_ok(pairs),
+                             history=self._history)
 
     def _pairs_ok(self, pairs):
         """The world's neighbour pairs, if they cover the observations' robot sensing range."""

@@ -6,11 +6,11 @@
 | `CarFormationVectorEnv`| Gymnasium 1.x ``VectorEnv`` of ``CarFormation-v0``:               |
 |                        | ``gymnasium.make_vec("CarFormation-v0", num_envs=B,``             |
 |                        | ``vectorization_mode="vector_entry_point")``                      |
-| `CarFormationVecEnv`   | stable-baselines3 ``VecEnv`` for parameter sharing: one slot per  |
-|                        | agent per environment (backend ``"batched"`` of                  |
-|                        | ``training.vec_env.make_vec_env``)                                |
 
-All three run the batch-general world (:mod:`carformation_env.world`,
+The stable-baselines3 ``VecEnv`` on :class:`BatchedCore` (parameter sharing, one slot per agent
+per environment) is ``training.vec_env.BatchedVecEnv``: the library itself does not import SB3.
+
+Both run the batch-general world (:mod:`carformation_env.world`,
 :mod:`carformation_env.batched`): dynamics, actuators, controller, potential field, switching,
 observations and rewards of all B environments in one call of the same functions the
 PettingZoo ParallelEnv uses; no Python loop over environments or robots on the step path
@@ -48,19 +48,6 @@ Infos are dicts of ``(B,)`` arrays: ``formation_error`` (mean over agents), ``co
 ``saturated`` (counts), ``formation_mode`` (index into ``mode_names``), ``time``, and
 ``agents``: the per-agent arrays ``(B, A[, 2])``.
 
-## CarFormationVecEnv (stable-baselines3)
-
-Slot ``k * A + j`` is agent j of environment k; ``num_envs = B * A``; the semantics are those of
-``training.vec_env.ParallelVecEnv`` (seeding ``seed + k`` at the next reset, the episode of an
-environment ends for all its slots when it truncates or any agent terminates, on done
-``terminal_observation``, ``TimeLimit.truncated`` (False only for terminated agents) and the
-Monitor-style ``episode = {"r", "l", "t"}``, automatic reset). Per-slot infos are empty dicts
-except on done slots, which carry the agent's full info; ``full_info=True`` gives every slot its
-full info each step (a Python loop over slots; off by default); ``last_infos`` always holds the
-per-agent arrays ``(B, A[, 2])`` of the last step. The class is made on first use (the module's
-``__getattr__``), so importing this module, as ``gymnasium.make_vec`` does, imports neither
-stable-baselines3 nor torch.
-
 ## Version history
 
 * v0: initial release.
@@ -68,7 +55,6 @@ stable-baselines3 nor torch.
 
 from __future__ import annotations
 
-import time
 from typing import Any
 
 import numpy as np
@@ -76,22 +62,18 @@ from gymnasium import spaces
 
 from carformation_env import batched, world
 from carformation_env.envs.parallel import (
+    INFO_KEYS,
     CarFormationParallelEnv,
     actions_to_command,
+    info_arrays,
     merge_saturation,
     observe_world,
-    step_rewards,
+    push_history,
+    residual_base,
+    step_reward_terms,
 )
 
-__all__ = ["BatchedCore", "CarFormationVectorEnv", "CarFormationVecEnv", "sb3_backend",  # noqa: F822
-           "INFO_KEYS"]  # CarFormationVecEnv: made on first use by the module's __getattr__
-
-INFO_KEYS = ("formation_error", "nearest_robot_distance", "nearest_obstacle_clearance",
-             "collision", "body_overlap", "too_close", "obstacle_collision", "base_command",
-             "applied_command", "saturated", "lagged", "steering_limited", "action_clipped",
-             "obs_clipped", "formation_mode", "time")
-"""The per-agent info keys of the ParallelEnv, in its order."""
-
+__all__ = ["BatchedCore", "CarFormationVectorEnv", "INFO_KEYS"]
 
 class BatchedCore:
     """B environments of one config on ``(B, A, ...)`` arrays (see the module docstring).
@@ -130,6 +112,9 @@ class BatchedCore:
         self.rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self.world: world.WorldState | None = None
         self.base: np.ndarray | None = None
+        self.base_used: np.ndarray | None = None
+        self.pre_sat: np.ndarray | None = None
+        self.history: np.ndarray | None = None
         self.ctl: world.ControlInfo | None = None
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
         self._pairs_ok = t._pairs_ok
@@ -159,17 +144,26 @@ class BatchedCore:
         sub = batched.stack([world.reset(self.scenario, self.rngs[b]) for b in idx.tolist()])
         base, ctl = world.scripted_command(sub, self.scenario,
                                            rng=[self.rngs[b] for b in idx.tolist()])
-        obs, n_clipped = observe_world(self._layout, sub, ctl, base, self._limits, self.config,
-                                       self._body_radius)
+        base_used, pre_sat = residual_base(base, sub.applied, self.config, self._limits)
+        if pre_sat is None:
+            pre_sat = np.zeros(base.shape[:-1], dtype=bool)
+        H = self.config.history_length
+        history = np.zeros(base.shape[:-1] + (H, 4)) if H else None
+        obs, n_clipped = observe_world(self._layout, sub, ctl, base_used, self._limits,
+                                       self.config, self._body_radius, history=history)
         if indices is None or self.world is None:
             order = np.argsort(idx)
             self.world = batched.take(sub, order) if not np.array_equal(
                 order, np.arange(idx.size)) else sub
             self.base, self.ctl = base[order], _take_rows(ctl, order)
+            self.base_used, self.pre_sat = base_used[order], pre_sat[order]
+            self.history = None if history is None else history[order]
         else:
             self.world = batched.set_envs(self.world, idx, sub)
-            self.base = self.base.copy()
-            self.base[idx] = base
+            self.base, self.base_used, self.pre_sat = (
+                _set(self.base, idx, base), _set(self.base_used, idx, base_used),
+                _set(self.pre_sat, idx, pre_sat))
+            self.history = None if history is None else _set(self.history, idx, history)
             self.ctl = _set_rows(self.ctl, idx, ctl)
         self.steps[idx] = 0
         return obs[:, self.rows], n_clipped
@@ -194,43 +188,36 @@ class BatchedCore:
         cfg = self.config
         sc = self.scenario
         rows = self.rows
-        base_cmd = self.base
-        command, pre_sat = actions_to_command(base_cmd, self.world.robots, rows, clipped_a, cfg,
-                                              self._limits, self._residual_scale,
-                                              sc.assumed_vehicle, self._u_min)
+        base_cmd, base_used = self.base, self.base_used
+        command = actions_to_command(base_cmd, base_used, self.world.robots, rows, clipped_a,
+                                     cfg, self._limits, self._residual_scale,
+                                     sc.assumed_vehicle, self._u_min)
+        self.history = push_history(self.history, self.world, self._limits)
         # world.step, then world.scripted_command at the new state (shared work done once).
         self.world, sinfo, self.base, self.ctl = world.step_and_command(
             self.world, command, sc, self.ctl, rng=self.rngs)
-        sinfo = merge_saturation(sinfo, pre_sat)
+        terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
+                                           self._limits)
+        sinfo = merge_saturation(sinfo, self.pre_sat if cfg.residual_base != "raw" else None)
+        self.base_used, pre_sat = residual_base(self.base, self.world.applied, cfg,
+                                                self._limits)
+        self.pre_sat = np.zeros(self.base.shape[:-1], dtype=bool) if pre_sat is None \
+            else pre_sat
         self.steps += 1
-        obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base,
+        obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base_used,
                                        self._limits, cfg, self._body_radius,
-                                       self._pairs_ok(sinfo.neighbors))
-        reward = step_rewards(cfg, sinfo, rows, clipped_a)[:, rows]
+                                       self._pairs_ok(sinfo.neighbors), history=self.history)
+        reward = terms.total[:, rows]
         truncated = self.steps >= self._episode_steps
         if cfg.terminate_on_collision:
             terminated = sinfo.collision[:, rows]
         else:
             terminated = np.zeros((self.num_envs, self.n_agents), dtype=bool)
-        A = self.n_agents
-        infos = {
-            "formation_error": sinfo.formation_error[:, rows],
-            "nearest_robot_distance": sinfo.nearest_robot_distance[:, rows],
-            "nearest_obstacle_clearance": sinfo.nearest_obstacle_clearance[:, rows],
-            "collision": sinfo.collision[:, rows],
-            "body_overlap": sinfo.body_overlap[:, rows],
-            "too_close": sinfo.too_close[:, rows],
-            "obstacle_collision": sinfo.obstacle_collision[:, rows],
-            "base_command": base_cmd[:, rows],
-            "applied_command": sinfo.applied[:, rows],
-            "saturated": sinfo.saturated[:, rows],
-            "lagged": sinfo.lagged[:, rows],
-            "steering_limited": sinfo.steering_limited[:, rows],
-            "action_clipped": action_clipped,
-            "obs_clipped": np.broadcast_to(n_clipped[:, None], (self.num_envs, A)),
-            "formation_mode": np.broadcast_to(self.world.mode[:, None], (self.num_envs, A)),
-            "time": np.broadcast_to(self.world.t[:, None], (self.num_envs, A)),
-        }
+        clipped_by_row = np.zeros(sinfo.collision.shape, dtype=bool)
+        clipped_by_row[:, rows] = action_clipped
+        arrays = info_arrays(sinfo, base_cmd, clipped_by_row, res_sat, terms, n_clipped,
+                             self.world.mode, self.world.t)
+        infos = {k: v[:, rows] for k, v in arrays.items()}
         return obs[:, rows], reward, terminated, truncated, infos
 
     def agent_info(self, infos: dict, b: int, j: int) -> dict[str, Any]:
@@ -238,7 +225,7 @@ class BatchedCore:
         out: dict[str, Any] = {}
         for k in INFO_KEYS:
             v = infos[k][b, j]
-            if k in ("base_command", "applied_command"):
+            if v.ndim == 1:
                 out[k] = v.copy()
             elif k == "formation_mode":
                 out[k] = self.mode_names[int(v)]
@@ -249,6 +236,13 @@ class BatchedCore:
             else:
                 out[k] = float(v)
         return out
+
+
+def _set(a, idx, sub):
+    """A copy of ``a`` with rows ``idx`` replaced by ``sub``."""
+    out = np.array(a, copy=True)
+    out[idx] = sub
+    return out
 
 
 def _take_rows(nt, idx):
@@ -385,174 +379,6 @@ def _env_info(ainfo: dict) -> dict[str, Any]:
         "time": ainfo["time"][:, 0].copy(),
         "agents": ainfo,
     }
-
-
-# ---------------------------------------------------------------------- SB3 VecEnv
-# Defined on first use (module ``__getattr__``), so that importing this module, e.g. by
-# ``gymnasium.make_vec``, does not import stable-baselines3 and torch (about 2 s).
-_SB3_CLASS: type | None = None
-
-
-def _sb3_vec_env_class() -> type:
-    """The class :class:`CarFormationVecEnv` (a subclass of SB3's ``VecEnv``), made once."""
-    global _SB3_CLASS
-    if _SB3_CLASS is not None:
-        return _SB3_CLASS
-    try:
-        from stable_baselines3.common.vec_env.base_vec_env import VecEnv as _SB3VecEnv
-    except ImportError:  # pragma: no cover - SB3 is an optional dependency
-        raise ImportError('the SB3 VecEnv needs stable-baselines3: pip install '
-                          '"carformation-env[training]" (torch==2.13.0 first, see README)'
-                          ) from None
-
-    class CarFormationVecEnv(_SB3VecEnv):
-            """Parameter-sharing SB3 VecEnv on :class:`BatchedCore` (see the module docstring).
-
-            Args:
-                n_envs: environments B; ``num_envs = B * A`` slots.
-                env_kwargs: keyword arguments of :func:`carformation_env.parallel_env`.
-                monitor: write Monitor-style ``info["episode"]`` on done.
-                full_info: every slot's info dict holds its agent's full info every step.
-            """
-
-            def __init__(self, n_envs: int, env_kwargs: dict | None = None, *,
-                         monitor: bool = True, full_info: bool = False):
-                self.core = BatchedCore(n_envs, **dict(env_kwargs or {}))
-                self.n_envs = self.core.num_envs
-                self.agents = list(self.core.possible_agents)
-                self.agents_per_env = self.core.n_agents
-                self.monitor = bool(monitor)
-                self.full_info = bool(full_info)
-                self.render_mode = None
-                super().__init__(self.n_envs * self.agents_per_env,
-                                 self.core.single_observation_space,
-                                 self.core.single_action_space)
-                self._env_seeds: list[int | None] = [None] * self.n_envs
-                self._actions: np.ndarray | None = None
-                self._ep_return = np.zeros((self.n_envs, self.agents_per_env))
-                self._ep_length = np.zeros(self.n_envs, dtype=np.int64)
-                self._t_start = time.time()
-                self.last_infos: dict | None = None
-
-            def slot(self, env_index: int, agent: str) -> int:
-                """The slot of ``agent`` in environment ``env_index``."""
-                return env_index * self.agents_per_env + self.agents.index(agent)
-
-            def seed(self, seed: int | None = None) -> list[int | None]:
-                """Seed environment k with ``seed + k`` at the next ``reset()``; per-slot seeds."""
-                if seed is None:
-                    seed = int(np.random.default_rng().integers(0, 2**31 - 1))
-                self._env_seeds = [int(seed) + k for k in range(self.n_envs)]
-                self._seeds = list(np.repeat(self._env_seeds, self.agents_per_env).tolist())
-                return list(self._seeds)
-
-            def reset(self) -> np.ndarray:
-                obs, n_clipped = self.core.reset(self._env_seeds)
-                self._env_seeds = [None] * self.n_envs
-                self._ep_return[:] = 0.0
-                self._ep_length[:] = 0
-                self._reset_seeds()
-                self._reset_options()
-                self.reset_infos = [{} for _ in range(self.num_envs)]
-                return obs.reshape(self.num_envs, -1)
-
-            def step_async(self, actions: np.ndarray) -> None:
-                self._actions = np.asarray(actions)
-
-            def step_wait(self):
-                if self._actions is None:
-                    raise RuntimeError("step_async() must be called before step_wait()")
-                A = self.agents_per_env
-                actions = self._actions.reshape(self.n_envs, A, 2)
-                self._actions = None
-                obs, rew, term, trunc, ainfo = self.core.step(actions)
-                self.last_infos = ainfo
-                self._ep_return += rew
-                self._ep_length += 1
-                done_env = trunc | term.any(axis=1)
-                n = self.num_envs
-                infos: list[dict[str, Any]] = [{} for _ in range(n)]
-                ended = np.flatnonzero(done_env)
-                if self.full_info:
-                    for s in range(n):
-                        infos[s] = self.core.agent_info(ainfo, s // A, s % A)
-                if ended.size:
-                    now = round(time.time() - self._t_start, 6)
-                    for b in ended.tolist():
-                        for j in range(A):
-                            s = b * A + j
-                            info = infos[s] or self.core.agent_info(ainfo, b, j)
-                            info["TimeLimit.truncated"] = not bool(term[b, j])
-                            info["terminal_observation"] = obs[b, j].copy()
-                            if self.monitor:
-                                info["episode"] = {"r": float(self._ep_return[b, j]),
-                                                   "l": int(self._ep_length[b]), "t": now}
-                            infos[s] = info
-                    r_obs, _ = self.core.reset(None, ended)
-                    obs = obs.copy()
-                    obs[ended] = r_obs
-                    self._ep_return[ended] = 0.0
-                    self._ep_length[ended] = 0
-                dones = np.repeat(done_env, A)
-                return (obs.reshape(n, -1), rew.reshape(n).astype(np.float32), dones, infos)
-
-            # -------------------------------------------------------------- attributes / methods
-            def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-                """``getattr`` on the (shared) template ParallelEnv, once per slot asked for."""
-                value = getattr(self.core.template, attr_name)
-                return [value for _ in self._get_indices(indices)]
-
-            def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-                """Set an attribute on the template ParallelEnv (shared by every environment)."""
-                setattr(self.core.template, attr_name, value)
-
-            def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-                """Call a method of the template ParallelEnv once; its result for each slot."""
-                result = getattr(self.core.template, method_name)(*method_args, **method_kwargs)
-                return [result for _ in self._get_indices(indices)]
-
-            def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
-                """True for SB3's ``Monitor`` when episode statistics are written (as the
-                adapter)."""
-                from stable_baselines3.common.monitor import Monitor
-
-                wrapped = self.monitor and issubclass(wrapper_class, Monitor)
-                return [wrapped for _ in self._get_indices(indices)]
-
-            def get_images(self) -> list[np.ndarray | None]:
-                return [None for _ in range(self.n_envs)]
-
-            def close(self) -> None:
-                pass
-
-            def _get_indices(self, indices):
-                if indices is None:
-                    return range(self.num_envs)
-                if isinstance(indices, int | np.integer):
-                    return [int(indices)]
-                return [int(i) for i in indices]
-
-
-    CarFormationVecEnv.__qualname__ = "CarFormationVecEnv"  # pickles as vector.CarFormationVecEnv
-    _SB3_CLASS = CarFormationVecEnv
-    return CarFormationVecEnv
-
-
-def __getattr__(name: str) -> Any:
-    if name == "CarFormationVecEnv":
-        return _sb3_vec_env_class()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def sb3_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
-                render_mode: str | None, monitor: bool):
-    """A ``training.vec_env`` backend factory: ``register_backend("batched", sb3_backend)``."""
-    if render_mode is not None:
-        raise ValueError("the batched VecEnv does not render; use backend='python' to render")
-    venv = _sb3_vec_env_class()(n_envs, env_kwargs, monitor=monitor)
-    if seed is not None:
-        venv.seed(seed)
-    return venv
 
 
 def make_vector_env(num_envs: int = 1, **kwargs: Any) -> CarFormationVectorEnv:

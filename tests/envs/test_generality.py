@@ -111,7 +111,7 @@ def test_robot_neighbour_masks_match_world_dense_and_sparse(n):
     pos = env.world_state.robots[:, :2]
     d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(d, np.inf)
-    lo = env.observation_space("robot_1").shape[0] - 6 * k - 3 - 2  # robots block start
+    lo = env._layout.slices()["robots"].start
     for a in env.agents:
         i = env.agent_name_mapping[a]
         expect = min(k, int(np.sum(d[i] <= 2.0)))
@@ -181,7 +181,7 @@ def test_switching_on_tightens_at_obstacles(formations, n):
         assert not any(i["collision"] for i in info.values())
         assert max(i["formation_error"] for i in info.values()) < 0.5
         # the one-hot mode block of the observation names the info's mode
-        mode_block = obs["robot_1"][-len(formations) - 2:-2]
+        mode_block = obs["robot_1"][env._layout.slices()["mode"]]
         assert formations[int(np.argmax(mode_block))] == info["robot_1"]["formation_mode"]
 
     seen, _ = _mode_sequence(env, 160, check)
@@ -274,7 +274,9 @@ def test_obstacle_on_a_robot_start_is_reported_at_once():
     assert info["robot_1"]["obstacle_collision"] and info["robot_1"]["collision"]
     assert info["robot_1"]["nearest_obstacle_clearance"] < 0
     assert not info["robot_2"]["obstacle_collision"]
-    assert rew["robot_1"] <= -10.0  # the collision penalty
+    w = carformation_env.RewardWeights()
+    assert rew["robot_1"] <= -w.collision  # the collision penalty
+    assert info["robot_1"]["reward_collision"] == -w.collision
 
 
 def test_terminate_on_collision_removes_only_the_colliding_agent():

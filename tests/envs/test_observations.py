@@ -68,3 +68,42 @@ def test_mode_one_hot():
     robots[1, 0] = -1.0
     layout, obs, _ = _obs(robots, np.zeros((0, 3)), mode=2)
     np.testing.assert_array_equal(obs[:, layout.slices()["mode"]], [[0, 0, 1], [0, 0, 1]])
+
+
+def test_actuator_state_acceleration_plant_and_history_entries():
+    import math
+
+    import carformation_env
+
+    env = carformation_env.parallel_env(observe_plant=True, history_length=2,
+                                        actuator={"lag_time_constant": 0.2},
+                                        perturbation={"position": 0.2})
+    sl = env._layout.slices()
+    assert [n for n, _ in env._layout.entries][-4:] == ["lag_input", "acceleration", "plant",
+                                                         "history"]
+    assert sl["history"].stop - sl["history"].start == 8
+    obs, _ = env.reset(seed=1)
+    lim = np.asarray(env.scenario.actuator.limits)
+    past = []
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        W = env.world_state
+        past.insert(0, np.concatenate((W.lag.previous_input / lim, W.applied / lim), axis=1))
+        obs, *_ = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
+        W, ctl = env.world_state, env.control_info
+        for a, o in obs.items():
+            i = env.agent_name_mapping[a]
+            np.testing.assert_array_equal(o[sl["lag_input"]],
+                                          (W.lag.previous_input[i] / lim).astype(np.float32))
+            np.testing.assert_array_equal(o[sl["last_command"]],
+                                          (W.applied[i] / lim).astype(np.float32))
+            th = W.robots[i, 2]
+            ax, ay = ctl.acceleration[i]
+            body = [math.cos(th) * ax + math.sin(th) * ay, -math.sin(th) * ax + math.cos(th) * ay]
+            np.testing.assert_allclose(o[sl["acceleration"]], np.clip(body, -5, 5), rtol=1e-6,
+                                       atol=1e-7)
+            assert o[sl["plant"]][0] == np.float32(math.exp(-0.05 / 0.2))
+            hist = o[sl["history"]].reshape(2, 4)
+            for h in range(2):  # the steps before the last one, newest first; zeros before
+                want = past[h][i] if h < len(past) else np.zeros(4)
+                np.testing.assert_array_equal(hist[h], want.astype(np.float32))

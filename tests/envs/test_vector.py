@@ -101,11 +101,10 @@ sb3 = pytest.importorskip("stable_baselines3")
 
 
 def _python_and_batched(n_envs, kw, seed):
-    from carformation_env.envs.vector import sb3_backend
-    from training.vec_env import make_vec_env
+    from training.vec_env import BACKENDS, make_vec_env
 
     py = make_vec_env(n_envs, kw, seed=seed)
-    bt = sb3_backend(n_envs, dict(kw), seed, None, True)
+    bt = BACKENDS["batched"](n_envs, dict(kw), seed, None, True)
     return py, bt
 
 
@@ -145,9 +144,9 @@ def test_sb3_vecenv_under_vecnormalize_and_monitor_flags():
     from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from carformation_env.envs.vector import CarFormationVecEnv
+    from training.vec_env import BatchedVecEnv
 
-    inner = CarFormationVecEnv(2, dict(KW, max_episode_steps=4))
+    inner = BatchedVecEnv(2, dict(KW, max_episode_steps=4))
     assert inner.env_is_wrapped(Monitor) == [True] * 4
     assert inner.get_attr("n_robots") == [3] * 4
     venv = VecNormalize(inner)
@@ -156,7 +155,7 @@ def test_sb3_vecenv_under_vecnormalize_and_monitor_flags():
     for _ in range(4):
         _, _, done, infos = venv.step(np.zeros((4, 2), np.float32))
     assert done.all() and all("episode" in i for i in infos)
-    full = CarFormationVecEnv(1, dict(KW, max_episode_steps=4), full_info=True)
+    full = BatchedVecEnv(1, dict(KW, max_episode_steps=4), full_info=True)
     full.reset()
     _, _, _, infos = full.step(np.zeros((2, 2), np.float32))
     assert "formation_error" in infos[0] and inner.last_infos["collision"].shape == (2, 2)
@@ -176,17 +175,15 @@ def test_make_vec_does_not_import_sb3_or_torch():
     assert out.strip() == "[]"
 
 
-def test_sb3_vec_env_class_is_made_once_and_pickles_by_name():
-    pytest.importorskip("stable_baselines3")
-    import pickle
+def test_the_library_does_not_import_sb3():
+    import subprocess
+    import sys
 
-    from carformation_env.envs import vector
-
-    cls = vector.CarFormationVecEnv
-    assert cls is vector.CarFormationVecEnv and cls.__name__ == "CarFormationVecEnv"
-    assert pickle.loads(pickle.dumps(cls)) is cls
-    with pytest.raises(AttributeError, match="no_such_name"):
-        vector.no_such_name  # noqa: B018
+    code = ("import sys, carformation_env.envs.vector, carformation_env.envs.parallel\n"
+            "print(sorted(m for m in ('stable_baselines3', 'torch') if m in sys.modules))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "[]"
 
 
 def test_vector_rewards_and_mean_errors_equal_single_envs_bit_for_bit():

@@ -194,3 +194,30 @@ def test_variants_must_share_spaces():
         make_vec_env(1, SEEDED, variants=[{}, {"n_obstacles_observed": 1}])
     with pytest.raises(ValueError, match="variants"):
         make_vec_env(1, SEEDED, variants=[])
+
+
+@pytest.mark.parametrize("backend", ["python", "batched"])
+def test_staggered_resets_cut_each_first_episode_once_and_keep_the_trajectories(backend):
+    from training.vec_env import first_episode_lengths, make_vec_env
+
+    kw = dict(n_robots=3, max_episode_steps=12)
+    st = make_vec_env(3, kw, seed=4, backend=backend, stagger=True)
+    plain = make_vec_env(3, kw, seed=4, backend=backend)
+    lengths = first_episode_lengths([4, 5, 6], 12)
+    assert ((1 <= lengths) & (lengths <= 12)).all() and len(set(lengths.tolist())) > 1
+    o1, o2 = st.reset(), plain.reset()
+    np.testing.assert_array_equal(o1, o2)
+    ends: dict[int, list[int]] = {k: [] for k in range(3)}
+    for t in range(1, 31):
+        a = np.zeros((st.num_envs, 2), np.float32)
+        o1, _, d1, i1 = st.step(a)
+        o2, _, d2, _ = plain.step(a)
+        for k in range(3):
+            if d1[2 * k]:
+                ends[k].append(t)
+                assert i1[2 * k]["TimeLimit.truncated"] and i1[2 * k]["episode"]["l"] > 0
+        if t <= lengths.min():  # before the first cut both run the same episodes
+            np.testing.assert_array_equal(o1, o2)
+    for k in range(3):  # the first episode is cut at L_k, the later ones are full length
+        assert ends[k][0] == lengths[k]
+        assert all(b - a == 12 for a, b in zip(ends[k], ends[k][1:], strict=False))
