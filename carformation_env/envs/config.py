@@ -221,7 +221,7 @@ class EnvConfig:
 
     @classmethod
     def from_file(cls, path: str | Path) -> EnvConfig:
-        """Read a YAML (``.yaml``/``.yml``, needs PyYAML) or JSON file."""
+        """Read a YAML (``.yaml``/``.yml``) or JSON file."""
         return cls.from_dict(load_mapping(path))
 
     def to_dict(self) -> dict[str, Any]:
@@ -250,19 +250,29 @@ def load_mapping(path: str | Path) -> dict[str, Any]:
             p = shipped
     if not p.exists():
         raise FileNotFoundError(f"config file not found: {path}")
-    text = p.read_text()
-    if p.suffix.lower() in (".yaml", ".yml"):
-        try:
-            import yaml
-        except ImportError as e:  # pragma: no cover - depends on the install
-            raise ImportError(
-                'reading YAML needs PyYAML: pip install "carformation-env[config]"'
-            ) from e
-        data = yaml.safe_load(text)
-    elif p.suffix.lower() == ".json":
-        data = json.loads(text)
-    else:
+    if p.suffix.lower() not in (".yaml", ".yml", ".json"):
         raise ValueError(f"config file must end in .yaml, .yml or .json, got {p.name!r}")
+    data = _parse(p, p.read_text())
     if not isinstance(data, Mapping):
         raise ValueError(f"config file {p} must hold a mapping at the top level")
     return dict(data)
+
+
+def _parse(p: Path, text: str) -> Any:
+    """The data of a YAML or JSON file's text; a syntax error is a ``ValueError`` naming the
+    file and the line (PyYAML is a core dependency)."""
+    import yaml
+
+    if p.suffix.lower() == ".json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{p}: line {e.lineno}, column {e.colno}: invalid JSON: {e.msg}"
+                             ) from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        what = getattr(e, "problem", None) or str(e)
+        raise ValueError(f"{p}: {where}invalid YAML: {what}") from None
