@@ -5,7 +5,9 @@ respect to a dynamic environment" (see ``docs/model.md`` for the model and the e
 
 Entry points: :func:`parallel_env` (PettingZoo ParallelEnv), :func:`env` (PettingZoo AEC), and
 the Gymnasium id ``CarFormation-v0`` (one agent controlling every follower). Importing the package
-registers that id and does nothing else; the environment modules load on first use.
+registers that id and does nothing else; the environment modules load on first use, and so do
+subpackages reached as attributes (``carformation_env.envs.parallel``, whose docstring is the
+manual: ``help(carformation_env.envs.parallel)``).
 """
 
 from __future__ import annotations
@@ -34,12 +36,17 @@ __all__ = ["__version__", "ENV_IDS", "ActuatorParams", "VehicleParams", "registe
 
 
 def __getattr__(name: str) -> Any:  # PEP 562: load the env modules on first use
-    if name in _LAZY:
-        import importlib
+    import importlib
 
+    if name in _LAZY:
         value = getattr(importlib.import_module(_LAZY[name]), name)
         globals()[name] = value
         return value
+    if not name.startswith("_"):  # a submodule or subpackage: carformation_env.envs, ...
+        import importlib.util
+
+        if importlib.util.find_spec(f"{__name__}.{name}") is not None:
+            return importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module 'carformation_env' has no attribute {name!r}")
 
 

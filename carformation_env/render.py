@@ -25,9 +25,11 @@ instead (the largest scale at which the whole box fits, centred).
 Headless use: :meth:`Renderer.render_rgb` draws on an off-screen ``pygame.Surface`` and never
 initialises pygame's display, so it needs no display and sets no video driver. Only
 :meth:`Renderer.render_human` opens a window; on Linux with neither ``DISPLAY`` nor
-``WAYLAND_DISPLAY`` set it sets ``SDL_VIDEODRIVER=dummy`` (only if unset) so that the call
-still works, invisibly. Before importing pygame the module sets ``PYGAME_HIDE_SUPPORT_PROMPT=1``
-(only if unset) so that pygame prints no banner. Nothing else global is touched.
+``WAYLAND_DISPLAY`` set (and no ``SDL_VIDEODRIVER`` chosen by the user) it raises
+:class:`NoDisplayError` (:func:`check_display`; the environments check at construction with
+``render_mode="human"``): render headless with ``render_mode="rgb_array"``. The module never
+changes ``os.environ``; pygame's import banner is swallowed by redirecting stdout during the
+import.
 """
 
 from __future__ import annotations
@@ -39,7 +41,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["RenderFrame", "Renderer", "INSTALL_HINT", "COLORS"]
+__all__ = ["RenderFrame", "Renderer", "INSTALL_HINT", "COLORS", "NoDisplayError",
+           "check_display", "world_frame"]
 
 INSTALL_HINT = 'pygame is required for rendering: pip install "carformation-env[render]"'
 
@@ -99,12 +102,51 @@ class RenderFrame(NamedTuple):
 View = Any  # None | "follow" | (xmin, xmax, ymin, ymax)
 
 
+def world_frame(state: Any, slots: np.ndarray, vehicle: Any, mode_names: Any, *,
+                env: int | None = None, trails: np.ndarray | None = None,
+                collided: np.ndarray | None = None) -> RenderFrame:
+    """The :class:`RenderFrame` of a ``world.WorldState`` and the controller's ``slots``; of
+    environment ``env`` of a batched state (leading axis B) if given. Only reads."""
+    def pick(a: Any) -> Any:
+        return a if env is None else np.asarray(a)[env]
+
+    return RenderFrame(
+        robots=pick(state.robots), length=vehicle.length, width=vehicle.width,
+        wheelbase=vehicle.wheelbase,
+        obstacles=np.concatenate((pick(state.obstacle_positions),
+                                  pick(state.obstacle_radii)[:, None]), axis=1),
+        slots=pick(slots), trails=trails, mode_name=mode_names[int(pick(state.mode))],
+        time=float(pick(state.t)), collided=collided)
+
+
+class NoDisplayError(RuntimeError):
+    """``render_mode="human"`` without a display to open a window on."""
+
+
+def check_display() -> None:
+    """Raise :class:`NoDisplayError` on Linux when no display is available: neither ``DISPLAY``
+    nor ``WAYLAND_DISPLAY`` is set, and the user chose no ``SDL_VIDEODRIVER`` (setting it, e.g.
+    to ``dummy`` for an invisible window, is the user's decision; this module never sets it)."""
+    env = os.environ
+    if (sys.platform.startswith("linux") and not env.get("DISPLAY")
+            and not env.get("WAYLAND_DISPLAY") and not env.get("SDL_VIDEODRIVER")):
+        raise NoDisplayError(
+            'render_mode="human" needs a display, and neither DISPLAY nor WAYLAND_DISPLAY is '
+            'set. Render headless with render_mode="rgb_array" (frames as arrays; '
+            "gymnasium.wrappers.RecordVideo writes a video), or set SDL_VIDEODRIVER=dummy "
+            "yourself for an invisible window")
+
+
 def _import_pygame() -> Any:
-    """Import pygame on first use, with an install hint if it is missing."""
-    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+    """Import pygame on first use, with an install hint if it is missing; its banner (printed
+    unless ``PYGAME_HIDE_SUPPORT_PROMPT`` is set) is swallowed, ``os.environ`` left alone."""
+    import contextlib
+    import io
+
     try:
-        import pygame
-        import pygame.gfxdraw  # noqa: F401 - antialiased outlines
+        with contextlib.redirect_stdout(io.StringIO()):
+            import pygame
+            import pygame.gfxdraw  # noqa: F401 - antialiased outlines
     except ImportError as err:  # pragma: no cover - exercised via monkeypatched import
         raise ImportError(INSTALL_HINT) from err
     return pygame
@@ -325,13 +367,9 @@ class Renderer:
 
     def render_human(self, frame: RenderFrame, fps: float = 20.0) -> None:
         """Show the frame in a pygame window and wait to keep ``fps`` frames per second."""
+        if self._window is None:
+            check_display()
         pg = self._pygame()
-        if (
-            sys.platform.startswith("linux")
-            and not os.environ.get("DISPLAY")
-            and not os.environ.get("WAYLAND_DISPLAY")
-        ):
-            os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
         surf = self.draw(frame)
         if self._window is None:
             pg.display.init()

@@ -323,6 +323,9 @@ class Scenario:
                              f"switching thresholds, preset {self.preset!r} has {n_th}")
         _set(self, "dt", _real(o, "dt", self.dt, positive=True))
         _set(self, "duration", _real(o, "duration", self.duration, positive=True))
+        if self.dt > self.duration:
+            raise ValueError(f"{o}.dt ({self.dt} s) must not exceed {o}.duration "
+                             f"({self.duration} s)")
         if not isinstance(self.vehicle, VehicleParams):
             raise ValueError(f"{o}.vehicle must be a VehicleParams")
         if self.controller_vehicle is not None and not isinstance(self.controller_vehicle,

@@ -50,8 +50,8 @@ def test_constant_torque_policy_has_its_known_effort():
 
 
 def test_a_collision_is_counted():
-    # robot_1 starts inside an obstacle: every step of it is a collision (it stays alive)
-    env = {"n_robots": 3, "obstacles": [{"position": [-1.13, 1.13], "radius": 0.3}]}
+    # robot_1 starts 0.15 m from an obstacle (< R_o): every step is a collision (it stays alive)
+    env = {"n_robots": 3, "obstacles": [{"position": [-1.13, 1.58], "radius": 0.3}]}
     m = ev.run_episode(ZeroResidual(), env, seed=0, max_steps=3)
     assert m["collision_episode"] == 1 and m["collision_steps"] >= 1
 

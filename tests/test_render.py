@@ -156,19 +156,54 @@ def test_import_does_not_import_pygame():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
 
 
-def test_render_human_without_display_falls_back_to_dummy_driver():
+def test_render_human_without_display_is_a_clear_error_and_sets_no_variable():
+    # a fresh interpreter without DISPLAY/WAYLAND_DISPLAY/SDL_VIDEODRIVER (the test machine is
+    # headless anyway): the env refuses at construction, the renderer at the first draw, and
+    # os.environ is untouched (it used to get SDL_VIDEODRIVER=dummy, silently)
+    if not sys.platform.startswith("linux"):
+        pytest.skip("display detection is Linux only")
     code = (
-        "import numpy as np\n"
-        "from carformation_env.render import Renderer, RenderFrame\n"
+        "import os, numpy as np, pettingzoo, carformation_env\n"
+        "from carformation_env.render import NoDisplayError, Renderer, RenderFrame\n"
+        "Renderer(width=32, height=32).render_rgb(RenderFrame(np.zeros((1, 5)), 0.3, 0.2, 0.3))\n"
+        "before = dict(os.environ)  # after pygame's and pettingzoo's own imports\n"
+        "try:\n"
+        "    carformation_env.parallel_env(render_mode='human')\n"
+        "except NoDisplayError as e:\n"
+        "    assert 'rgb_array' in str(e) and 'DISPLAY' in str(e), e\n"
+        "else:\n"
+        "    raise SystemExit('no error')\n"
         "r = Renderer(width=64, height=48)\n"
-        "r.render_human(RenderFrame(np.zeros((1, 5)), 0.3, 0.2, 0.3), fps=0)\n"
-        "r.close()\n"
+        "try:\n"
+        "    r.render_human(RenderFrame(np.zeros((1, 5)), 0.3, 0.2, 0.3), fps=0)\n"
+        "except NoDisplayError:\n"
+        "    pass\n"
+        "else:\n"
+        "    raise SystemExit('no error')\n"
+        "assert dict(os.environ) == before, set(os.environ.items()) ^ set(before.items())\n"
     )
     env = {k: v for k, v in os.environ.items()
-           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER")}
-    if not sys.platform.startswith("linux"):
-        pytest.skip("the dummy-driver fallback is Linux only")
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=60, env=env)
+           if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER",
+                        "PYGAME_HIDE_SUPPORT_PROMPT")}
+    out = subprocess.run([sys.executable, "-c", code], timeout=60, env=env,
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr + out.stdout
+    assert "pygame" not in out.stdout  # the import banner is swallowed
+
+
+def test_no_display_is_detected_in_process(monkeypatch):
+    from carformation_env.render import NoDisplayError, check_display
+
+    monkeypatch.setattr(sys, "platform", "linux")
+    for k in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER"):
+        monkeypatch.delenv(k, raising=False)
+    with pytest.raises(NoDisplayError, match="rgb_array"):
+        check_display()
+    monkeypatch.setenv("DISPLAY", ":0")
+    check_display()  # a display: no error
+    monkeypatch.delenv("DISPLAY")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")  # the user's own choice of driver
+    check_display()
 
 
 @pytest.mark.skipif(not os.environ.get("DISPLAY"), reason="needs a display for a window")

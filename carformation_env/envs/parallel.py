@@ -98,6 +98,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -106,6 +107,7 @@ from pettingzoo import ParallelEnv
 
 from carformation_env import actuators, world
 from carformation_env.control import tracking
+from carformation_env.envs import checks
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
 from carformation_env.presets import get_preset
@@ -231,9 +233,14 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
             )
+        if render_mode == "human":
+            from carformation_env.render import check_display
+
+            check_display()
         self.render_mode = render_mode
         self.config = make_config(config, **kwargs)
         cfg = self.config
+        checks.check_config(cfg)
         sc = cfg.scenario
         self.scenario = sc
         self.n_robots = sc.n_robots
@@ -277,11 +284,23 @@ class CarFormationParallelEnv(ParallelEnv):
     # ---------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
         """The agent's observation Box (built once; the same object on every call)."""
-        return self._observation_spaces[agent]
+        try:
+            return self._observation_spaces[agent]
+        except KeyError:
+            raise checks.unknown_agent(agent, self.possible_agents) from None
 
     def action_space(self, agent: str) -> spaces.Box:
         """The agent's action Box (built once; the same object on every call)."""
-        return self._action_spaces[agent]
+        try:
+            return self._action_spaces[agent]
+        except KeyError:
+            raise checks.unknown_agent(agent, self.possible_agents) from None
+
+    @property
+    def observation_layout(self) -> Mapping[str, slice]:
+        """The observation's entries as named slices, read-only: ``obs[layout["speed"]]``
+        (names and widths from ``envs/observations.py``'s layout, in order)."""
+        return MappingProxyType(self._layout.slices())
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -292,6 +311,7 @@ class CarFormationParallelEnv(ParallelEnv):
 
     # ---------------------------------------------------------------- reset / step
     def reset(self, seed: int | None = None, options: dict | None = None):
+        seed = checks.validate_seed(seed)
         if seed is not None or self._rng is None:
             self._rng = np.random.default_rng(seed)
         self._world = world.reset(self.scenario, self._rng)
@@ -327,6 +347,7 @@ class CarFormationParallelEnv(ParallelEnv):
             self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in self.agents),
                                           dtype=np.int64, count=len(self.agents))
         rows = self._live_rows
+        checks.check_action_dtypes(self.agents, [actions[k] for k in self.agents])
         try:
             a = np.asarray([actions[k] for k in self.agents], dtype=np.float64)
         except (ValueError, TypeError):
@@ -482,22 +503,11 @@ class CarFormationParallelEnv(ParallelEnv):
 
     # ---------------------------------------------------------------- rendering
     def _frame(self):
-        from carformation_env.render import RenderFrame
+        from carformation_env.render import world_frame
 
-        W = self._world
-        v = self.scenario.vehicle
-        return RenderFrame(
-            robots=W.robots,
-            length=v.length,
-            width=v.width,
-            wheelbase=v.wheelbase,
-            obstacles=_obstacle_array(W),
-            slots=self._ctl.slot,
-            trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
-            mode_name=self._mode_names[int(W.mode)],
-            time=float(W.t),
-            collided=self._collided,
-        )
+        return world_frame(self._world, self._ctl.slot, self.scenario.vehicle, self._mode_names,
+                           trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
+                           collided=self._collided)
 
     def render(self):
         if self.render_mode is None:

@@ -38,6 +38,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from carformation_env.envs.checks import check_action_dtypes, validate_seed
 from carformation_env.envs.parallel import CarFormationParallelEnv
 
 __all__ = ["CarFormationEnv"]
@@ -59,8 +60,15 @@ class CarFormationEnv(gym.Env):
                                             dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2 * n,), dtype=np.float32)
 
+    @property
+    def observation_layout(self):
+        """Named slices (read-only mapping) of one agent's block of the observation, as the
+        ParallelEnv's; agent k's block is ``obs[k * D:(k + 1) * D]``, D the per-agent size.
+        Through ``gym.make``'s wrappers: ``env.unwrapped.observation_layout``."""
+        return self.par.observation_layout
+
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=validate_seed(seed))
         self.par._rng = self.np_random  # one RNG per env: the Gymnasium one
         obs, infos = self.par.reset(seed=None, options=options)
         return self._join(obs), {"agents": infos}
@@ -69,6 +77,9 @@ class CarFormationEnv(gym.Env):
         return np.concatenate([obs[a] for a in self.agent_names])
 
     def step(self, action):
+        if self.par._world is None:
+            raise RuntimeError("call reset() first (step() before the first reset())")
+        check_action_dtypes(["the joint action of " + ", ".join(self.agent_names)], [action])
         a = np.asarray(action, dtype=np.float64)
         if a.shape != self.action_space.shape:
             raise ValueError(

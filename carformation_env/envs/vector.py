@@ -75,6 +75,7 @@ import numpy as np
 from gymnasium import spaces
 
 from carformation_env import batched, world
+from carformation_env.envs import checks
 from carformation_env.envs.parallel import (
     CarFormationParallelEnv,
     actions_to_command,
@@ -284,12 +285,14 @@ except ImportError:  # pragma: no cover - gymnasium < 1.1 has no AutoresetMode
 class CarFormationVectorEnv(VectorEnv):
     """``num_envs`` ``CarFormation-v0`` environments as one Gymnasium ``VectorEnv``."""
 
-    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP,
+                "render_fps": 20}
 
     def __init__(self, num_envs: int = 1, *, autoreset_mode: Any = None,
                  render_mode: str | None = None, config: Any = None, **kwargs: Any):
-        if render_mode is not None:
-            raise ValueError("CarFormationVectorEnv does not render; use the single env")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"CarFormationVectorEnv renders only render_mode='rgb_array' (a "
+                             f"frame per environment), got {render_mode!r}")
         self.core = BatchedCore(num_envs, config=config, **kwargs)
         self.num_envs = self.core.num_envs
         mode = AutoresetMode.NEXT_STEP if autoreset_mode is None else AutoresetMode(
@@ -298,7 +301,9 @@ class CarFormationVectorEnv(VectorEnv):
             raise ValueError(f"autoreset_mode must be NEXT_STEP or SAME_STEP, got {mode}")
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
         self.autoreset_mode = mode
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._renderer: Any = None
+        self._collided: np.ndarray | None = None
         A = self.core.n_agents
         o = self.core.single_observation_space
         self.agent_names = list(self.core.possible_agents)
@@ -310,8 +315,15 @@ class CarFormationVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
 
+    @property
+    def observation_layout(self):
+        """Named slices of one agent's block of a sub-environment's observation (as the
+        single env's ``observation_layout``)."""
+        return self.core.template.observation_layout
+
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
         B = self.num_envs
+        seed = checks.validate_seeds(seed)
         if isinstance(seed, int | np.integer):
             super().reset(seed=int(seed))
             seeds = [int(seed) + k for k in range(B)]
@@ -327,19 +339,22 @@ class CarFormationVectorEnv(VectorEnv):
             if mask.shape != (B,):
                 raise ValueError(f"options['reset_mask'] must be ({B},) bool, got {mask.shape}")
             idx = np.flatnonzero(mask)
-            obs, _ = self.core.reset([seeds[i] for i in idx], idx)
+            obs, n_clipped = self.core.reset([seeds[i] for i in idx], idx)
             self._obs = self._obs.copy()
             self._obs[idx] = obs.reshape(idx.size, -1)
             self._autoreset[idx] = False
         else:
-            obs, _ = self.core.reset(seeds)
+            idx = np.arange(B)
+            obs, n_clipped = self.core.reset(seeds)
             self._obs = obs.reshape(B, -1)
             self._autoreset[:] = False
-        return self._obs.copy(), {}
+        return self._obs.copy(), _reset_info(self.core, idx, n_clipped)
 
     def step(self, actions):
         B = self.num_envs
         a = np.asarray(actions)
+        if a.dtype.kind in "bc":
+            checks.check_action_dtypes(["the actions of every agent"], [a])
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         obs, rew, term, trunc, ainfo = self.core.step(a.reshape(B, self.core.n_agents, 2))
@@ -352,6 +367,7 @@ class CarFormationVectorEnv(VectorEnv):
         terminated = term.any(axis=1)
         truncated = trunc & ~terminated
         info = _env_info(ainfo)
+        self._collided = ainfo["collision"]
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             idx = np.flatnonzero(self._autoreset)
             if idx.size:
@@ -374,6 +390,50 @@ class CarFormationVectorEnv(VectorEnv):
                 obs[idx] = r_obs.reshape(idx.size, -1)
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, info
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """With ``render_mode="rgb_array"``: one uint8 H x W x 3 frame per environment (as
+        Gymnasium's vector envs), drawn as the single env draws (without trails)."""
+        if self.render_mode is None:
+            return None
+        if self.core.world is None:
+            raise RuntimeError("call reset() before render()")
+        from carformation_env.render import Renderer, world_frame
+
+        if self._renderer is None:
+            self._renderer = Renderer()
+        core = self.core
+        frames = []
+        for b in range(self.num_envs):
+            collided = None
+            if self._collided is not None:
+                collided = np.zeros(core.template.n_robots, dtype=bool)
+                collided[core.rows] = self._collided[b]
+            frames.append(self._renderer.render_rgb(world_frame(
+                core.world, core.ctl.slot, core.scenario.vehicle, core.mode_names, env=b,
+                collided=collided)))
+        return tuple(frames)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def _reset_info(core: BatchedCore, idx: np.ndarray, n_clipped: np.ndarray) -> dict[str, Any]:
+    """The infos of ``reset()``: for each environment, its formation mode (index into
+    ``mode_names``) and clipped-entry count, per environment ``(B,)`` and per agent
+    ``(B, A)`` under ``agents``, with Gymnasium's masks ``_key`` of the environments reset."""
+    B, A = core.num_envs, core.n_agents
+    mask = np.zeros(B, dtype=bool)
+    mask[idx] = True
+    clipped = np.zeros(B, dtype=np.int64)
+    clipped[idx] = n_clipped
+    mode = np.where(mask, core.world.mode, 0)
+    per_agent = {"formation_mode": np.repeat(mode[:, None], A, axis=1),
+                 "obs_clipped": np.repeat(clipped[:, None], A, axis=1)}
+    return {"formation_mode": mode, "obs_clipped": clipped, "agents": per_agent,
+            "_formation_mode": mask, "_obs_clipped": mask.copy(), "_agents": mask.copy()}
 
 
 def _env_info(ainfo: dict) -> dict[str, Any]:

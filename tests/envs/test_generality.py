@@ -212,8 +212,11 @@ def test_unknown_formation_is_a_clear_error():
 _RNG = np.random.default_rng(0)
 _MANY = [{"position": [float(x), float(y)], "radius": 0.3}
          for x, y in zip(_RNG.uniform(5, 40, 35), _RNG.uniform(-6, 6, 35), strict=True)]
-# robot_1's start in the 7-robot arrowhead: 1.6 m at 135 deg from the leader at the origin
+# robot_1's start in the 7-robot arrowhead: 1.6 m at 135 deg from the leader at the origin; an
+# obstacle 0.45 m to its left (r = 0.3 m) is in collision (clearance 0.15 m < R_o = 0.2 m) without
+# overlapping its body (0.35 m from the body's side); one on a start is an error (test_errors)
 _R1 = [-1.6 / np.sqrt(2), 1.6 / np.sqrt(2)]
+_BESIDE_R1 = [_R1[0], _R1[1] + 0.45]
 OBSTACLES = {
     "none": dict(obstacles=[]),
     "one": dict(obstacles=[{"position": [3.0, 0.1], "radius": 0.3}]),
@@ -221,9 +224,9 @@ OBSTACLES = {
     "overlapping": dict(obstacles=[{"position": [3.0, 0.1], "radius": 0.5},
                                    {"position": [3.2, 0.2], "radius": 0.5},
                                    {"position": [3.0, 0.1], "radius": 0.3}]),
-    "on_robot_1_start": dict(obstacles=[{"position": _R1, "radius": 0.3}]),
-    "on_leader_start": dict(obstacles=[{"position": [0.0, 0.0], "radius": 0.3}]),
-    "covering_everyone": dict(obstacles=[{"position": [0.0, 0.0], "radius": 10.0}]),
+    "beside_robot_1_start": dict(obstacles=[{"position": _BESIDE_R1, "radius": 0.3}]),
+    "beside_leader_start": dict(obstacles=[{"position": [0.0, -0.45], "radius": 0.3}]),
+    "beside_everyone": dict(obstacles=[{"position": [0.0, -14.0], "radius": 10.0}]),
     "moving_slow": dict(obstacles=[{"position": [4.0, -2.0], "radius": 0.3,
                                     "velocity": [0.0, 0.2]}]),
     "moving_fast": dict(obstacles=[{"position": [3.0, -12.0], "radius": 0.3,
@@ -267,19 +270,19 @@ def test_obstacle_layouts(layout, n):
 
 
 def test_obstacle_on_a_robot_start_is_reported_at_once():
-    kw = OBSTACLES["on_robot_1_start"]
+    kw = OBSTACLES["beside_robot_1_start"]
     env = carformation_env.parallel_env(n_robots=7, **kw)
     env.reset(seed=0)
     _, rew, _, _, info = env.step(_zero(env))
     assert info["robot_1"]["obstacle_collision"] and info["robot_1"]["collision"]
-    assert info["robot_1"]["nearest_obstacle_clearance"] < 0
+    assert info["robot_1"]["nearest_obstacle_clearance"] < 0.2  # R_o
     assert not info["robot_2"]["obstacle_collision"]
     assert rew["robot_1"] <= -10.0  # the collision penalty
 
 
 def test_terminate_on_collision_removes_only_the_colliding_agent():
     env = carformation_env.parallel_env(n_robots=7, terminate_on_collision=True,
-                                        **OBSTACLES["on_robot_1_start"])
+                                        **OBSTACLES["beside_robot_1_start"])
     env.reset(seed=0)
     _, _, term, trunc, _ = env.step(_zero(env))
     assert term["robot_1"] and not any(v for a, v in term.items() if a != "robot_1")
@@ -437,7 +440,7 @@ def test_truncation_at_max_episode_steps(steps):
 
 
 @pytest.mark.parametrize("duration, dt, expect", [(2.0, 0.05, 40), (1.0, 0.1, 10),
-                                                  (0.01, 0.05, 1)])
+                                                  (0.05, 0.05, 1)])  # dt > duration: an error
 def test_truncation_from_duration(duration, dt, expect):
     env = carformation_env.parallel_env(n_robots=3, duration=duration, dt=dt)
     env.reset(seed=0)
@@ -464,7 +467,7 @@ CHECK_CONFIGS = {
     "saturated_noise": dict(n_robots=4, residual_base="saturated",
                             sensor_noise={"position": 0.05}),
     "sparse66": dict(n_robots=66, obstacles=[], max_episode_steps=30),
-    "terminate": dict(n_robots=9, terminate_on_collision=True, **OBSTACLES["on_robot_1_start"]),
+    "terminate": dict(n_robots=9, terminate_on_collision=True, **OBSTACLES["beside_robot_1_start"]),
     "no_sensing_blocks": dict(n_obstacles_observed=0, n_robots_observed=0,
                               formations=["convoy"], initial_formation="convoy"),
 }

@@ -114,8 +114,8 @@ def test_sb3_vecenv_equals_the_python_backend(terminate):
     kw = dict(KW, max_episode_steps=5)
     if terminate == "saturated":  # residual on the saturated base, lag 0.2 s: mostly saturated
         kw = dict(kw, residual_base="saturated", actuator={"lag_time_constant": 0.2})
-    elif terminate:  # robot_1 starts inside an obstacle: terminated on the first step
-        kw = dict(n_robots=3, obstacles=[{"position": [-1.13, 1.13], "radius": 0.3}],
+    elif terminate:  # robot_1 starts 0.15 m from an obstacle (< R_o): terminated on the first step
+        kw = dict(n_robots=3, obstacles=[{"position": [-1.13, 1.58], "radius": 0.3}],
                   terminate_on_collision=True, max_episode_steps=50)
     py, bt = _python_and_batched(2, kw, 3)
     assert bt.num_envs == py.num_envs == 4 and bt.agents_per_env == py.agents_per_env

@@ -89,8 +89,8 @@ def test_truncation_flags_terminal_observation_and_autoreset():
 
 
 def test_agent_terminated_mid_episode_ends_env_for_all_slots():
-    # robot_1 starts inside an obstacle: it collides on the first step and is terminated.
-    kw = dict(n_robots=3, obstacles=[{"position": [-1.13, 1.13], "radius": 0.3}],
+    # robot_1 starts 0.15 m from an obstacle (< R_o): collides on the first step, terminated
+    kw = dict(n_robots=3, obstacles=[{"position": [-1.13, 1.58], "radius": 0.3}],
               terminate_on_collision=True, max_episode_steps=50)
     venv = make_vec_env(2, kw)
     venv.seed(0)
