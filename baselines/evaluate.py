@@ -51,6 +51,7 @@ turned_past_90                1 if an agent turned more than 90 deg from the pat
 The interval is Student's t: mean +- t(0.975, n-1) s / sqrt(n) over the n episodes (seeds) of a
 scenario (over all episodes for the "all" row; scenarios differ, so read that row as a summary).
 Deterministic scenarios (the plain paper run) give n identical episodes and a zero-width interval.
+With one seed (n = 1) there is no interval: the tables print ``n/a``.
 """
 
 from __future__ import annotations
@@ -294,7 +295,8 @@ def markdown_table(results: dict[str, Any]) -> str:
         cells = []
         for key, _, d in _SHOWN:
             c = row[key]
-            cells.append(f"{c['mean']:.{d}f} [{c['low']:.{d}f}, {c['high']:.{d}f}]")
+            ci = f"[{c['low']:.{d}f}, {c['high']:.{d}f}]" if c["n"] > 1 else "[n/a]"
+            cells.append(f"{c['mean']:.{d}f} {ci}")
         lines.append(f"| {name} | {row[_SHOWN[0][0]]['n']} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -352,8 +354,8 @@ def compare(a: dict[str, Any], b: dict[str, Any],
             vb = np.array([p[1][m] for p in ps])
             d = t_interval(vb - va)
             rel = (f"{100 * d['mean'] / va.mean():+.0f}%" if va.mean() != 0 else "n/a")
-            cells.append(f"{va.mean():.3g} -> {vb.mean():.3g} ({rel}; "
-                         f"[{d['low']:+.3g}, {d['high']:+.3g}])")
+            ci = f"[{d['low']:+.3g}, {d['high']:+.3g}]" if d["n"] > 1 else "n/a"
+            cells.append(f"{va.mean():.3g} -> {vb.mean():.3g} ({rel}; {ci})")
         lines.append(f"| {name} | {len(ps)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
@@ -408,11 +410,17 @@ def main(argv: list[str] | None = None) -> int:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", help="scripted, zero, random, lagcomp:K or a model .zip")
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
-    ap.add_argument("--seeds", default="0-9", type=parse_seeds)
+    ap.add_argument("--seeds", default="0-9", type=parse_seeds,
+                    help=f"evaluation seeds: a range, a list or both (0-9, 0,3,5, 0-4,7; "
+                         f"default 0-9); evaluation seed s resets the env with 10^9 + s "
+                         f"(EVAL_SEED_BASE = {EVAL_SEED_BASE}), above every training seed")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--mode", choices=("residual", "torque", "acceleration"),
                     help="action mode (default: the policy's, else residual)")
-    ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
+    ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios "
+                    "(default: all); " + "; ".join(
+                        f"suite {k}: {', '.join(e['name'] for e in v)}"
+                        for k, v in SUITES.items()))
     ap.add_argument("--max-steps", type=int, help="cap every episode at this many steps")
     ap.add_argument("--policy-seed", type=int, default=0, help="seed of the random policy")
     ap.add_argument("--no-plot", action="store_true")
@@ -432,7 +440,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.policy is None:
         ap.error("--policy is required (unless --compare)")
     set_torch_threads(args.torch_threads)
-    policy = make_policy(args.policy, seed=args.policy_seed)
+    if args.policy.endswith(".zip") and not Path(args.policy).is_file():
+        ap.error(f"--policy {args.policy}: no such file (a saved model .zip)")
+    try:
+        policy = make_policy(args.policy, seed=args.policy_seed)
+    except ValueError as e:
+        ap.error(f"--policy: {e}")
     if args.mode and policy.action_mode and args.mode != policy.action_mode:
         raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")
     entries = select_entries(args.suite, args.scenarios)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -145,6 +146,20 @@ def save_trajectory(log: dict[str, Any], path: Path) -> None:
     np.savez_compressed(path, **{k: log[k] for k in TRAJECTORY_KEYS})
 
 
+def video_progress(step: int = 10) -> Callable[[int, int], None]:
+    """A ``make_video`` progress callback printing ``video: 10% (42/420 frames)`` every
+    ``step`` percent (the video takes about a minute)."""
+    shown = [-1]
+
+    def report(done: int, total: int) -> None:
+        pct = 100 * done // max(total, 1)
+        if pct // step > shown[0] or done == total:
+            shown[0] = pct // step
+            print(f"video: {pct}% ({done}/{total} frames)", flush=True)
+
+    return report
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m baselines.paper_run",
@@ -178,9 +193,11 @@ def main(argv: list[str] | None = None) -> int:
             plots = None
         if plots is not None and hasattr(plots, "make_figures") and hasattr(plots, "make_video"):
             try:
+                print("writing figures 4-8 ...", flush=True)
                 figs = plots.make_figures(npz, args.out)
                 print("figures:", ", ".join(str(f) for f in figs))
-                video = plots.make_video(npz, args.out / "trajectory.mp4")
+                video = plots.make_video(npz, args.out / "trajectory.mp4",
+                                         progress=video_progress())
                 print("video:", video)
             except ImportError as exc:  # matplotlib / imageio / pygame missing
                 print(f"figures skipped: {exc}")

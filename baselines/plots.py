@@ -40,7 +40,7 @@ from __future__ import annotations
 import argparse
 import math
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -659,13 +659,15 @@ def make_video(
     height: int = 480,
     trail_seconds: float = 10.0,
     meters_visible: float | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
     """Render every ``every``-th step of the log through :class:`carformation_env.render.Renderer`
     (follow view, trails, slots, mode and time) into an mp4 at ``fps``.
 
     ``every=None`` picks real time (every = round(1 / (fps dt))). If ffmpeg (imageio-ffmpeg) is
     unavailable, a GIF is written next to ``out_path`` instead, with a warning, and its path is
-    returned. Returns the path written.
+    returned. ``progress(done, total)`` is called after each frame written. Returns the path
+    written.
     """
     log = load_trajectory(npz_path)
     try:
@@ -700,14 +702,21 @@ def make_video(
             warnings.warn(f"ffmpeg unavailable ({err}); writing a GIF to {gif} instead of {out}",
                           RuntimeWarning, stacklevel=2)
             out = gif
+    total = len(range(0, len(log["t"]), every))
+    frames = ((k + 1, renderer.render_rgb(f))
+              for k, f in enumerate(_frames(log, every, trail_seconds)))
     try:
         if writer is not None:
-            for frame in _frames(log, every, trail_seconds):
-                writer.append_data(renderer.render_rgb(frame))
+            for done, img in frames:
+                writer.append_data(img)
+                if progress is not None:
+                    progress(done, total)
         else:
             with iio3.imopen(out, "w", plugin="pillow") as gif_file:
-                for frame in _frames(log, every, trail_seconds):
-                    gif_file.write(renderer.render_rgb(frame), duration=1000.0 / fps, loop=0)
+                for done, img in frames:
+                    gif_file.write(img, duration=1000.0 / fps, loop=0)
+                    if progress is not None:
+                        progress(done, total)
     finally:
         if writer is not None:
             writer.close()

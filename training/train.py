@@ -19,6 +19,11 @@ statistics), ``config.yaml`` (the resolved config, overrides applied), ``command
 command), ``summary.json`` (timesteps, wall time, env-steps/s), ``checkpoints/`` (model,
 VecNormalize and, for SAC, replay-buffer checkpoints) and ``tb/`` (TensorBoard logs).
 
+The console shows where the run is written, the mean episode return (per agent) after each
+rollout in which episodes ended (at most every 10 s; SB3's own log needs ``verbose: 1``), and
+at the end where the model and the logs are. Without torch and stable-baselines3 the command
+exits with the extra to install (``training``).
+
 In residual mode the policy starts at zero output (``zero_init``): the mean layer of the action
 head has zero weights and bias, and the initial std is small (``log_std_init``, -2 for PPO), so
 the first rollout is the paper's controller plus small exploration noise.
@@ -35,6 +40,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from training import console
 
 __all__ = ["DEFAULTS", "load_config", "build_model", "zero_init_action_head", "main"]
 
@@ -232,6 +239,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parse_args(argv)
     cfg = resolve(args)
+    console.require_training_extra()
     import torch
     import yaml
     from stable_baselines3.common.callbacks import CheckpointCallback
@@ -244,6 +252,8 @@ def main(argv: list[str] | None = None) -> int:
     (out / "command.txt").write_text(
         "python -m training.train " + shlex.join(str(a) for a in argv) + "\n")
     (out / "config.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
+    print(f"training {cfg['algo']} ({cfg['mode']} mode, {cfg['timesteps']:,} agent-steps); "
+          f"writing to {out}", flush=True)
 
     venv = make_env(cfg, seed=cfg["seed"])
     algo_cls = _algo_class(cfg["algo"])
@@ -271,7 +281,7 @@ def main(argv: list[str] | None = None) -> int:
         model = build_model(cfg, venv, tensorboard_log=tb)
         reset = True
     remaining = cfg["timesteps"] - (0 if reset else model.num_timesteps)
-    callbacks = []
+    callbacks = [console.episode_return_printer()]
     if cfg["checkpoint_freq"]:
         callbacks.append(CheckpointCallback(
             save_freq=max(1, cfg["checkpoint_freq"] // venv.num_envs),
@@ -281,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
     start_steps = model.num_timesteps
     t0 = time.perf_counter()
     if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=callbacks or None,
+        model.learn(total_timesteps=remaining, callback=callbacks,
                     reset_num_timesteps=reset, progress_bar=bool(cfg["progress_bar"]),
                     tb_log_name=cfg["algo"].upper())
     wall = time.perf_counter() - t0
@@ -300,6 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
+    print(console.describe_outputs(out, vec_normalize=isinstance(venv, VecNormalize),
+                                   checkpoints=bool(cfg["checkpoint_freq"])))
     venv.close()
     return 0
 
