@@ -77,7 +77,14 @@ YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `resid
 `residual_base`, `acceleration_scale`, `leader_is_agent`, `rewards`, `terminate_on_collision`,
 `max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
-Unknown keys raise `ValueError` naming the key.
+Unknown keys raise `ValueError` naming the key. Checked at construction: every formation builder
+runs; a fixed obstacle overlapping a robot's body at its (unperturbed) start is a `ValueError`
+naming both; `dt > duration` is an error, `dt` above 5 actuator-lag time constants a warning;
+`render_mode="human"` without a display raises `render.NoDisplayError`. `reset(seed=...)` takes
+None or an int >= 0 (numpy integers too; booleans, floats and negatives raise); complex or
+boolean actions raise `TypeError` naming the agent; `action_space`/`observation_space` of an
+unknown agent raise `UnknownAgentError` (a KeyError and ValueError) listing the possible ones.
+`env.observation_layout`: the entries as a read-only mapping name -> slice.
 
 ## Version history
 
@@ -92,6 +99,9 @@ Unknown keys raise `ValueError` naming the key.
   (None) leave every run bit-identical to before.
 * v0, addition (issue 5): `residual_base` ("raw", the default and the behaviour before, or
   "saturated"; see *Action modes*).
+* v0, issue 13: the construction and argument checks of *Arguments* (an obstacle on a start,
+  `dt > duration`, bad seeds and complex actions were accepted before); `observation_layout`;
+  headless `"human"` rendering raises instead of drawing into an invisible window.
 """
 
 from __future__ import annotations

@@ -22,6 +22,8 @@ docstring is the full manual); this view adds only:
   info}}` only.
 
 `render_mode` is `"rgb_array"` or `"human"` as in the PettingZoo env; `RecordVideo` works.
+`observation_layout` (``env.unwrapped.observation_layout`` through ``gym.make``'s wrappers) names
+the slices of one agent's block; `step()` before `reset()` raises "call reset() first".
 
 ## Version history
 

@@ -46,7 +46,11 @@ observation and info in ``info["final_obs"]``/``info["final_info"]`` with the ma
 (or a list of seeds); ``options={"reset_mask": mask}`` resets only the masked environments.
 Infos are dicts of ``(B,)`` arrays: ``formation_error`` (mean over agents), ``collisions``,
 ``saturated`` (counts), ``formation_mode`` (index into ``mode_names``), ``time``, and
-``agents``: the per-agent arrays ``(B, A[, 2])``.
+``agents``: the per-agent arrays ``(B, A[, 2])``. ``reset()`` returns per-env infos:
+``formation_mode`` and ``obs_clipped`` ``(B,)`` (per agent ``(B, A)`` under ``agents``) with
+Gymnasium's masks ``_formation_mode``, ``_obs_clipped``, ``_agents`` (the environments reset).
+``render_mode="rgb_array"``: ``render()`` returns a tuple of B uint8 H x W x 3 frames, each the
+single env's picture without trails. ``observation_layout``: the per-agent named slices.
 
 ## CarFormationVecEnv (stable-baselines3)
 
@@ -64,6 +68,8 @@ stable-baselines3 nor torch.
 ## Version history
 
 * v0: initial release.
+* v0, issue 13: ``reset()`` infos (were ``{}``), ``render_mode="rgb_array"``,
+  ``observation_layout``; seeds checked as in the single env.
 """
 
 from __future__ import annotations
