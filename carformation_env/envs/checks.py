@@ -56,9 +56,9 @@ def check_action_dtypes(names: Sequence[str], values: Sequence[Any]) -> None:
     imaginary part with only a warning, and read booleans as 0 and 1)."""
     bad = {}
     for name, v in zip(names, values, strict=True):
-        kind = np.asarray(v).dtype.kind
-        if kind in "bc":
-            bad[name] = np.asarray(v).dtype.name
+        dtype = v.dtype if isinstance(v, np.ndarray) else np.asarray(v).dtype
+        if dtype.kind in "bc":
+            bad[name] = dtype.name
     if bad:
         raise TypeError(f"actions must be real numbers (float arrays of shape (2,)); "
                         f"complex or boolean for {bad}")

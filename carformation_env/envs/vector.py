@@ -360,7 +360,7 @@ class CarFormationVectorEnv(VectorEnv):
         B = self.num_envs
         a = np.asarray(actions)
         if a.dtype.kind in "bc":
-            checks.check_action_dtypes(["the actions of every agent"], [a])
+            checks.check_action_dtypes([", ".join(self.agent_names) + " (every env)"], [a])
         if a.shape != self.action_space.shape:
             raise ValueError(f"actions must have shape {self.action_space.shape}, got {a.shape}")
         obs, rew, term, trunc, ainfo = self.core.step(a.reshape(B, self.core.n_agents, 2))

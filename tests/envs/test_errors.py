@@ -104,7 +104,7 @@ def test_complex_and_boolean_actions_in_the_gymnasium_and_vector_envs(dtype):
         env.step(np.zeros(env.action_space.shape, dtype=dtype))
     venv = CarFormationVectorEnv(2, **SMALL)
     venv.reset(seed=0)
-    with pytest.raises(TypeError, match="real numbers"):
+    with pytest.raises(TypeError, match=r"real numbers.*robot_1, robot_2 \(every env\)"):
         venv.step(np.zeros(venv.action_space.shape, dtype=dtype))
 
 
