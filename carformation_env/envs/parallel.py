@@ -52,7 +52,7 @@ mode, the command the residual is added to (`base_command`, divided by the limit
 `residual_base`); the actuator state a residual needs (`lag_input`, the lag's input over the
 last step, beside `last_command`, its output) and the own measured acceleration; optionally the
 lag's pole exp(-dt/tau_f) (`observe_plant=True`) and the actuator state of the H steps before
-(`history_length=H`). `env.observation_layout` maps each entry's name to its slice. Values
+(`history_length=H`); `env.observation_layout` maps each entry's name to its slice. Values
 are clipped into the Box and the number of clipped entries is reported in
 `info["obs_clipped"]`; an observation never contains NaN.
 
@@ -64,16 +64,16 @@ Per agent i and step, the sum of five terms (`carformation_env.envs.rewards`; ea
 | term | value | default weight |
 |---|---|---|
 | `formation` | `-w * min(e_i, formation_cap)`, e_i the distance to the slot [m] | 1 /m, cap 5 m |
-| `collision` | `-w` on a step in any collision (body overlap, centre distance < R_R, obstacle clearance < R_o) | 6 |
+| `collision` | `-w` on a step in any collision (overlap, distance < R_R, clearance < R_o) | 6 |
 | `overlap` | `-w` on a step with body overlap (on top of `collision`) | 6 |
 | `effort` | `-w * |a_i|^2`, a_i the normalised action | 0 |
-| `residual_saturation` | `-w` when eq (13) scaled the command and would not have scaled the residual's base alone (`info["residual_saturated"]`) | 0 |
+| `residual_saturation` | `-w` when eq (13) scaled the command, not the base alone | 0 |
 
 `rewards={"formation": 1.0, "formation_cap": 5.0, "collision": 6.0, "overlap": 6.0,
 "effort": 0.0, "residual_saturation": 0.0}`. The formation term is linear and bounded, so a
 broken formation (e of 5-17 m) does not outweigh every nominal step, and a collision step costs
 more than the worst formation step. The saturation of the scripted command itself costs
-nothing (no action can avoid it). Per agent-step under the scripted controller the formation
+nothing (no action can avoid it); `info["residual_saturated"]` flags what the residual caused. Per agent-step under the scripted controller the formation
 term is about -0.08 on the paper run and -0.4 to -1.1 in the suite's harder scenarios (lag,
 mismatch, noise, placements), collisions add 0 to -0.33 (`docs/training.md`, *The reward*, has
 the table from `python -m baselines.reward_ranking`); episode returns rank fixed policies
@@ -104,7 +104,14 @@ YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `resid
 `leader_is_agent`, `rewards`, `terminate_on_collision`,
 `max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
-Unknown keys raise `ValueError` naming the key.
+Unknown keys raise `ValueError` naming the key. Checked at construction: every formation builder
+runs; a fixed obstacle overlapping a robot's body at its (unperturbed) start is a `ValueError`
+naming both; `dt > duration` is an error, `dt` above 5 actuator-lag time constants a warning;
+`render_mode="human"` without a display raises `render.NoDisplayError`. `reset(seed=...)` takes
+None or an int >= 0 (numpy integers too; booleans, floats and negatives raise); complex or
+boolean actions raise `TypeError` naming the agent; `action_space`/`observation_space` of an
+unknown agent raise `UnknownAgentError` (a KeyError and ValueError) listing the possible ones.
+`env.observation_layout`: the entries as a read-only mapping name -> slice.
 
 ## Version history
 
@@ -125,6 +132,9 @@ Unknown keys raise `ValueError` naming the key.
   and `acceleration` entries (observations are 4 entries longer) and the optional `plant` and
   `history`; `residual_base="lagcomp"` and `lagcomp_gain`; the reward terms and
   `residual_saturated` in `info`.
+* v0, issue 13: the construction and argument checks of *Arguments* (an obstacle on a start,
+  `dt > duration`, bad seeds and complex actions were accepted before); `observation_layout`;
+  headless `"human"` rendering raises instead of drawing into an invisible window.
 """
 
 from __future__ import annotations
@@ -132,6 +142,7 @@ from __future__ import annotations
 import copy
 import math
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -140,7 +151,7 @@ from pettingzoo import ParallelEnv
 
 from carformation_env import actuators, world
 from carformation_env.control import tracking
-from carformation_env.envs import rewards
+from carformation_env.envs import checks, rewards
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
 from carformation_env.presets import get_preset
@@ -343,9 +354,14 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
             )
+        if render_mode == "human":
+            from carformation_env.render import check_display
+
+            check_display()
         self.render_mode = render_mode
         self.config = make_config(config, **kwargs)
         cfg = self.config
+        checks.check_config(cfg)
         sc = cfg.scenario
         self.scenario = sc
         self.n_robots = sc.n_robots
@@ -393,17 +409,23 @@ class CarFormationParallelEnv(ParallelEnv):
     # ---------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
         """The agent's observation Box (built once; the same object on every call)."""
-        return self._observation_spaces[agent]
+        try:
+            return self._observation_spaces[agent]
+        except KeyError:
+            raise checks.unknown_agent(agent, self.possible_agents) from None
 
     def action_space(self, agent: str) -> spaces.Box:
         """The agent's action Box (built once; the same object on every call)."""
-        return self._action_spaces[agent]
+        try:
+            return self._action_spaces[agent]
+        except KeyError:
+            raise checks.unknown_agent(agent, self.possible_agents) from None
 
     @property
-    def observation_layout(self) -> dict[str, slice]:
-        """Each observation entry's name -> its slice of the observation vector (a new dict;
-        see *Observations* and ``envs/observations.py``)."""
-        return self._layout.slices()
+    def observation_layout(self) -> Mapping[str, slice]:
+        """The observation's entries as named slices, read-only: ``obs[layout["speed"]]``
+        (names and widths from ``envs/observations.py``'s layout, in order)."""
+        return MappingProxyType(self._layout.slices())
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -414,6 +436,7 @@ class CarFormationParallelEnv(ParallelEnv):
 
     # ---------------------------------------------------------------- reset / step
     def reset(self, seed: int | None = None, options: dict | None = None):
+        seed = checks.validate_seed(seed)
         if seed is not None or self._rng is None:
             self._rng = np.random.default_rng(seed)
         self._world = world.reset(self.scenario, self._rng)
@@ -453,6 +476,7 @@ class CarFormationParallelEnv(ParallelEnv):
             self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in self.agents),
                                           dtype=np.int64, count=len(self.agents))
         rows = self._live_rows
+        checks.check_action_dtypes(self.agents, [actions[k] for k in self.agents])
         try:
             a = np.asarray([actions[k] for k in self.agents], dtype=np.float64)
         except (ValueError, TypeError):
@@ -586,22 +610,11 @@ class CarFormationParallelEnv(ParallelEnv):
 
     # ---------------------------------------------------------------- rendering
     def _frame(self):
-        from carformation_env.render import RenderFrame
+        from carformation_env.render import world_frame
 
-        W = self._world
-        v = self.scenario.vehicle
-        return RenderFrame(
-            robots=W.robots,
-            length=v.length,
-            width=v.width,
-            wheelbase=v.wheelbase,
-            obstacles=_obstacle_array(W),
-            slots=self._ctl.slot,
-            trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
-            mode_name=self._mode_names[int(W.mode)],
-            time=float(W.t),
-            collided=self._collided,
-        )
+        return world_frame(self._world, self._ctl.slot, self.scenario.vehicle, self._mode_names,
+                           trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
+                           collided=self._collided)
 
     def render(self):
         if self.render_mode is None:
