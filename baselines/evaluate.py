@@ -66,12 +66,18 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["EVAL_SEED_BASE", "SUITES", "FAMILIES", "METRICS", "run_episode", "evaluate",
-           "summarize", "markdown_table", "plot", "compare", "parse_seeds", "select_entries",
-           "set_torch_threads", "t_interval", "main"]
+__all__ = ["EVAL_SEED_BASE", "VALIDATION_SEED_BASE", "SPLITS", "SUITES", "FAMILIES", "METRICS",
+           "run_batch", "run_episode", "evaluate", "summarize", "markdown_table", "plot",
+           "compare", "parse_seeds", "select_entries", "set_torch_threads", "t_interval", "main"]
 
 EVAL_SEED_BASE = 1_000_000_000
-"""Evaluation seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below it."""
+"""Evaluation (test) seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below
+it."""
+VALIDATION_SEED_BASE = 2_000_000_000
+"""Validation seed s resets the env with VALIDATION_SEED_BASE + s: the seeds on which
+checkpoints are chosen (``baselines.learning_curve``), apart from training and test seeds."""
+SPLITS = {"test": EVAL_SEED_BASE, "validation": VALIDATION_SEED_BASE}
+"""Seed bases of the evaluation splits."""
 
 _PERT = {"position": 0.1, "heading": 0.05}
 _TABLE1 = {"mass": 6.0, "inertia": 0.065}  # what the controller assumes (Table 1)
@@ -160,12 +166,14 @@ def t_interval(values: Sequence[float]) -> dict[str, float]:
     return {"mean": mean, "low": mean - half, "high": mean + half, "n": n}
 
 
-def scenario_kwargs(entry: dict[str, Any], seed: int) -> dict[str, Any]:
-    """The env keyword arguments of a suite entry for evaluation seed ``seed``."""
+def scenario_kwargs(entry: dict[str, Any], seed: int, base: int = EVAL_SEED_BASE
+                    ) -> dict[str, Any]:
+    """The env keyword arguments of a suite entry for seed ``seed`` of the split whose seeds
+    start at ``base`` (:data:`SPLITS`)."""
     kw = dict(entry.get("env", {}))
     fam = entry.get("family")
     if fam is not None:
-        rng = np.random.default_rng([EVAL_SEED_BASE, int(seed), zlib.crc32(fam.encode())])
+        rng = np.random.default_rng([int(base), int(seed), zlib.crc32(fam.encode())])
         kw.update(FAMILIES[fam](rng, **entry.get("family_kwargs", {})))
     return kw
 
@@ -174,64 +182,73 @@ def _wrap(a: np.ndarray) -> np.ndarray:
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
-def run_episode(policy: Any, env_kwargs: dict[str, Any], seed: int, mode: str = "residual",
-                max_steps: int | None = None) -> dict[str, float]:
-    """One episode of ``policy`` in ``parallel_env(action_mode=mode, **env_kwargs)`` reset with
-    ``seed``; returns the metrics of the module docstring."""
-    import carformation_env
+def run_batch(policy: Any, env_kwargs: dict[str, Any], seeds: Sequence[int],
+              mode: str = "residual", max_steps: int | None = None) -> list[dict[str, float]]:
+    """Episodes of ``policy`` in ``BatchedCore(len(seeds), action_mode=mode, **env_kwargs)``,
+    environment b reset with ``seeds[b]``, all stepped together (``policy.act_batch``); returns
+    each episode's metrics (the module docstring's table), in ``seeds`` order."""
     from carformation_env import world
     from carformation_env.control.paths import path_eval
+    from carformation_env.envs.vector import BatchedCore
 
     kw = dict(env_kwargs)
     if max_steps is not None:
         kw["max_episode_steps"] = int(max_steps)
-    env = carformation_env.parallel_env(action_mode=mode, **kw)
-    obs, _ = env.reset(seed=seed)
-    policy.reset(env, seed)
-    lim = np.asarray(env.scenario.actuator.limits, dtype=np.float64)
-    rows = np.array([env.agent_name_mapping[a] for a in env.possible_agents])
-    err2 = effort = 0.0
-    n = coll = overl = sat = 0
-    any_coll = any_overlap = False
-    min_sep = math.inf
-    leader2 = 0.0
+    core = BatchedCore(len(seeds), action_mode=mode, **kw)
+    obs, _ = core.reset([int(s) for s in seeds])
+    policy.reset_batch(core, seeds)
+    sc = core.scenario
+    lim = np.asarray(sc.actuator.limits, dtype=np.float64)
+    B, A = core.num_envs, core.n_agents
+    err2 = np.zeros(B)
+    effort = np.zeros(B)
+    coll = np.zeros(B)
+    overl = np.zeros(B)
+    sat = np.zeros(B)
+    min_sep = np.full(B, math.inf)
+    leader2 = np.zeros(B)
+    max_dev = np.zeros(B)
     steps = 0
-    max_dev = 0.0
-    while env.agents:
-        actions = policy.act(obs)
-        obs, _, _, _, infos = env.step(actions)
+    while True:
+        obs, _, term, trunc, info = core.step(policy.act_batch(obs, core))
         steps += 1
-        for info in infos.values():
-            err2 += info["formation_error"] ** 2
-            coll += info["collision"]
-            overl += info["body_overlap"]
-            sat += info["saturated"]
-            min_sep = min(min_sep, info["nearest_robot_distance"])
-            effort += float(np.sum((info["applied_command"] / lim) ** 2))
-            n += 1
-        any_coll |= any(i["collision"] for i in infos.values())
-        any_overlap |= any(i["body_overlap"] for i in infos.values())
-        W = env.world_state  # the leader and headings are not in the agents' infos
-        leader_slot = world.formation_slots(W, env.scenario)[0]
-        leader2 += float(np.sum((W.robots[0, :2] - leader_slot) ** 2))
-        v = path_eval(env.scenario.leader_path, W.t)[1]
-        dev = np.abs(_wrap(W.robots[rows, 2] - math.atan2(v[1], v[0])))
-        max_dev = max(max_dev, float(np.degrees(dev.max())) if dev.size else 0.0)
-    env.close()
-    n = max(n, 1)
-    return {
-        "rms_formation_error": math.sqrt(err2 / n),
-        "collision_steps": float(coll),
-        "collision_episode": float(any_coll),
-        "overlap_steps": float(overl),
-        "overlap_episode": float(any_overlap),
-        "min_separation": float(min_sep),
-        "saturated_fraction": sat / n,
-        "control_effort": effort / n,
-        "leader_tracking_error": math.sqrt(leader2 / max(steps, 1)),
-        "max_heading_deviation": max_dev,
-        "turned_past_90": float(max_dev > 90.0),
-    }
+        err2 += np.sum(info["formation_error"] ** 2, axis=1)
+        coll += info["collision"].sum(axis=1)
+        overl += info["body_overlap"].sum(axis=1)
+        sat += info["saturated"].sum(axis=1)
+        min_sep = np.minimum(min_sep, info["nearest_robot_distance"].min(axis=1))
+        effort += np.sum((info["applied_command"] / lim) ** 2, axis=(1, 2))
+        W = core.world  # the leader and headings are not in the agents' infos
+        leader_slot = world.formation_slots(W, sc)[:, 0]
+        leader2 += np.sum((W.robots[:, 0, :2] - leader_slot) ** 2, axis=-1)
+        v = path_eval(sc.leader_path, W.t)[1]  # (B, 2): the path's heading at each env's time
+        dev = np.abs(_wrap(W.robots[:, core.rows, 2] - np.arctan2(v[:, 1], v[:, 0])[:, None]))
+        max_dev = np.maximum(max_dev, np.degrees(dev.max(axis=1)) if A else 0.0)
+        if trunc.all() or term.any():
+            if not trunc.all():  # pragma: no cover - evaluation runs have no terminations
+                raise RuntimeError("an agent terminated: evaluate with terminate_on_collision "
+                                   "off")
+            break
+    n = max(steps * A, 1)
+    return [{
+        "rms_formation_error": math.sqrt(err2[b] / n),
+        "collision_steps": float(coll[b]),
+        "collision_episode": float(coll[b] > 0),
+        "overlap_steps": float(overl[b]),
+        "overlap_episode": float(overl[b] > 0),
+        "min_separation": float(min_sep[b]),
+        "saturated_fraction": float(sat[b] / n),
+        "control_effort": float(effort[b] / n),
+        "leader_tracking_error": math.sqrt(leader2[b] / max(steps, 1)),
+        "max_heading_deviation": float(max_dev[b]),
+        "turned_past_90": float(max_dev[b] > 90.0),
+    } for b in range(B)]
+
+
+def run_episode(policy: Any, env_kwargs: dict[str, Any], seed: int, mode: str = "residual",
+                max_steps: int | None = None) -> dict[str, float]:
+    """One episode of ``policy`` reset with ``seed``: :func:`run_batch` of one environment."""
+    return run_batch(policy, env_kwargs, [seed], mode=mode, max_steps=max_steps)[0]
 
 
 def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, float]]]:
@@ -246,26 +263,39 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
 
 def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
              seeds: Sequence[int] = range(10), mode: str | None = None,
-             max_steps: int | None = None, progress: bool = False) -> dict[str, Any]:
-    """Run ``policy`` over every scenario of ``suite`` x ``seeds``; see the module docstring."""
+             max_steps: int | None = None, progress: bool = False,
+             split: str = "test") -> dict[str, Any]:
+    """Run ``policy`` over every scenario of ``suite`` x ``seeds``; see the module docstring.
+
+    ``split`` is ``"test"`` (seed s runs as ``EVAL_SEED_BASE + s``) or ``"validation"``
+    (``VALIDATION_SEED_BASE + s``: for choosing checkpoints, never for the reported numbers).
+    A scenario's seeds run as one batch (a placement family's, whose seeds differ in their
+    obstacles, one at a time)."""
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
+    base = SPLITS[split]
     suite_name = suite if isinstance(suite, str) else "custom"
     entries = SUITES[suite] if isinstance(suite, str) else list(suite)
     mode = mode or getattr(policy, "action_mode", None) or "residual"
+    seeds = [int(s) for s in seeds]
     episodes = []
     for entry in entries:
-        for s in seeds:
-            kw = {**scenario_kwargs(entry, s), **getattr(policy, "env_overrides", {})}
-            m = run_episode(policy, kw, EVAL_SEED_BASE + int(s), mode=mode, max_steps=max_steps)
-            episodes.append({"scenario": entry["name"], "seed": int(s), "metrics": m})
-            if progress:
-                print(f"{entry['name']:>20s} seed {s}: rms {m['rms_formation_error']:.3f} m, "
-                      f"collisions {m['collision_steps']:.0f}", flush=True)
+        groups = [[s] for s in seeds] if entry.get("family") else [seeds]
+        for g in groups:
+            kw = {**scenario_kwargs(entry, g[0], base), **getattr(policy, "env_overrides", {})}
+            ms = run_batch(policy, kw, [base + s for s in g], mode=mode, max_steps=max_steps)
+            for s, m in zip(g, ms, strict=True):
+                episodes.append({"scenario": entry["name"], "seed": s, "metrics": m})
+                if progress:
+                    print(f"{entry['name']:>20s} seed {s}: rms {m['rms_formation_error']:.3f} m, "
+                          f"collisions {m['collision_steps']:.0f}", flush=True)
     return {
         "policy": getattr(policy, "name", type(policy).__name__),
         "mode": mode,
         "suite": suite_name,
-        "seeds": [int(s) for s in seeds],
-        "eval_seed_base": EVAL_SEED_BASE,
+        "seeds": seeds,
+        "split": split,
+        "eval_seed_base": base,
         "max_steps": max_steps,
         "interval": "95% Student t over episodes (seeds): mean +- t(0.975, n-1) s / sqrt(n)",
         "summary": summarize(episodes),
@@ -408,12 +438,16 @@ def main(argv: list[str] | None = None) -> int:
 
     ap = argparse.ArgumentParser(prog="python -m baselines.evaluate",
                                  description=__doc__.split("\n\n")[0])
-    ap.add_argument("--policy", help="scripted, zero, random, lagcomp:K or a model .zip")
+    ap.add_argument("--policy", help="scripted, zero, random, lagcomp:K, lowpass:ALPHA or a "
+                    "model .zip")
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--seeds", default="0-9", type=parse_seeds,
                     help=f"evaluation seeds: a range, a list or both (0-9, 0,3,5, 0-4,7; "
                          f"default 0-9); evaluation seed s resets the env with 10^9 + s "
                          f"(EVAL_SEED_BASE = {EVAL_SEED_BASE}), above every training seed")
+    ap.add_argument("--split", default="test", choices=sorted(SPLITS),
+                    help="test (default; seed s runs as 10^9 + s) or validation (2 x 10^9 + s: "
+                         "for choosing checkpoints)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--mode", choices=("residual", "torque", "acceleration"),
                     help="action mode (default: the policy's, else residual)")
@@ -450,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")
     entries = select_entries(args.suite, args.scenarios)
     results = evaluate(policy, entries, args.seeds, mode=args.mode, max_steps=args.max_steps,
-                       progress=True)
+                       progress=True, split=args.split)
     results["suite"] = args.suite if not args.scenarios else f"{args.suite}:{args.scenarios}"
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(results, indent=2))

@@ -9,7 +9,9 @@ Usage::
 ``RUN_DIR`` is what ``python -m training.train --out RUN_DIR`` wrote. Every checkpoint
 (``checkpoints/model_N_steps.zip``, with its VecNormalize statistics) and the final
 ``model.zip`` is evaluated over the suite x seeds with :func:`baselines.evaluate.evaluate`
-(held-out seeds: evaluation seed s is ``EVAL_SEED_BASE + s``), and so is the scripted
+(on the validation seeds by default, ``--split validation``: seed s is
+``VALIDATION_SEED_BASE + s``, apart from the training and the test seeds; pick the checkpoint
+there, and report it with ``baselines.evaluate`` on test seeds), and so is the scripted
 controller, once. Per checkpoint the suite's mean RMS formation error and collision steps
 (with 95% Student t intervals over all episodes) go into ``DIR/curve.json`` (each evaluation is
 cached there: a rerun evaluates only new checkpoints), and ``DIR/learning_curve.png`` shows
@@ -74,8 +76,8 @@ def _summary(results: dict[str, Any]) -> dict[str, dict[str, float]]:
 
 
 def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
-          max_steps: int | None = None, progress: bool = True, stride: int = 1
-          ) -> dict[str, Any]:
+          max_steps: int | None = None, progress: bool = True, stride: int = 1,
+          split: str = "validation") -> dict[str, Any]:
     """Evaluate the scripted controller and every checkpoint not yet in ``out/curve.json``."""
     from baselines.evaluate import SUITES, evaluate
     from baselines.policies import SB3Policy, make_policy
@@ -85,18 +87,19 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
     cache_path = out / "curve.json"
     entries = SUITES[suite] if entries is None else entries
     key = {"run": str(Path(run).resolve()), "seeds": [int(s) for s in seeds],
-           "scenarios": [e["name"] for e in entries], "max_steps": max_steps}
+           "scenarios": [e["name"] for e in entries], "max_steps": max_steps, "split": split}
     data = json.loads(cache_path.read_text()) if cache_path.exists() else {}
     if data.get("key") != key:
         data = {"key": key, "scripted": None, "points": {}}
     if data["scripted"] is None:
-        res = evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps)
+        res = evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps,
+                       split=split)
         data["scripted"] = _summary(res)
         cache_path.write_text(json.dumps(data, indent=2))
     for steps, path in checkpoints(run, stride):
         if str(steps) in data["points"]:
             continue
-        res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps)
+        res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps, split=split)
         data["points"][str(steps)] = {"path": str(path), **_summary(res)}
         cache_path.write_text(json.dumps(data, indent=2))
         if progress:
@@ -125,8 +128,9 @@ def plot(data: dict[str, Any], path: Path) -> Path:
     axes[0].set_xlabel("agent-steps [M]")
     pts = sorted((int(k), v) for k, v in data["points"].items())
     steps = np.array([0] + [k for k, _ in pts]) / 1e6
-    titles = {"rms_formation_error": "held-out RMS formation error [m]",
-              "collision_steps": "held-out collision agent-steps / episode"}
+    split = data["key"].get("split", "test")
+    titles = {"rms_formation_error": f"{split} RMS formation error [m]",
+              "collision_steps": f"{split} collision agent-steps / episode"}
     for ax, m in zip(axes[1:], CURVE_METRICS, strict=True):
         ref = data["scripted"][m]
         cells = [ref] + [v[m] for _, v in pts]  # step 0: the zero residual = scripted
@@ -142,7 +146,7 @@ def plot(data: dict[str, Any], path: Path) -> Path:
         ax.set_ylim(bottom=0)
     axes[1].legend(fontsize=8)
     k = data["key"]
-    fig.suptitle(f"{len(k['scenarios'])} scenarios x seeds {k['seeds']} (held out); "
+    fig.suptitle(f"{len(k['scenarios'])} scenarios x {split} seeds {k['seeds']}; "
                  "mean and 95% t interval over episodes", fontsize=9)
     path = Path(path)
     fig.savefig(path, dpi=100)
@@ -158,6 +162,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--replot", type=Path, metavar="CURVE_JSON",
                     help="only redraw the figure from a curve.json this command wrote")
     ap.add_argument("--seeds", default="0-1", type=parse_seeds)
+    ap.add_argument("--split", default="validation", choices=("validation", "test"),
+                    help="seeds to evaluate the checkpoints on (default validation: the split "
+                         "for choosing a checkpoint; report test numbers with evaluate)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--suite", default="default", choices=sorted(SUITES))
     ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios")
@@ -179,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"{args.run}: no checkpoints/model_N_steps.zip and no model.zip")
     entries = select_entries(args.suite, args.scenarios)
     data = curve(args.run, args.out, args.seeds, entries, args.suite, args.max_steps,
-                 stride=args.stride)
+                 stride=args.stride, split=args.split)
     print(plot(data, args.out / "learning_curve.png"))
     return 0
 

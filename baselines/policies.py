@@ -4,6 +4,8 @@ Every policy has::
 
     policy.reset(env, seed)                 # at the start of each episode (env: the ParallelEnv)
     actions = policy.act(observations)      # {agent: obs} -> {agent: (2,) float32 action}
+    policy.reset_batch(core, seeds)         # the same for B episodes at once (a BatchedCore),
+    actions = policy.act_batch(obs, core)   # (B, A, D) -> (B, A, 2); what evaluation uses
     policy.action_mode                      # the action mode it needs, or None (any)
 
 * :class:`ScriptedPolicy`: the paper's controller. In residual mode its action is zero (the
@@ -58,6 +60,21 @@ class Policy:
     def act(self, observations: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         raise NotImplementedError
 
+    def reset_batch(self, core: Any, seeds=None) -> None:
+        """At the start of a batch of episodes (``core``: a ``BatchedCore``)."""
+        self.core = core
+
+    def act_batch(self, obs: np.ndarray, core: Any) -> np.ndarray:
+        """Actions ``(B, A, 2)`` for the batch's observations ``(B, A, D)``. By default
+        :meth:`act` on each environment's agents (for policies that read only the
+        observation)."""
+        agents = core.possible_agents
+        out = np.empty(obs.shape[:2] + (2,), dtype=np.float32)
+        for b in range(obs.shape[0]):
+            acts = self.act({a: obs[b, j] for j, a in enumerate(agents)})
+            out[b] = np.stack([acts[a] for a in agents])
+        return out
+
 
 class ZeroResidual(Policy):
     """Zero action for every agent (in residual mode: exactly the paper's controller)."""
@@ -67,6 +84,9 @@ class ZeroResidual(Policy):
 
     def act(self, observations):
         return {a: np.zeros(2, dtype=np.float32) for a in observations}
+
+    def act_batch(self, obs, core):
+        return np.zeros(obs.shape[:2] + (2,), dtype=np.float32)
 
 
 class ScriptedPolicy(Policy):
@@ -86,6 +106,16 @@ class ScriptedPolicy(Policy):
         else:  # "acceleration": the env commands V = a * acceleration_scale
             rows = np.clip(env.control_info.V / env.config.acceleration_scale, -1, 1)
         return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
+
+    def act_batch(self, obs, core):
+        mode = core.config.action_mode
+        if mode == "residual":
+            return np.zeros(obs.shape[:2] + (2,), dtype=np.float32)
+        if mode == "torque":
+            rows = core.base[:, core.rows] / np.asarray(core.scenario.actuator.limits)
+        else:
+            rows = core.ctl.V[:, core.rows] / core.config.acceleration_scale
+        return np.clip(rows, -1, 1).astype(np.float32)
 
 
 class LagCompensation(ZeroResidual):
@@ -125,10 +155,20 @@ class LowPass(Policy):
 
     def reset(self, env: Any, seed: int | None = None) -> None:
         super().reset(env, seed)
+        self._bind(env)
+
+    def _bind(self, env: Any) -> None:
         sl = env.observation_layout
         self._base, self._applied = sl["base_command"], sl["last_command"]
         self._scale = np.asarray(env.scenario.actuator.limits) / np.asarray(
             env.config.residual_scale)
+
+    def reset_batch(self, core: Any, seeds=None) -> None:
+        super().reset_batch(core, seeds)
+        self._bind(core.template)
+
+    def act_batch(self, obs, core):
+        return self.act_array(obs)
 
     def act_array(self, obs: np.ndarray) -> np.ndarray:
         """Actions ``(..., 2)`` from observations ``(..., D)`` (normalised by the limits)."""
@@ -149,6 +189,9 @@ class RandomPolicy(Policy):
 
     def act(self, observations):
         return {a: self.rng.uniform(-1.0, 1.0, size=2).astype(np.float32) for a in observations}
+
+    def act_batch(self, obs, core):
+        return self.rng.uniform(-1.0, 1.0, size=obs.shape[:2] + (2,)).astype(np.float32)
 
 
 class SB3Policy(Policy):
@@ -173,9 +216,10 @@ class SB3Policy(Policy):
         train_env = (cfg.get("env") or {}) if cfg else {}
         self.env_overrides = {k: v for k, v in train_env.items() if k in INTERFACE_KEYS}
         algo = algo or (cfg.get("algo") if cfg else None)
-        classes = {"ppo": PPO, "sac": SAC}
         if algo is not None:
-            self.model = classes[algo].load(str(self.path), device="cpu")
+            from training.train import _algo_class
+
+            self.model = _algo_class(algo).load(str(self.path), device="cpu")
         else:
             last: Exception | None = None
             for cls in (PPO, SAC):
@@ -186,6 +230,9 @@ class SB3Policy(Policy):
                     last = e
             else:
                 raise ValueError(f"{path}: not a PPO or SAC model ({last})")
+        self.recurrent = algo == "recurrentppo"
+        self._lstm_state = None
+        self._starts = None
         self.obs_rms = None
         self.clip_obs = 10.0
         self.epsilon = 1e-8
@@ -226,6 +273,28 @@ class SB3Policy(Policy):
                              f"the env gives {batch.shape[1:]} (another env config?)")
         actions, _ = self.model.predict(self.normalize(batch), deterministic=self.deterministic)
         return {a: np.asarray(actions[i], dtype=np.float32) for i, a in enumerate(agents)}
+
+    def reset_batch(self, core: Any, seeds=None) -> None:
+        super().reset_batch(core, seeds)
+        self._lstm_state = None  # recurrent policies: a fresh memory per episode
+        self._starts = None
+
+    def act_batch(self, obs, core):
+        flat = obs.reshape(-1, obs.shape[-1]).astype(np.float32)
+        expected = self.model.observation_space.shape
+        if flat.shape[1:] != expected:
+            raise ValueError(f"{self.path}: the model expects observations of shape {expected}, "
+                             f"the env gives {flat.shape[1:]} (another env config?)")
+        if self.recurrent:
+            starts = np.ones(flat.shape[0], bool) if self._starts is None else self._starts
+            actions, self._lstm_state = self.model.predict(
+                self.normalize(flat), state=self._lstm_state, episode_start=starts,
+                deterministic=self.deterministic)
+            self._starts = np.zeros(flat.shape[0], bool)
+        else:
+            actions, _ = self.model.predict(self.normalize(flat),
+                                            deterministic=self.deterministic)
+        return np.asarray(actions, dtype=np.float32).reshape(obs.shape[:2] + (2,))
 
 
 def make_policy(spec: str, seed: int = 0) -> Policy:

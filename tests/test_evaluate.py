@@ -9,13 +9,21 @@ import pytest
 
 import carformation_env
 from baselines import evaluate as ev
-from baselines.policies import RandomPolicy, SB3Policy, ScriptedPolicy, ZeroResidual, make_policy
+from baselines.policies import (
+    Policy,
+    RandomPolicy,
+    SB3Policy,
+    ScriptedPolicy,
+    ZeroResidual,
+    make_policy,
+)
 
 IN_FORMATION = {"name": "in_formation", "env": {"n_robots": 3, "obstacles": []}}
 
 
-class Constant:
-    """A policy with a known constant action (and so a known control effort)."""
+class Constant(Policy):
+    """A policy with a known constant action (and so a known control effort); the batched
+    evaluation calls it through ``Policy.act_batch``'s per-environment default."""
 
     action_mode = "torque"
     name = "constant"
@@ -253,3 +261,26 @@ def test_select_entries_picks_by_name_in_suite_order_and_names_the_allowed():
     assert [e["name"] for e in picked] == ["paper", "sensor_noise"]
     with pytest.raises(SystemExit, match="lag_0.7.*lag_0.2"):
         ev.select_entries("default", "paper,lag_0.7")
+
+
+def test_validation_and_test_splits_draw_other_seeds_and_placements():
+    entry = {"name": "placement_single", "env": {"n_robots": 3}, "family": "paper_offsets",
+             "family_kwargs": {"flanking": False}}
+    assert ev.scenario_kwargs(entry, 0) != ev.scenario_kwargs(entry, 0, ev.VALIDATION_SEED_BASE)
+    a = ev.evaluate(ZeroResidual(), [entry], seeds=[0, 1], max_steps=5)
+    b = ev.evaluate(ZeroResidual(), [entry], seeds=[0, 1], max_steps=5, split="validation")
+    assert a["eval_seed_base"] == ev.EVAL_SEED_BASE and b["split"] == "validation"
+    assert b["eval_seed_base"] == ev.VALIDATION_SEED_BASE
+    with pytest.raises(ValueError, match="split"):
+        ev.evaluate(ZeroResidual(), [entry], seeds=[0], split="train")
+
+
+def test_a_batch_of_seeds_gives_each_episode_its_own_run():
+    kw = {"n_robots": 3, "perturbation": {"position": 0.3, "heading": 0.1}}
+    together = ev.run_batch(RandomPolicy(0), kw, [5, 6], max_steps=20)
+    alone = ev.run_batch(ZeroResidual(), kw, [6], max_steps=20)
+    zero_pair = ev.run_batch(ZeroResidual(), kw, [5, 6], max_steps=20)
+    assert together[0] != together[1]
+    # with a zero residual the batch's environment 1 is the single run of seed 6
+    for k, v in alone[0].items():
+        assert zero_pair[1][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k

@@ -39,11 +39,15 @@ def test_curve_evaluates_each_checkpoint_once_and_matches_evaluate(tmp_path, mon
     out = tmp_path / "curve"
     data = lc.curve(run, out, [0, 1], ENTRIES, max_steps=30, progress=False)
     assert sorted(data["points"], key=int) == ["64", "128"]
-    # the cached numbers are what evaluate() gives for the same policy and seeds
-    ref = ev.evaluate(SB3Policy(found[0][1]), ENTRIES, [0, 1], max_steps=30)
+    # the cached numbers are what evaluate() gives for the same policy and validation seeds
+    ref = ev.evaluate(SB3Policy(found[0][1]), ENTRIES, [0, 1], max_steps=30,
+                      split="validation")
+    test = ev.evaluate(SB3Policy(found[0][1]), ENTRIES, [0, 1], max_steps=30)
+    assert test["summary"] != ref["summary"]  # the test seeds are other seeds
     assert data["points"]["64"]["rms_formation_error"] == ref["summary"]["all"][
         "rms_formation_error"]
-    scripted = ev.evaluate(make_policy("scripted"), ENTRIES, [0, 1], max_steps=30)
+    scripted = ev.evaluate(make_policy("scripted"), ENTRIES, [0, 1], max_steps=30,
+                           split="validation")
     assert data["scripted"]["collision_steps"] == scripted["summary"]["all"]["collision_steps"]
 
     calls = []
