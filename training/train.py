@@ -173,8 +173,8 @@ def make_env(cfg: dict[str, Any], seed: int | None = None):
 def zero_init_action_head(model: Any) -> None:
     """Zero the weights and bias of the policy's mean layer, so the deterministic action is 0.
 
-    PPO: ``policy.action_net`` (the std is the state-independent ``log_std``, set by
-    ``policy_kwargs.log_std_init``). SAC: ``actor.mu``, and the state-dependent ``actor.log_std``
+    PPO, RecurrentPPO: ``policy.action_net`` (the std is the state-independent ``log_std``, set by
+    ``policy_kwargs.log_std_init``); ARS: the linear layer of its ``action_net``. SAC: ``actor.mu``, and the state-dependent ``actor.log_std``
     layer's weights too, its bias set to the actor's ``log_std_init``, so the initial std is
     exp(log_std_init) for every observation.
     """
@@ -183,8 +183,12 @@ def zero_init_action_head(model: Any) -> None:
     pol = model.policy
     with torch.no_grad():
         if hasattr(pol, "action_net"):
-            pol.action_net.weight.zero_()
-            pol.action_net.bias.zero_()
+            head = pol.action_net
+            if isinstance(head, torch.nn.Sequential):  # ARS: Linear, then a squashing Tanh
+                head = next(m for m in head if isinstance(m, torch.nn.Linear))
+            head.weight.zero_()
+            if head.bias is not None:  # ARS's linear policy has no bias
+                head.bias.zero_()
         elif hasattr(pol, "actor"):
             actor = pol.actor
             mu = actor.mu[0] if isinstance(actor.mu, torch.nn.Sequential) else actor.mu

@@ -158,3 +158,45 @@ def test_two_seeded_training_runs_are_identical():
         model.learn(64)
         params.append(torch.nn.utils.parameters_to_vector(model.policy.parameters()))
     assert torch.equal(params[0], params[1])
+
+
+def test_critic_warmup_freezes_the_actor_for_k_updates_then_frees_it():
+    cfg = {**train.load_config(None), **TINY, "critic_warmup_updates": 2}
+    venv = train.make_env(cfg, seed=0)
+    model = train.build_model(cfg, venv)
+    before = [p.detach().clone() for p in train.actor_parameters(model)]
+    value_before = model.policy.value_net.weight.detach().clone()
+    model.learn(2 * 32 * venv.num_envs, callback=train.critic_warmup_callback(2))
+    assert all(np.array_equal(a.numpy(), p.detach().numpy())
+               for a, p in zip(before, train.actor_parameters(model), strict=True))
+    assert not np.array_equal(value_before.numpy(), model.policy.value_net.weight.detach().numpy())
+    model.learn(32 * venv.num_envs, callback=train.critic_warmup_callback(0),
+                reset_num_timesteps=False)
+    assert all(p.requires_grad for p in train.actor_parameters(model))
+    assert not all(np.array_equal(a.numpy(), p.detach().numpy())
+                   for a, p in zip(before, train.actor_parameters(model), strict=True))
+
+
+def test_critic_warmup_needs_an_on_policy_algorithm():
+    with pytest.raises(ValueError, match="critic_warmup_updates"):
+        train._check({**train.load_config(None), **TINY, "algo": "sac",
+                      "critic_warmup_updates": 1})
+
+
+@pytest.mark.parametrize("algo, extra", [
+    ("ars", {"n_delta": 2, "n_top": 1, "n_eval_episodes": 1}),
+    ("recurrentppo", {"n_steps": 16, "batch_size": 16, "n_epochs": 1,
+                      "policy_kwargs": {"lstm_hidden_size": 8, "net_arch": [8]}}),
+])
+def test_sb3_contrib_algorithms_by_name_train_reload_and_evaluate(tmp_path, algo, extra):
+    pytest.importorskip("sb3_contrib")
+    from baselines import evaluate as ev
+    from baselines.policies import SB3Policy
+
+    cfg = _config(tmp_path, algo=algo, timesteps=64, checkpoint_freq=0, **{algo: extra})
+    out = tmp_path / "run"
+    assert train.main(["--config", str(cfg), "--out", str(out), "--no-progress-bar"]) == 0
+    pol = SB3Policy(out / "model.zip")
+    assert type(pol.model).__name__ == train.ALGOS[algo][1]
+    m = ev.run_batch(pol, {"n_robots": 2, "obstacles": []}, [1, 2], max_steps=10)
+    assert len(m) == 2 and all(np.isfinite(x["rms_formation_error"]) for x in m)
