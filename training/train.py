@@ -173,10 +173,10 @@ def make_env(cfg: dict[str, Any], seed: int | None = None):
 def zero_init_action_head(model: Any) -> None:
     """Zero the weights and bias of the policy's mean layer, so the deterministic action is 0.
 
-    PPO, RecurrentPPO: ``policy.action_net`` (the std is the state-independent ``log_std``, set by
-    ``policy_kwargs.log_std_init``); ARS: the linear layer of its ``action_net``. SAC: ``actor.mu``, and the state-dependent ``actor.log_std``
-    layer's weights too, its bias set to the actor's ``log_std_init``, so the initial std is
-    exp(log_std_init) for every observation.
+    PPO, RecurrentPPO: ``policy.action_net`` (the std is the state-independent ``log_std``, set
+    by ``policy_kwargs.log_std_init``); ARS: the linear layer of its ``action_net``. SAC:
+    ``actor.mu``, and the state-dependent ``actor.log_std`` layer's weights too, its bias set to
+    the actor's ``log_std_init``, so the initial std is exp(log_std_init) for every observation.
     """
     import torch
 
