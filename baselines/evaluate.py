@@ -68,7 +68,8 @@ import numpy as np
 
 __all__ = ["EVAL_SEED_BASE", "VALIDATION_SEED_BASE", "SPLITS", "SUITES", "FAMILIES", "METRICS",
            "run_batch", "run_episode", "evaluate", "summarize", "markdown_table", "plot",
-           "compare", "parse_seeds", "select_entries", "set_torch_threads", "t_interval", "main"]
+           "compare", "seeds_to_resolve", "parse_seeds", "select_entries", "set_torch_threads",
+           "t_interval", "main"]
 
 EVAL_SEED_BASE = 1_000_000_000
 """Evaluation (test) seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below
@@ -374,10 +375,13 @@ def compare(a: dict[str, Any], b: dict[str, Any],
         raise ValueError("the two results share no (scenario, seed) episode")
     pairs["all"] = [p for v in list(pairs.values()) for p in v]
     lines = [f"`{b['policy']}` against `{a['policy']}`: mean of each, and the paired change "
-             f"(b - a) with its 95% Student t interval over the shared episodes.", "",
-             "| scenario | n | " + " | ".join(metrics) + " |",
-             "|---|---|" + "---|" * len(metrics)]
+             f"(b - a) with its 95% Student t interval over the shared episodes; n for 10 %: "
+             f"the episodes a paired comparison of {metrics[0]} needs to resolve a change of "
+             f"10 % of a's mean (half-width of the 95 % interval, from these episodes' spread).",
+             "", "| scenario | n | " + " | ".join(metrics) + " | n for 10 % |",
+             "|---|---|" + "---|" * (len(metrics) + 1)]
     for name, ps in pairs.items():
+        need = seeds_to_resolve([p[0][metrics[0]] for p in ps], [p[1][metrics[0]] for p in ps])
         cells = []
         for m in metrics:
             va = np.array([p[0][m] for p in ps])
@@ -386,8 +390,21 @@ def compare(a: dict[str, Any], b: dict[str, Any],
             rel = (f"{100 * d['mean'] / va.mean():+.0f}%" if va.mean() != 0 else "n/a")
             ci = f"[{d['low']:+.3g}, {d['high']:+.3g}]" if d["n"] > 1 else "n/a"
             cells.append(f"{va.mean():.3g} -> {vb.mean():.3g} ({rel}; {ci})")
-        lines.append(f"| {name} | {len(ps)} | " + " | ".join(cells) + " |")
+        lines.append(f"| {name} | {len(ps)} | " + " | ".join(cells)
+                     + f" | {'n/a' if need is None else need} |")
     return "\n".join(lines) + "\n"
+
+
+def seeds_to_resolve(a: Sequence[float], b: Sequence[float], fraction: float = 0.10
+                     ) -> int | None:
+    """Episodes a paired comparison needs so that the 95 % interval of the mean change b - a has
+    a half-width of ``fraction`` of a's mean: n = (1.96 s / (fraction mean(a)))^2, s the
+    standard deviation of the paired differences (None with fewer than 2 pairs or mean 0)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.size < 2 or a.mean() == 0:
+        return None
+    sd = float(np.std(b - a, ddof=1))
+    return max(2, math.ceil((1.96 * sd / (fraction * abs(a.mean()))) ** 2))
 
 
 def select_entries(suite: str, scenarios: str | None) -> list[dict[str, Any]]:

@@ -284,3 +284,14 @@ def test_a_batch_of_seeds_gives_each_episode_its_own_run():
     # with a zero residual the batch's environment 1 is the single run of seed 6
     for k, v in alone[0].items():
         assert zero_pair[1][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+
+
+def test_seeds_to_resolve_grows_with_the_spread_of_the_paired_differences():
+    a = [1.0, 1.0, 1.0, 1.0]
+    assert ev.seeds_to_resolve(a, [0.9, 0.9, 0.9, 0.9]) == 2  # no spread: the minimum
+    narrow = ev.seeds_to_resolve(a, [0.8, 1.0, 0.9, 1.1])
+    wide = ev.seeds_to_resolve(a, [0.2, 1.8, 0.5, 1.5])
+    assert narrow < wide
+    sd = np.std(np.array([0.2, 1.8, 0.5, 1.5]) - 1.0, ddof=1)
+    assert wide == int(np.ceil((1.96 * sd / 0.1) ** 2))
+    assert ev.seeds_to_resolve([1.0], [2.0]) is None
