@@ -184,10 +184,12 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 
 def run_batch(policy: Any, env_kwargs: dict[str, Any], seeds: Sequence[int],
-              mode: str = "residual", max_steps: int | None = None) -> list[dict[str, float]]:
+              mode: str = "residual", max_steps: int | None = None,
+              layouts: Sequence[Any] | None = None) -> list[dict[str, float]]:
     """Episodes of ``policy`` in ``BatchedCore(len(seeds), action_mode=mode, **env_kwargs)``,
-    environment b reset with ``seeds[b]``, all stepped together (``policy.act_batch``); returns
-    each episode's metrics (the module docstring's table), in ``seeds`` order."""
+    environment b reset with ``seeds[b]`` (and obstacle list ``layouts[b]``, if given: see
+    ``BatchedCore.reset``), all stepped together (``policy.act_batch``); returns each
+    episode's metrics (the module docstring's table), in ``seeds`` order."""
     from carformation_env import world
     from carformation_env.control.paths import path_eval
     from carformation_env.envs.vector import BatchedCore
@@ -196,7 +198,7 @@ def run_batch(policy: Any, env_kwargs: dict[str, Any], seeds: Sequence[int],
     if max_steps is not None:
         kw["max_episode_steps"] = int(max_steps)
     core = BatchedCore(len(seeds), action_mode=mode, **kw)
-    obs, _ = core.reset([int(s) for s in seeds])
+    obs, _ = core.reset([int(s) for s in seeds], layouts=layouts)
     policy.reset_batch(core, seeds)
     sc = core.scenario
     lim = np.asarray(sc.actuator.limits, dtype=np.float64)
@@ -270,8 +272,8 @@ def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
 
     ``split`` is ``"test"`` (seed s runs as ``EVAL_SEED_BASE + s``) or ``"validation"``
     (``VALIDATION_SEED_BASE + s``: for choosing checkpoints, never for the reported numbers).
-    A scenario's seeds run as one batch (a placement family's, whose seeds differ in their
-    obstacles, one at a time)."""
+    A scenario's seeds run as one batch (a placement family's with each seed's obstacles,
+    ``BatchedCore.reset(layouts=...)``)."""
     if split not in SPLITS:
         raise ValueError(f"split must be one of {sorted(SPLITS)}, got {split!r}")
     base = SPLITS[split]
@@ -281,15 +283,22 @@ def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
     seeds = [int(s) for s in seeds]
     episodes = []
     for entry in entries:
-        groups = [[s] for s in seeds] if entry.get("family") else [seeds]
-        for g in groups:
-            kw = {**scenario_kwargs(entry, g[0], base), **getattr(policy, "env_overrides", {})}
-            ms = run_batch(policy, kw, [base + s for s in g], mode=mode, max_steps=max_steps)
-            for s, m in zip(g, ms, strict=True):
-                episodes.append({"scenario": entry["name"], "seed": s, "metrics": m})
-                if progress:
-                    print(f"{entry['name']:>20s} seed {s}: rms {m['rms_formation_error']:.3f} m, "
-                          f"collisions {m['collision_steps']:.0f}", flush=True)
+        per_seed = [scenario_kwargs(entry, s, base) for s in seeds]
+        layouts = None
+        if entry.get("family"):  # each seed's placement: the obstacles, all else the entry's
+            layouts = [kw.pop("obstacles") for kw in per_seed]
+            if any(kw != per_seed[0] for kw in per_seed):
+                raise ValueError(f"family {entry['family']!r} changes more than the obstacles")
+        kw = {**per_seed[0], **getattr(policy, "env_overrides", {})}
+        if layouts is not None:
+            kw["obstacles"] = layouts[0]
+        ms = run_batch(policy, kw, [base + s for s in seeds], mode=mode, max_steps=max_steps,
+                       layouts=layouts)
+        for s, m in zip(seeds, ms, strict=True):
+            episodes.append({"scenario": entry["name"], "seed": s, "metrics": m})
+            if progress:
+                print(f"{entry['name']:>20s} seed {s}: rms {m['rms_formation_error']:.3f} m, "
+                      f"collisions {m['collision_steps']:.0f}", flush=True)
     return {
         "policy": getattr(policy, "name", type(policy).__name__),
         "mode": mode,

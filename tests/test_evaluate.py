@@ -295,3 +295,26 @@ def test_seeds_to_resolve_grows_with_the_spread_of_the_paired_differences():
     sd = np.std(np.array([0.2, 1.8, 0.5, 1.5]) - 1.0, ddof=1)
     assert wide == int(np.ceil((1.96 * sd / 0.1) ** 2))
     assert ev.seeds_to_resolve([1.0], [2.0]) is None
+
+
+def test_a_family_runs_as_one_batch_with_each_seeds_obstacles():
+    entry = next(e for e in ev.SUITES["default"] if e["name"] == "placement_flanked")
+    entry = {**entry, "env": {"n_robots": 4}}
+    res = ev.evaluate(ZeroResidual(), [entry], seeds=[0, 1, 2], max_steps=400)
+    for e in res["episodes"]:
+        kw = ev.scenario_kwargs(entry, e["seed"])
+        alone = ev.run_batch(ZeroResidual(), kw, [ev.EVAL_SEED_BASE + e["seed"]],
+                             max_steps=400)[0]
+        for k, v in alone.items():  # batch and single agree (to rounding, not bit for bit)
+            assert e["metrics"][k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    assert len({e["metrics"]["rms_formation_error"] for e in res["episodes"]}) == 3
+
+
+def test_layouts_are_checked():
+    from carformation_env.envs.vector import BatchedCore
+
+    core = BatchedCore(2, n_robots=3)
+    with pytest.raises(ValueError, match="layouts"):
+        core.reset([0, 1], layouts=[[]])
+    with pytest.raises(ValueError, match="3 obstacles"):
+        core.reset([0, 1], layouts=[[], []])

@@ -79,6 +79,7 @@ from carformation_env.envs.parallel import (
     residual_base,
     step_reward_terms,
 )
+from carformation_env.scenario import ObstacleSpec
 
 __all__ = ["BatchedCore", "CarFormationVectorEnv", "INFO_KEYS"]
 
@@ -127,10 +128,15 @@ class BatchedCore:
         self._pairs_ok = t._pairs_ok
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seeds=None, indices=None) -> tuple[np.ndarray, np.ndarray]:
+    def reset(self, seeds=None, indices=None, layouts=None) -> tuple[np.ndarray, np.ndarray]:
         """Reset all environments, or those in ``indices``; ``seeds`` one per reset env (or None).
 
-        Returns the reset environments' observations ``(len, A, D)`` and clipped counts.
+        ``layouts`` (optional): one obstacle list per reset environment (``ObstacleSpec``s or
+        their mappings), static or at constant velocity, as many as the config's scenario has:
+        environment b then starts with those obstacles instead of the scenario's (the world
+        steps obstacles from its state, so B placements run as one batch; evaluation's
+        placement families use it). Returns the reset environments' observations
+        ``(len, A, D)`` and clipped counts.
         """
         if indices is None:
             idx = np.arange(self.num_envs)
@@ -148,7 +154,10 @@ class BatchedCore:
         for b, s in zip(idx.tolist(), seeds, strict=True):
             if s is not None or self.rngs[b] is None:
                 self.rngs[b] = np.random.default_rng(s)
-        sub = batched.stack([world.reset(self.scenario, self.rngs[b]) for b in idx.tolist()])
+        scenarios = [self.scenario] * idx.size if layouts is None else self._layout_scenarios(
+            layouts, idx.size)
+        sub = batched.stack([world.reset(sc, self.rngs[b])
+                             for sc, b in zip(scenarios, idx.tolist(), strict=True)])
         base, ctl = world.scripted_command(sub, self.scenario,
                                            rng=[self.rngs[b] for b in idx.tolist()])
         base_used, pre_sat = residual_base(base, sub.applied, self.config, self._limits)
@@ -174,6 +183,26 @@ class BatchedCore:
             self.ctl = _set_rows(self.ctl, idx, ctl)
         self.steps[idx] = 0
         return obs[:, self.rows], n_clipped
+
+    def _layout_scenarios(self, layouts, n: int) -> list:
+        """The scenario with each obstacle list of ``layouts`` (checked: count, no paths)."""
+        layouts = list(layouts)
+        if len(layouts) != n:
+            raise ValueError(f"layouts needs one obstacle list per reset environment ({n}), "
+                             f"got {len(layouts)}")
+        K = len(self.scenario.obstacles)
+        if any(ob.path is not None for ob in self.scenario.obstacles):
+            raise ValueError("layouts: the config's scenario has obstacles on paths; layouts "
+                             "replace static or constant-velocity obstacles only")
+        out = []
+        for k, lay in enumerate(layouts):
+            sc = self.scenario.replace(obstacles=tuple(
+                ob if isinstance(ob, ObstacleSpec) else ObstacleSpec.from_dict(ob) for ob in lay))
+            if len(sc.obstacles) != K or any(ob.path is not None for ob in sc.obstacles):
+                raise ValueError(f"layouts[{k}] must hold {K} obstacles without paths (as the "
+                                 f"config's scenario), got {len(sc.obstacles)}")
+            out.append(sc)
+        return out
 
     # ------------------------------------------------------------------ step
     def step(self, actions):
