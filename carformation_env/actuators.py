@@ -17,7 +17,6 @@ The lag has state (its output and, for the paper's eq (15), the previous input),
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
@@ -36,6 +35,11 @@ __all__ = [
     "actuate",
     "steering_torque",
     "clamp_steering",
+    "saturate_unchecked",
+    "lag_step_unchecked",
+    "limit_steering_unchecked",
+    "actuate_unchecked",
+    "clamp_steering_unchecked",
 ]
 
 # Relative tolerance below which the lag is said not to have acted (its output equals its input).
@@ -100,60 +104,19 @@ def saturate(command, limits) -> tuple[np.ndarray, np.ndarray]:
         ValueError: naming ``command`` or ``limits``.
     """
     command = check_array(command, "command", CONTROL_DIM)
-    lim = _check_limits(limits)
-    return _saturate(command, lim, -lim)
+    return saturate_unchecked(command, _check_limits(limits))
 
 
-_COLUMNS_FROM = 256
-"""Command entries from which the actuator kernels work input by input (columns of the
-``(..., 2)`` arrays): numpy then loops over the batch, not over pairs; below, whole arrays
-(fewer numpy calls). The same operations on the same values either way."""
-
-
-def _saturate(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
-    """Unchecked kernel of :func:`saturate` (``neg_lim = -lim``)."""
-    if command.size >= _COLUMNS_FROM and command.ndim >= 2 and lim.shape == (2,):
-        return _saturate_columns(command, lim, neg_lim)
-    ratio = np.abs(command) / lim
-    # max over the two inputs (exact in any order; a reduction over a length-2 axis is slow)
-    rmax = np.maximum(ratio[..., 0], ratio[..., 1])
-    rho = np.maximum(rmax, 1.0)
+def saturate_unchecked(command: np.ndarray, lim: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`saturate` without the checks: ``command`` a finite float ``(..., 2)`` array,
+    ``lim`` the float ``(2,)`` limits (> 0)."""
+    ratio = np.abs(command) / lim  # |tau_k| / tau_k,max
+    rmax = ratio.max(axis=-1)
+    rho = np.maximum(rmax, 1.0)  # eq (13)
     saturated = rho > 1.0
-    # min(max(x, lo), hi) is np.clip's definition, without its Python-level wrapper.
-    scaled = np.maximum(command / rho[..., None], neg_lim)
-    np.minimum(scaled, lim, out=scaled)
-    at_limit = ratio == rmax[..., None]
-    at_limit &= saturated[..., None]
-    np.copyto(scaled, np.copysign(lim, command), where=at_limit)
-    return scaled, saturated
-
-
-def _saturate_columns(command: np.ndarray, lim: np.ndarray, neg_lim: np.ndarray):
-    """:func:`_saturate` input by input (``lim`` of shape (2,)): eq (13), the same operations."""
-    c0, c1 = command[..., 0], command[..., 1]
-    r0 = np.abs(c0)
-    np.divide(r0, lim[0], out=r0)  # |tau_k| / tau_k,max
-    r1 = np.abs(c1)
-    np.divide(r1, lim[1], out=r1)
-    rmax = np.maximum(r0, r1)
-    rho = np.maximum(rmax, 1.0)
-    saturated = rho > 1.0
-    scaled = np.empty(command.shape)
-    if (rmax <= 1.0).all():
-        # No command scaled: rho = 1 everywhere, U / 1 is U exactly and no entry is at_limit,
-        # so only the clip to the limits is left (it still acts where |U| / lim rounded to 1).
-        for k, ck in enumerate((c0, c1)):
-            sk = np.maximum(ck, neg_lim[k])
-            scaled[..., k] = np.minimum(sk, lim[k], out=sk)
-        return scaled, saturated
-    for k, (ck, rk) in enumerate(((c0, r0), (c1, r1))):
-        sk = np.divide(ck, rho)  # U / rho, clipped to the limits (contiguous, then stored)
-        np.maximum(sk, neg_lim[k], out=sk)
-        np.minimum(sk, lim[k], out=sk)
-        at_limit = rk == rmax
-        at_limit &= saturated
-        np.copyto(sk, np.copysign(lim[k], ck), where=at_limit)
-        scaled[..., k] = sk
+    scaled = np.clip(command / rho[..., None], -lim, lim)
+    at_limit = (ratio == rmax[..., None]) & saturated[..., None]
+    scaled = np.where(at_limit, np.copysign(lim, command), scaled)
     return scaled, saturated
 
 
@@ -185,6 +148,12 @@ def lag_step(
     """
     command = check_array(command, "command", CONTROL_DIM)
     _check_dt("lag_step", dt)
+    return lag_step_unchecked(_check_lag(state, command), command, dt, params)
+
+
+def _check_lag(state: LagState, command: np.ndarray) -> LagState:
+    """The lag state as float arrays, or raise naming the field that is bad or does not
+    broadcast with ``command``."""
     prev_out = check_array(state.output, "state.output", CONTROL_DIM)
     prev_in = check_array(state.previous_input, "state.previous_input", CONTROL_DIM)
     for name, arr in (("state.output", prev_out), ("state.previous_input", prev_in)):
@@ -195,22 +164,12 @@ def lag_step(
                 f"lag {name} shape {arr.shape} does not broadcast with command shape "
                 f"{command.shape}"
             ) from None
-    return _lag_step(LagState(prev_out, prev_in), command, dt, params, *_limits_of(params))
+    return LagState(prev_out, prev_in)
 
 
-@functools.lru_cache(maxsize=64)
-def _limits_of(params: ActuatorParams) -> tuple[np.ndarray, np.ndarray]:
-    """``(lim, -lim)`` float arrays of ``params.limits`` (read-only, built once per params)."""
+def lag_step_unchecked(state: LagState, command: np.ndarray, dt: float, params: ActuatorParams):
+    """:func:`lag_step` without the checks (float arrays of broadcasting shapes, dt > 0)."""
     lim = np.asarray(params.limits, dtype=np.float64)
-    neg = -lim
-    lim.setflags(write=False)
-    neg.setflags(write=False)
-    return lim, neg
-
-
-def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorParams,
-              lim: np.ndarray, neg_lim: np.ndarray):
-    """Unchecked kernel of :func:`lag_step` (``lim``, ``neg_lim`` from :func:`_limits_of`)."""
     prev_out = state.output
     tf = params.lag_time_constant
     if params.lag_mode == "none" or tf == 0.0:
@@ -229,28 +188,10 @@ def _lag_step(state: LagState, command: np.ndarray, dt: float, params: ActuatorP
                                               0.0)
             else:
                 raw = a * prev_out + (command + a * state.previous_input) * h
-    columns = raw.size >= _COLUMNS_FROM and raw.ndim >= 2 and lim.shape == (2,)
-    # np.clip(raw, -lim, lim), as min(max(x, lo), hi)
-    if columns:  # input by input (see _COLUMNS_FROM)
-        out = np.empty(raw.shape)
-        for k in (0, 1):
-            ok = np.maximum(raw[..., k], neg_lim[k])
-            out[..., k] = np.minimum(ok, lim[k], out=ok)
-    else:
-        out = np.maximum(raw, neg_lim)
-        np.minimum(out, lim, out=out)
-    # any over the two inputs, as element-wise ors (a reduction over a length-2 axis is slow)
-    ne = out != raw
-    clipped = ne[..., 0] | ne[..., 1]
-    dev = np.abs(out - command)
-    if columns:
-        lagged = dev[..., 0] > _LAG_TOL * lim[0]
-        lagged |= dev[..., 1] > _LAG_TOL * lim[1]
-    else:
-        big = dev > _LAG_TOL * lim
-        lagged = big[..., 0] | big[..., 1]
-    prev = command.copy() if command.shape == out.shape else np.broadcast_to(
-        command, out.shape).copy()
+    out = np.clip(raw, -lim, lim)
+    clipped = (out != raw).any(axis=-1)
+    lagged = (np.abs(out - command) > _LAG_TOL * lim).any(axis=-1)
+    prev = np.broadcast_to(command, out.shape).copy()
     return out, LagState(out, prev), lagged, clipped
 
 
@@ -272,14 +213,14 @@ def limit_steering(tau2, phi, dt: float, phi_max: float) -> tuple[np.ndarray, np
             raise ValueError(f"{name} must be finite (no NaN or inf)")
     _check_dt("limit_steering", dt)
     _check_phi_max(phi_max)
-    return _limit_steering(tau2, phi, dt, phi_max)
+    return limit_steering_unchecked(tau2, phi, dt, phi_max)
 
 
-def _limit_steering(tau2, phi, dt: float, phi_max: float):
-    """Unchecked kernel of :func:`limit_steering`."""
+def limit_steering_unchecked(tau2, phi, dt: float, phi_max: float):
+    """:func:`limit_steering` without the checks (finite float arrays, dt > 0)."""
     lo = (-phi_max - phi) / dt
     hi = (phi_max - phi) / dt
-    out = np.minimum(np.maximum(tau2, lo), hi)
+    out = np.clip(tau2, lo, hi)
     return out, out != tau2
 
 
@@ -305,15 +246,13 @@ def clamp_steering(state, phi_max: float) -> np.ndarray:
     """
     state = check_array(state, "state", REDUCED_DIM)
     _check_phi_max(phi_max)
-    return _clamp_steering(state, phi_max)
+    return clamp_steering_unchecked(state, phi_max)
 
 
-def _clamp_steering(state: np.ndarray, phi_max: float, in_place: bool = False) -> np.ndarray:
-    """Unchecked kernel of :func:`clamp_steering` (a float ``(..., 5)`` array, in a new array;
-    ``in_place``: in ``state`` itself, for a caller's own fresh array)."""
-    out = state if in_place else state.copy()
-    # np.clip(phi, -phi_max, phi_max), written as its definition min(max(x, lo), hi).
-    out[..., PHI] = np.minimum(np.maximum(state[..., PHI], -phi_max), phi_max)
+def clamp_steering_unchecked(state: np.ndarray, phi_max: float) -> np.ndarray:
+    """:func:`clamp_steering` without the checks (a float ``(..., 5)`` array; a new array)."""
+    out = state.copy()
+    out[..., PHI] = np.clip(state[..., PHI], -phi_max, phi_max)
     return out
 
 
@@ -349,22 +288,16 @@ def actuate(
             f"phi shape {phi.shape} must broadcast to the command batch shape "
             f"{command.shape[:-1]}"
         )
-    sat, saturated = saturate(command, params.limits)
-    lagged_cmd, new_lag, lagged, clipped = lag_step(lag, sat, dt, params)
-    tau2, limited = limit_steering(lagged_cmd[..., 1], phi, dt, params.phi_max)
-    applied = lagged_cmd.copy()  # np.stack((tau1, tau2)); the lag's output stays its state
-    applied[..., 1] = tau2
-    return applied, new_lag, ActuatorReport(saturated, lagged, clipped, limited)
+    return actuate_unchecked(command, _check_lag(lag, command), phi, dt, params)
 
 
-def _actuate(command: np.ndarray, lag: LagState, phi: np.ndarray, dt: float,
-             params: ActuatorParams) -> tuple[np.ndarray, LagState, ActuatorReport]:
-    """Unchecked kernel of :func:`actuate`: float arrays of matching shapes, as the world holds
-    them (``command (..., 2)``, the lag's ``(..., 2)`` arrays, ``phi (...)``), dt > 0."""
-    lim, neg_lim = _limits_of(params)
-    sat, saturated = _saturate(command, lim, neg_lim)
-    lagged_cmd, new_lag, lagged, clipped = _lag_step(lag, sat, dt, params, lim, neg_lim)
-    tau2, limited = _limit_steering(lagged_cmd[..., 1], phi, dt, params.phi_max)
+def actuate_unchecked(command: np.ndarray, lag: LagState, phi: np.ndarray, dt: float,
+                      params: ActuatorParams) -> tuple[np.ndarray, LagState, ActuatorReport]:
+    """:func:`actuate` without the checks: finite float arrays of matching shapes, as the world
+    holds them (``command (..., 2)``, the lag's ``(..., 2)`` arrays, ``phi (...)``), dt > 0."""
+    sat, saturated = saturate_unchecked(command, np.asarray(params.limits, dtype=np.float64))
+    lagged_cmd, new_lag, lagged, clipped = lag_step_unchecked(lag, sat, dt, params)
+    tau2, limited = limit_steering_unchecked(lagged_cmd[..., 1], phi, dt, params.phi_max)
     applied = lagged_cmd.copy()  # the lag's output stays its state
     applied[..., 1] = tau2
     return applied, new_lag, ActuatorReport(saturated, lagged, clipped, limited)

@@ -26,6 +26,8 @@ X_dot = f(X) + G(X) U, with the corrected Appendix entries (errata 2-10); see ``
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from carformation_env.params import VehicleParams
@@ -55,6 +57,11 @@ __all__ = [
     "center_velocity",
     "check_array",
     "check_batch",
+    "Trig",
+    "trig",
+    "center_velocity_unchecked",
+    "reduced_derivative_unchecked",
+    "body_accelerations_unchecked",
 ]
 
 REDUCED_DIM = 5
@@ -108,130 +115,73 @@ def check_batch(state: np.ndarray, control: np.ndarray,
 
 def effective_mass(phi, params: VehicleParams):
     """m_eff(phi) = M (cos^2 phi + 1/4 sin^2 phi) + (I/l^2) sin^2 phi [kg] (spec section 2)."""
-    s2 = np.sin(phi) ** 2
-    return params.mass * (1.0 - 0.75 * s2) + (params.inertia / params.wheelbase**2) * s2
+    return _effective_mass(np.sin(phi), params)
 
 
 def effective_mass_derivative(phi, params: VehicleParams):
     """d m_eff / d phi = 2 sin phi cos phi (I/l^2 - 3/4 M) [kg/rad]."""
-    return np.sin(2.0 * np.asarray(phi)) * (params.inertia / params.wheelbase**2
-                                            - 0.75 * params.mass)
+    phi = np.asarray(phi)
+    return _effective_mass_derivative(np.sin(phi), np.cos(phi), params)
+
+
+def _effective_mass(sp, params: VehicleParams):
+    """m_eff from s = sin phi: M (1 - 3/4 s^2) + (I/l^2) s^2 (cos^2 = 1 - s^2)."""
+    s2 = sp * sp
+    return params.mass * (1.0 - 0.75 * s2) + (params.inertia / params.wheelbase**2) * s2
+
+
+def _effective_mass_derivative(sp, cp, params: VehicleParams):
+    """m_eff' from sin phi and cos phi."""
+    return 2.0 * sp * cp * (params.inertia / params.wheelbase**2 - 0.75 * params.mass)
 
 
 def center_velocity(state):
     """World velocity (x_dot, y_dot) of the centre c from a reduced state; shape (..., 2)."""
-    return _center_velocity(check_array(state, "state", REDUCED_DIM))
+    return center_velocity_unchecked(check_array(state, "state", REDUCED_DIM))
 
 
-_TRIG: dict[int, tuple] = {}
+class Trig(NamedTuple):
+    """The cosines and sines of a reduced state's angles, each ``(...)``."""
+
+    cos_theta: np.ndarray
+    sin_theta: np.ndarray
+    cos_phi: np.ndarray
+    sin_phi: np.ndarray
 
 
-def _trig(state: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(cos theta, sin theta, cos phi, sin phi)`` of float reduced states ``(..., 5)``, each
-    evaluated on the strided column view exactly as the functions below do.
-
-    The same state's angles are needed by the RK4 stage 1, the measured velocity and
-    acceleration, the tracking law and the observation; for C-contiguous float64 arrays the four
-    arrays are memoised on the array and verified against a copy of its bits at every use (a
-    state changed in place is recomputed), so the values are always those of ``np.cos`` etc. on
-    the current contents. Read-only results."""
+def trig(state: np.ndarray) -> Trig:
+    """``(cos theta, sin theta, cos phi, sin phi)`` of float reduced states ``(..., 5)``: taken
+    once by a caller that needs them in several of the functions below (each takes them as an
+    optional ``tr``, computing them itself when not given)."""
     th, ph = state[..., THETA], state[..., PHI]
-    if state.dtype != np.float64 or not state.flags.c_contiguous or state.ndim < 2:
-        return np.cos(th), np.sin(th), np.cos(ph), np.sin(ph)
-    key = id(state)
-    small = state.size <= 4096  # bytes compare (cheap for small arrays), else int64 compare
-    hit = _TRIG.get(key)
-    if hit is not None and hit[0] is state and hit[1].shape == state.shape:
-        if (hit[2] == state.tobytes()) if small else bool(
-                (hit[1].view(np.int64) == state.view(np.int64)).all()):
-            return hit[3]
-    out = (np.cos(th), np.sin(th), np.cos(ph), np.sin(ph))
-    for a in out:
-        a.setflags(write=False)
-    if len(_TRIG) >= 8:
-        _TRIG.clear()
-    if small:
-        _TRIG[key] = (state, state, state.tobytes(), out)
-    else:
-        _TRIG[key] = (state, state.copy(), None, out)
-    return out
+    return Trig(np.cos(th), np.sin(th), np.cos(ph), np.sin(ph))
 
 
-def _center_velocity(state: np.ndarray, trig=None) -> np.ndarray:
-    """Unchecked kernel of :func:`center_velocity` (a float ``(..., 5)`` array; ``trig`` as
-    :func:`_trig` of it, if at hand)."""
-    th, ph, u = state[..., THETA], state[..., PHI], state[..., U]
-    if trig is None:
-        cp, sp = np.cos(ph), 0.5 * np.sin(ph)
-        ct, st = np.cos(th), np.sin(th)
-    else:
-        ct, st, cp, sp = trig
-        sp = 0.5 * sp
-    out = np.empty(state.shape[:-1] + (2,))
-    np.multiply(u, cp * ct - sp * st, out=out[..., 0])
-    np.multiply(u, cp * st + sp * ct, out=out[..., 1])
-    return out
-
-
-def _reduced_derivative(state: np.ndarray, control: np.ndarray, params: VehicleParams,
-                        trig=None):
-    """Unchecked kernel of :func:`reduced_derivative` (used by the integrators; ``trig`` as
-    :func:`_trig` of ``state``, if at hand)."""
+def center_velocity_unchecked(state: np.ndarray, tr: Trig | None = None) -> np.ndarray:
+    """:func:`center_velocity` without the checks (a float ``(..., 5)`` array; ``tr``: its
+    :func:`trig`, if at hand)."""
+    ct, st, cp, sp = trig(state) if tr is None else tr
     u = state[..., U]
-    tau1 = control[..., 0]
-    tau2 = control[..., 1]
-    if trig is None:
-        th = state[..., THETA]
-        ph = state[..., PHI]
-        cp = np.cos(ph)
-        sp = np.sin(ph)
-        ct = np.cos(th)
-        st = np.sin(th)
-    else:
-        ct, st, cp, sp = trig
-    hsp = 0.5 * sp
-    il2 = params.inertia / params.wheelbase**2
-    if (control.shape[:-1] != state.shape[:-1] or state.ndim < 2
-            or state.dtype != np.float64 or control.dtype != np.float64):
-        s2 = sp * sp
-        m_eff = params.mass * (1.0 - 0.75 * s2) + il2 * s2
-        dm_eff = 2.0 * sp * cp * (il2 - 0.75 * params.mass)
-        shape = np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (REDUCED_DIM,)
-        out = np.empty(shape)
-        out[..., X] = u * (cp * ct - hsp * st)
-        out[..., Y] = u * (cp * st + hsp * ct)
-        out[..., THETA] = u * sp / params.wheelbase
-        out[..., PHI] = tau2
-        out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
-        return out
-    # The same operations in the same order as above, into preallocated buffers (out=): the
-    # matching-shape batches of the integrators and the world.
-    out = np.empty(state.shape)
-    a = cp * ct
-    b = hsp * st
-    np.subtract(a, b, out=a)
-    np.multiply(u, a, out=out[..., X])  # u (cos phi cos theta - 1/2 sin phi sin theta)
-    np.multiply(cp, st, out=a)
-    np.multiply(hsp, ct, out=b)
-    np.add(a, b, out=a)
-    np.multiply(u, a, out=out[..., Y])  # u (cos phi sin theta + 1/2 sin phi cos theta)
-    np.multiply(u, sp, out=a)
-    np.divide(a, params.wheelbase, out=out[..., THETA])  # u sin phi / l
+    return np.stack((u * (cp * ct - 0.5 * sp * st),
+                     u * (cp * st + 0.5 * sp * ct)), axis=-1)
+
+
+def reduced_derivative_unchecked(state: np.ndarray, control: np.ndarray,
+                                 params: VehicleParams) -> np.ndarray:
+    """:func:`reduced_derivative` without the checks (float arrays whose batch shapes
+    broadcast); the derivative the integrators and the world use."""
+    ct, st, cp, sp = trig(state)
+    u = state[..., U]
+    tau1, tau2 = control[..., 0], control[..., 1]
+    m_eff = _effective_mass(sp, params)
+    dm_eff = _effective_mass_derivative(sp, cp, params)
+    shape = np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (REDUCED_DIM,)
+    out = np.empty(shape)
+    out[..., X] = u * (cp * ct - 0.5 * sp * st)
+    out[..., Y] = u * (cp * st + 0.5 * sp * ct)
+    out[..., THETA] = u * sp / params.wheelbase
     out[..., PHI] = tau2
-    s2 = np.multiply(sp, sp, out=b)
-    m_eff = np.multiply(0.75, s2, out=hsp)  # hsp is not used below
-    np.subtract(1.0, m_eff, out=m_eff)
-    np.multiply(params.mass, m_eff, out=m_eff)
-    np.multiply(il2, s2, out=s2)
-    np.add(m_eff, s2, out=m_eff)  # m_eff = M (1 - 3/4 sin^2 phi) + (I/l^2) sin^2 phi
-    dm = np.multiply(2.0, sp, out=a)
-    np.multiply(dm, cp, out=dm)
-    np.multiply(dm, il2 - 0.75 * params.mass, out=dm)  # m_eff'(phi)
-    np.multiply(0.5, dm, out=dm)
-    np.multiply(dm, u, out=dm)
-    np.multiply(dm, tau2, out=dm)
-    np.subtract(tau1, dm, out=dm)
-    np.divide(dm, m_eff, out=out[..., U])  # (tau1 - 1/2 m_eff' u tau2) / m_eff
+    out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
     return out
 
 
@@ -250,7 +200,7 @@ def reduced_derivative(state, control, params: VehicleParams | None = None) -> n
     state = check_array(state, "state", REDUCED_DIM)
     control = check_array(control, "control", CONTROL_DIM)
     check_batch(state, control)
-    return _reduced_derivative(state, control, params)
+    return reduced_derivative_unchecked(state, control, params)
 
 
 def wheel_speed(full_state, params: VehicleParams | None = None) -> np.ndarray:
@@ -304,30 +254,21 @@ def body_accelerations(state, control, params: VehicleParams | None = None):
     s = check_array(state, "state", REDUCED_DIM)
     c = check_array(control, "control", CONTROL_DIM)
     check_batch(s, c)
-    return _body_accelerations(s, c, params)
+    return body_accelerations_unchecked(s, c, params)
 
 
-def _body_accelerations(s: np.ndarray, c: np.ndarray, params: VehicleParams, trig=None,
-                        yaw: bool = True):
-    """Unchecked kernel of :func:`body_accelerations` (float arrays of broadcasting shapes;
-    ``trig`` as :func:`_trig` of ``s``, if at hand; ``yaw=False``: theta_ddot is not computed
-    and None is returned in its place)."""
+def body_accelerations_unchecked(s: np.ndarray, c: np.ndarray, params: VehicleParams,
+                                 tr: Trig | None = None):
+    """:func:`body_accelerations` without the checks (float arrays of broadcasting shapes;
+    ``tr``: :func:`trig` of ``s``, if at hand)."""
     M, I, l = params.mass, params.inertia, params.wheelbase
-    ph, u = s[..., PHI], s[..., U]
+    _, _, cp, sp = trig(s) if tr is None else tr
+    u = s[..., U]
     tau1, tau2 = c[..., 0], c[..., 1]
-    if trig is None:
-        sp, cp = np.sin(ph), np.cos(ph)
-        D = l * l * effective_mass(ph, params)
-    else:
-        sp, cp = trig[3], trig[2]
-        s2 = sp ** 2  # effective_mass(ph), its sin(ph) ** 2 being sp ** 2
-        D = l * l * (params.mass * (1.0 - 0.75 * s2) + (params.inertia / params.wheelbase**2)
-                     * s2)
+    D = l * l * _effective_mass(sp, params)
     a_t = -u * u * sp * sp / (2 * l) + (l * l * cp * tau1 - 0.25 * (4 * I + M * l * l) * u * sp
                                          * tau2) / D
     a_n = u * u * sp * cp / l + (0.5 * l * l * sp * tau1 + 0.5 * M * l * l * u * cp * tau2) / D
-    if not yaw:
-        return a_t, a_n, None
     th_dd = (l * sp * tau1 + M * l * u * cp * tau2) / D
     return a_t, a_n, th_dd
 

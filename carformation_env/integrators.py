@@ -20,11 +20,9 @@ import numpy as np
 
 from carformation_env.dynamics import (
     CONTROL_DIM,
-    PHI,
     REDUCED_DIM,
-    THETA,
-    _reduced_derivative,
     check_array,
+    reduced_derivative_unchecked,
 )
 from carformation_env.params import VehicleParams, check_positive
 
@@ -37,48 +35,11 @@ Derivative = Callable[[np.ndarray, np.ndarray, VehicleParams], np.ndarray]
 
 def rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams) -> np.ndarray:
     """One classical Runge-Kutta 4 step of ``deriv`` with ``control`` held over ``dt``."""
-    return _rk4(deriv, state, control, dt, params, deriv(state, control, params))
-
-
-def _rk4(deriv: Derivative, state, control, dt: float, params: VehicleParams, k1) -> np.ndarray:
-    """:func:`rk4` with its first stage ``k1 = deriv(state, control, params)`` given."""
-    if not (isinstance(state, np.ndarray) and state.dtype == np.float64
-            and isinstance(k1, np.ndarray) and k1.dtype == np.float64 and k1.shape == state.shape):
-        k2 = deriv(state + (0.5 * dt) * k1, control, params)
-        k3 = deriv(state + (0.5 * dt) * k2, control, params)
-        k4 = deriv(state + dt * k3, control, params)
-        return state + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-    # Float arrays of one shape: the same operations, with fewer temporaries (each stage's
-    # state is still a new array: ``deriv`` may keep views of it). Addition commutes exactly.
-    h = 0.5 * dt
-
-    def stage(k, c):
-        s = np.multiply(k, c)
-        np.add(state, s, out=s)  # state + c k
-        return s
-
-    if deriv is _reduced_derivative and k1.ndim >= 2:
-        # The reduced model's phi_dot is tau2 in every stage, so stages 2 and 3 have the same
-        # phi = phi + (dt/2) tau2, bit for bit: its cos and sin are taken once, on the strided
-        # column view exactly as _reduced_derivative takes them.
-        s2 = stage(k1, h)
-        ph2, th2 = s2[..., PHI], s2[..., THETA]
-        cp, sp = np.cos(ph2), np.sin(ph2)
-        k2 = _reduced_derivative(s2, control, params, (np.cos(th2), np.sin(th2), cp, sp))
-        s3 = stage(k2, h)
-        th3 = s3[..., THETA]
-        k3 = _reduced_derivative(s3, control, params, (np.cos(th3), np.sin(th3), cp, sp))
-    else:
-        k2 = deriv(stage(k1, h), control, params)
-        k3 = deriv(stage(k2, h), control, params)
-    k4 = deriv(stage(k3, dt), control, params)
-    acc = np.add(k2, k3)
-    np.multiply(2.0, acc, out=acc)
-    np.add(k1, acc, out=acc)
-    np.add(acc, k4, out=acc)  # k1 + 2 (k2 + k3) + k4
-    np.multiply(dt / 6.0, acc, out=acc)
-    np.add(state, acc, out=acc)
-    return acc
+    k1 = deriv(state, control, params)
+    k2 = deriv(state + (0.5 * dt) * k1, control, params)
+    k3 = deriv(state + (0.5 * dt) * k2, control, params)
+    k4 = deriv(state + dt * k3, control, params)
+    return state + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
 
 
 def euler(deriv: Derivative, state, control, dt: float, params: VehicleParams) -> np.ndarray:
@@ -149,5 +110,5 @@ def step(
             f"state batch shape {state.shape[:-1]} and control batch shape "
             f"{control.shape[:-1]} do not broadcast"
         ) from None
-    return integrate(_reduced_derivative, state, control, dt, params, method=method,
+    return integrate(reduced_derivative_unchecked, state, control, dt, params, method=method,
                      substeps=int(substeps))

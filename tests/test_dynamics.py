@@ -555,21 +555,3 @@ def test_eq17_holds_with_v_half_the_wheel_speed(params):
                             v * (2 * np.sin(th) * np.cos(ph) + np.cos(th) * np.sin(ph)),
                             v * np.sin(ph) / d])
     np.testing.assert_allclose(sd[:, :3], eq17, rtol=1e-13, atol=1e-15)
-
-
-def test_trig_memo_follows_in_place_changes():
-    """dynamics._trig is memoised per array but verified against its bits at every use."""
-    from carformation_env.dynamics import _trig
-
-    s = np.random.default_rng(0).normal(size=(3, 4, 5))
-    a = _trig(s)
-    assert _trig(s) is a
-    for got, want in zip(a, (np.cos(s[..., 2]), np.sin(s[..., 2]), np.cos(s[..., 3]),
-                             np.sin(s[..., 3])), strict=True):
-        assert np.array_equal(got, want) and not got.flags.writeable
-    s[1, 2, 3] = -0.0  # sin(-0.0) is -0.0: a change of the sign bit alone is seen
-    b = _trig(s)
-    assert b is not a and np.signbit(b[3][1, 2]) and np.array_equal(b[3], np.sin(s[..., 3]))
-    t = np.asfortranarray(s)  # not C-contiguous: computed, not memoised
-    assert not t.flags.c_contiguous
-    assert np.array_equal(_trig(t)[0], np.cos(s[..., 2]))

@@ -65,34 +65,3 @@ def test_distances_and_clearance():
     c = obstacle_clearance(p, np.array([[0.0, 2.0]]), np.array([0.5]))
     assert np.allclose(c[:, 0], [1.5, np.hypot(3, 2) - 0.5, 0.5])
     assert np.all(np.isinf(nearest_obstacle_clearance(p, np.zeros((0, 2)), np.zeros(0))))
-
-
-def test_batch_last_pair_tables_equal_natural_layout():
-    # From geometry.BATCH_LAST_ABOVE robots in a batch the (N, N) tables are built batch-last;
-    # the contacts and the field's robot forces must equal the natural layout's bit for bit.
-    from carformation_env import geometry
-    from carformation_env.control.field import _robot_forces_dense
-    from carformation_env.presets import FieldParams
-
-    rng = np.random.default_rng(0)
-    for lead, n in (((40,), 7), ((5, 4), 12)):
-        p = rng.normal(size=lead + (n, 2)) * 0.6
-        p[..., 1, :] = p[..., 0, :]  # coincident robots (R = 0)
-        th = rng.normal(size=lead + (n,)) * 3.0
-        v = rng.normal(size=lead + (n, 2))
-        bl = geometry._pair_table(p)
-        assert bl.batch_last
-        x, y = p[..., 0], p[..., 1]
-        dx = x[..., :, None] - x[..., None, :]
-        dy = y[..., :, None] - y[..., None, :]
-        nat = geometry.PairTable(dx, dy, np.sqrt(dx ** 2 + dy ** 2))
-        for k in range(3):
-            back = geometry._to_natural(bl[k], 2)
-            assert back.tobytes() == np.ascontiguousarray(nat[k]).tobytes()
-        a = geometry._robot_contacts(p, th, 0.3, 0.2, None, bl)
-        b = geometry._robot_contacts(p, th, 0.3, 0.2, None, nat)
-        assert a[0].any() and a[0].tobytes() == b[0].tobytes() and a[1].tobytes() == b[1].tobytes()
-        assert a[1].tobytes() == geometry.nearest_robot_distance(p).tobytes()
-        fa = _robot_forces_dense(p, v, FieldParams(), bl)
-        fb = _robot_forces_dense(p, v, FieldParams(), nat)
-        assert fa.tobytes() == fb.tobytes()

@@ -233,28 +233,3 @@ def test_bad_shapes_and_values_name_the_argument():
         integ.step(GOOD_S, [np.inf, 0.0], DT)
     with pytest.raises(ValueError, match=r"state batch shape \(3,\).*control batch shape \(2,\)"):
         integ.step(np.zeros((3, 5)), np.zeros((2, 2)), DT)
-
-
-def test_rk4_fast_paths_equal_the_textbook_formula_bit_for_bit():
-    # _rk4's float path (fewer temporaries; for the reduced model, stage 3 reuses stage 2's
-    # cos / sin phi, equal since phi_dot = tau2 in every stage) must not change a bit.
-    from carformation_env.dynamics import _reduced_derivative
-    from carformation_env.integrators import rk4
-
-    rng = np.random.default_rng(0)
-    params = VehicleParams()
-    for shape in ((7,), (300, 7), (4, 5, 3)):
-        s = rng.normal(size=shape + (5,)) * [3.0, 3.0, 3.0, 0.9, 1.0]
-        c = rng.normal(size=shape + (2,))
-        dt = 0.05
-
-        def plain(s, c, p):  # not _reduced_derivative itself: the generic stages
-            return _reduced_derivative(s, c, p)
-
-        k1 = _reduced_derivative(s, c, params)
-        k2 = _reduced_derivative(s + (0.5 * dt) * k1, c, params)
-        k3 = _reduced_derivative(s + (0.5 * dt) * k2, c, params)
-        k4 = _reduced_derivative(s + dt * k3, c, params)
-        ref = s + (dt / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
-        for deriv in (_reduced_derivative, plain):
-            assert rk4(deriv, s, c, dt, params).tobytes() == ref.tobytes()

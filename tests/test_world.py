@@ -170,7 +170,19 @@ def test_step_and_command_equals_step_then_scripted_command(batch, noise):
         cmd = cmd_a
 
 
-def test_scenario_context_cache_stays_bounded():
-    for _ in range(200):  # a new Scenario object each time, as envs made in a loop do
-        world.reset(paper_scenario(), np.random.default_rng(0))
-    assert len(world._CTX) <= 64
+def test_prepared_constants_give_the_same_run_and_belong_to_their_scenario():
+    sc = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1), duration=5.0)
+    const = world.prepare(sc)
+    a = world.reset(sc, np.random.default_rng(3))
+    b = world.reset(sc, np.random.default_rng(3), const)
+    for _ in range(30):
+        a, _, _, _ = world.step_and_command(a, world.scripted_command(a, sc)[0], sc)
+        cmd, ci = world.scripted_command(b, sc, constants=const)
+        b, _ = world.step(b, cmd, sc, ci, constants=const)
+    assert np.array_equal(a.robots, b.robots)
+    assert world.prepare(paper_scenario(perturbation=PerturbationSpec(0.2, 0.1), duration=5.0)
+                         ).scenario == sc  # an equal scenario's constants are accepted
+    with pytest.raises(ValueError, match="another scenario"):
+        world.step(b, cmd, paper_scenario(), constants=const)
+    with pytest.raises(TypeError, match="ScenarioConstants"):
+        world.scripted_command(b, sc, constants=object())

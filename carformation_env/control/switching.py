@@ -82,46 +82,20 @@ def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration,
     Velocity and acceleration are the predecessor's plus the blend's q-dot and q-ddot terms; the
     predecessor's theta-dot terms are left out (errata 18 and 20, spec section 7).
     """
-    return _blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration,
-                          offset_from, offset_to, elapsed, blend_time, rate)[:3]
-
-
-def _blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration, offset_from,
-                   offset_to, elapsed, blend_time: float, rate=1.0, pred_trig=None):
-    """:func:`blend_targets` and the blend progress q ``(...)`` it used (None for
-    ``blend_time <= 0``); ``pred_trig``: ``(cos, sin)`` of ``pred_heading``, if at hand."""
-    if pred_trig is None:
-        c, s = np.cos(pred_heading), np.sin(pred_heading)
-    else:
-        c, s = pred_trig
+    c, s = np.cos(pred_heading), np.sin(pred_heading)
     mu = np.asarray(offset_to, dtype=np.float64)
-    # R(theta_p) mu_to
-    tx, ty = c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]
-    if tx.ndim and tx.shape == ty.shape:  # np.stack's copies, into the columns
-        to = np.empty(tx.shape + (2,))
-        to[..., 0] = tx
-        to[..., 1] = ty
-    else:
-        to = np.stack((tx, ty), axis=-1)
+    to = np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]),
+                  axis=-1)  # R(theta_p) mu_to
     if blend_time <= 0:
         return pred_position + to, np.asarray(pred_velocity) + 0.0, \
-            np.asarray(pred_acceleration) + 0.0, None
+            np.asarray(pred_acceleration) + 0.0
     q, dq, ddq = smooth_step(np.asarray(elapsed) / blend_time)
     k = np.asarray(rate, dtype=np.float64) / blend_time
     d = to - offset_from
-    pp = np.asarray(pred_position)
-    if pp.size >= 256 and pp.shape == d.shape and not pp.flags.c_contiguous:
-        # (p_p + d_from) + q d, the first sum by component (p_p is a strided view of the
-        # gathered states: a whole-array sum would loop over pairs)
-        slot = np.empty(d.shape)
-        np.add(pp[..., 0], offset_from[..., 0], out=slot[..., 0])
-        np.add(pp[..., 1], offset_from[..., 1], out=slot[..., 1])
-        slot += q[..., None, None] * d
-    else:
-        slot = pred_position + offset_from + q[..., None, None] * d
+    slot = pred_position + offset_from + q[..., None, None] * d
     vel = pred_velocity + (dq * k)[..., None, None] * d
     acc = pred_acceleration + (ddq * k * k)[..., None, None] * d
-    return slot, vel, acc, q
+    return slot, vel, acc
 
 
 def reanchor(slot, pred_position):
@@ -136,12 +110,7 @@ def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
     if th.size == 0:
         return mode
     signal = np.asarray(signal, dtype=np.float64)
-    if signal.ndim and th.size <= 4:  # count of thresholds below the signal, as int sums
-        level = (signal > th[0]).astype(np.intp)
-        for t in th[1:]:
-            level += signal > t
-    else:
-        level = np.sum(signal[..., None] > th, axis=-1)
+    level = np.sum(signal[..., None] > th, axis=-1)  # thresholds below the signal
     lower = th[np.minimum(np.maximum(mode - 1, 0), th.size - 1)] * params.hysteresis
     loosen = (mode > 0) & (signal < lower) & (np.asarray(mode_time) >= params.dwell_time)
     return np.where(level > mode, level, np.where(loosen, mode - 1, mode)).astype(np.intp)

@@ -36,24 +36,18 @@ def outer_loop(pos, vel, pos_d, vel_d, acc_d, gains: ControllerParams) -> np.nda
 
     The position error ``pos - pos_d`` is clipped to the norm ``gains.position_error_bound``.
     """
-    pos = np.asarray(pos, dtype=np.float64)
-    pos_d = np.asarray(pos_d, dtype=np.float64)
-    # pos - pos_d by component (pos is usually a strided view of the states: a whole-array
-    # difference would loop over pairs)
-    ex, ey = pos[..., 0] - pos_d[..., 0], pos[..., 1] - pos_d[..., 1]
+    e = np.asarray(pos, dtype=np.float64) - pos_d
     bound = gains.position_error_bound
     if np.isfinite(bound):
-        n = np.sqrt(ex ** 2 + ey ** 2)
-        scale = bound / np.maximum(n, bound)
-        ex, ey = ex * scale, ey * scale  # e * scale, by component
+        e = e * (bound / np.maximum(np.hypot(e[..., 0], e[..., 1]), bound))[..., None]
     ev = np.asarray(vel, dtype=np.float64) - vel_d
-    V = np.empty(np.broadcast_shapes(pos.shape, pos_d.shape, ev.shape, np.shape(acc_d)))
-    V[..., 0] = acc_d[..., 0] - gains.k1 * ev[..., 0] - gains.k2 * ex
-    V[..., 1] = acc_d[..., 1] - gains.k3 * ev[..., 1] - gains.k4 * ey
-    return V
+    k_vel = np.array([gains.k1, gains.k3])
+    k_pos = np.array([gains.k2, gains.k4])
+    return acc_d - k_vel * ev - k_pos * e
 
 
-def linearizing_command(state, V, vehicle: VehicleParams, u_min: float) -> np.ndarray:
+def linearizing_command(state, V, vehicle: VehicleParams, u_min: float, tr=None,
+                        vel=None) -> np.ndarray:
     """Eq (10) in closed form: the command ``(..., 2)`` [tau1 N, tau2 rad/s] making xdd = V.
 
     Args:
@@ -61,44 +55,29 @@ def linearizing_command(state, V, vehicle: VehicleParams, u_min: float) -> np.nd
         V: ``(..., 2)`` desired centre accelerations in the world frame [m/s^2].
         vehicle: vehicle parameters (M, I, wheelbase).
         u_min: speed regularisation [m/s] (erratum 12).
+        tr, vel: ``dynamics.trig(state)`` and the centre velocities ``(..., 2)``, if at hand
+            (computed when not given).
     """
     state = np.asarray(state, dtype=np.float64)
-    return _linearizing_command(state, V, vehicle, u_min)
-
-
-def _linearizing_command(state: np.ndarray, V, vehicle: VehicleParams, u_min: float,
-                         trig=None, vel=None) -> np.ndarray:
-    """:func:`linearizing_command` on a float array, with ``(cos theta, sin theta, cos phi,
-    sin phi)`` of it (``dynamics._trig``) and its centre velocities (``(xd, yd)`` below:
-    ``dynamics._center_velocity``, the same formula on the same values) if at hand."""
-    th = state[..., 2]
-    ph = state[..., 3]
+    tr = dynamics.trig(state) if tr is None else tr
+    vel = dynamics.center_velocity_unchecked(state, tr) if vel is None else vel
+    ct, st, cp, sp = tr
+    xd, yd = vel[..., 0], vel[..., 1]
     u = state[..., 4]
-    if trig is None:
-        ct, st = np.cos(th), np.sin(th)
-        cp, sp = np.cos(ph), np.sin(ph)
-    else:
-        ct, st, cp, sp = trig
-    if vel is None:
-        hsp = 0.5 * sp
-        xd = u * (cp * ct - hsp * st)
-        yd = u * (cp * st + hsp * ct)
-    else:
-        xd, yd = vel[..., 0], vel[..., 1]
     thd = u * sp / vehicle.wheelbase
     ax = V[..., 0] + yd * thd
     ay = V[..., 1] - xd * thd
     w_t = ct * ax + st * ay
     w_n = -st * ax + ct * ay
     u_reg = np.where(u >= 0.0, np.maximum(u, u_min), np.minimum(u, -u_min))
-    out = np.empty(np.broadcast_shapes(u.shape, V.shape[:-1]) + (2,))
-    out[..., 0] = vehicle.mass * cp * w_t + 2.0 * vehicle.c_n * sp * w_n
-    out[..., 1] = (2.0 * cp * w_n - sp * w_t) / u_reg
-    return out
+    tau1 = vehicle.mass * cp * w_t + 2.0 * vehicle.c_n * sp * w_n
+    tau2 = (2.0 * cp * w_n - sp * w_t) / u_reg
+    return np.stack(np.broadcast_arrays(tau1, tau2), axis=-1)
 
 
 def tracking_command(
-    state, pos_d, vel_d, acc_d, gains: ControllerParams, vehicle: VehicleParams
+    state, pos_d, vel_d, acc_d, gains: ControllerParams, vehicle: VehicleParams, tr=None,
+    vel=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq (8)-(10): command ``(..., 2)`` and V ``(..., 2)`` tracking a desired centre trajectory.
 
@@ -108,22 +87,14 @@ def tracking_command(
             acceleration [m/s^2] in the world frame.
         gains: controller parameters (Table 1 gains, u_min, error bound).
         vehicle: vehicle parameters.
+        tr, vel: ``dynamics.trig(state)`` and the centre velocities, if at hand.
 
     Returns:
         ``(command, V)``: the command before the actuators, and the V of eq (8).
     """
     state = np.asarray(state, dtype=np.float64)
-    return _tracking_command(state, pos_d, vel_d, acc_d, gains, vehicle)
-
-
-def _tracking_command(state: np.ndarray, pos_d, vel_d, acc_d, gains: ControllerParams,
-                      vehicle: VehicleParams, trig=None, vel=None
-                      ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`tracking_command` on a float array, with ``(cos theta, sin theta, cos phi,
-    sin phi)`` of it (``dynamics._trig``) and its centre velocities
-    (``dynamics._center_velocity``, the same formula) if at hand."""
-    if vel is None:
-        vel = dynamics._center_velocity(state, trig)
+    tr = dynamics.trig(state) if tr is None else tr
+    vel = dynamics.center_velocity_unchecked(state, tr) if vel is None else vel
     V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
                    np.asarray(acc_d, dtype=np.float64), gains)
-    return _linearizing_command(state, V, vehicle, gains.u_min, trig, vel), V
+    return linearizing_command(state, V, vehicle, gains.u_min, tr, vel), V

@@ -37,7 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env.dynamics import PHI, THETA, U, _trig, center_velocity
+from carformation_env.dynamics import PHI, THETA, U, center_velocity, trig
 from carformation_env.neighbors import radius_pairs
 
 __all__ = ["DENSE_LIMIT", "ObservationLayout", "make_layout", "observe"]
@@ -361,7 +361,7 @@ def observe(
     px, py = np.ascontiguousarray(robots[..., 0]), np.ascontiguousarray(robots[..., 1])
     vx, vy = np.ascontiguousarray(vel[..., 0]), np.ascontiguousarray(vel[..., 1])
     th = robots[..., THETA]
-    ct, st, _, sp = _trig(robots)
+    ct, st, _, sp = trig(robots)
     E[0] = robots[..., U]
     E[1] = robots[..., U] * sp / wheelbase  # theta_dot
     E[2] = robots[..., PHI]

@@ -139,7 +139,7 @@ def actions_to_command(base, robots, rows, clipped_a, cfg: EnvConfig, limits, re
         if cfg.residual_base == "saturated":
             # eq (13) on the env's own finite arrays: the unchecked kernel of saturate
             lim = np.asarray(limits, dtype=np.float64)
-            base_sat, sat_rows = actuators._saturate(base[..., rows, :], lim, -lim)
+            base_sat, sat_rows = actuators.saturate_unchecked(base[..., rows, :], lim)
             command[..., rows, :] = base_sat + clipped_a * residual_scale
             saturated = np.zeros(base.shape[:-1], dtype=bool)
             saturated[..., rows] = sat_rows
@@ -181,7 +181,7 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base, lim
     if layout.base_command:  # the command the residual is added to (see *Action modes*)
         if cfg.residual_base == "saturated":
             lim = np.asarray(limits, dtype=np.float64)
-            base = actuators._saturate(base, lim, -lim)[0]
+            base = actuators.saturate_unchecked(base, lim)[0]
         base_norm = base / limits
     # Without noise the measurement is the exact predecessor state (the same gathers the
     # observation would make), so it is passed either way.
@@ -236,6 +236,7 @@ class CarFormationParallelEnv(ParallelEnv):
         cfg = self.config
         sc = cfg.scenario
         self.scenario = sc
+        self._constants = world.prepare(sc)  # the scenario's constant tables, built once
         self.n_robots = sc.n_robots
         first = 0 if cfg.leader_is_agent else 1
         self._agent_rows = np.arange(first, sc.n_robots)
@@ -294,12 +295,12 @@ class CarFormationParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None or self._rng is None:
             self._rng = np.random.default_rng(seed)
-        self._world = world.reset(self.scenario, self._rng)
+        self._world = world.reset(self.scenario, self._rng, self._constants)
         self._steps = 0
         self._collided = np.zeros(self.n_robots, dtype=bool)
         self.agents = list(self.possible_agents)
         self._base, self._ctl = world.scripted_command(self._world, self.scenario,
-                                                       rng=self._rng)
+                                                       rng=self._rng, constants=self._constants)
         if self.render_mode is not None:
             self._trail = np.repeat(self._world.robots[None, :, :2], 1, axis=0)
         obs, n_clipped = self._observe()
@@ -357,7 +358,8 @@ class CarFormationParallelEnv(ParallelEnv):
         base_cmd = self._base
         # world.step, then world.scripted_command at the new state (shared work done once).
         self._world, sinfo, self._base, self._ctl = world.step_and_command(
-            self._world, command, self.scenario, self._ctl, rng=self._rng)
+            self._world, command, self.scenario, self._ctl, rng=self._rng,
+            constants=self._constants)
         sinfo = merge_saturation(sinfo, pre_sat)
         self._steps += 1
         self._collided = sinfo.collision

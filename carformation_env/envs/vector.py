@@ -110,6 +110,7 @@ class BatchedCore:
         self.template = t
         self.config = t.config
         self.scenario = t.scenario
+        self._constants = t._constants
         self.num_envs = int(num_envs)
         self.possible_agents = list(t.possible_agents)
         self.n_agents = len(self.possible_agents)
@@ -156,9 +157,11 @@ class BatchedCore:
         for b, s in zip(idx.tolist(), seeds, strict=True):
             if s is not None or self.rngs[b] is None:
                 self.rngs[b] = np.random.default_rng(s)
-        sub = batched.stack([world.reset(self.scenario, self.rngs[b]) for b in idx.tolist()])
+        sub = batched.stack([world.reset(self.scenario, self.rngs[b], self._constants)
+                             for b in idx.tolist()])
         base, ctl = world.scripted_command(sub, self.scenario,
-                                           rng=[self.rngs[b] for b in idx.tolist()])
+                                           rng=[self.rngs[b] for b in idx.tolist()],
+                                           constants=self._constants)
         obs, n_clipped = observe_world(self._layout, sub, ctl, base, self._limits, self.config,
                                        self._body_radius)
         if indices is None or self.world is None:
@@ -200,7 +203,7 @@ class BatchedCore:
                                               sc.assumed_vehicle, self._u_min)
         # world.step, then world.scripted_command at the new state (shared work done once).
         self.world, sinfo, self.base, self.ctl = world.step_and_command(
-            self.world, command, sc, self.ctl, rng=self.rngs)
+            self.world, command, sc, self.ctl, rng=self.rngs, constants=self._constants)
         sinfo = merge_saturation(sinfo, pre_sat)
         self.steps += 1
         obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base,

@@ -80,60 +80,15 @@ def test_batch_equals_single_bit_for_bit():
             assert np.array_equal(x[b], y)
 
 
-def _adversarial(rng, shape):
-    """Normal values over 16 decades, with +0.0 and -0.0 sprinkled in (sums' edge cases)."""
-    x = rng.normal(size=shape) * 10.0 ** rng.integers(-8, 9, size=shape)
-    u = rng.random(shape)
-    x[u < 0.15] = 0.0
-    x[(u >= 0.15) & (u < 0.3)] = -0.0
-    return x
-
-
-@pytest.mark.parametrize("n_k", [0, 1, 2, 3, 5, 7, 8, 9, 13])
-def test_batch_last_sums_equal_numpy_bit_for_bit(n_k):
-    # The batch-last obstacle terms replace .sum(-1) of the natural layout by in-order sums;
-    # this pins the order numpy uses (a numpy change would show here).
-    from carformation_env.control import field
-
-    rng = np.random.default_rng(n_k)
-    for lead in ((40,), (3, 5), ()):
-        a = _adversarial(rng, lead + (7, n_k))
-        at = np.moveaxis(a, (-2, -1), (0, 1))
-        back = np.moveaxis(field._sum_k(at), 0, -1)
-        assert back.tobytes() == np.ascontiguousarray(a).sum(-1).tobytes()
-
-
-@pytest.mark.parametrize("n_k", [0, 1, 3, 8])
-def test_batch_last_obstacle_terms_equal_natural_layout(n_k):
-    # Above geometry.BATCH_LAST_ABOVE robots the obstacle tables are built batch-last; the
-    # result must equal the natural layout's (forced here on the same inputs) bit for bit.
-    from carformation_env import geometry
-    from carformation_env.control.field import _field_acceleration, _natural_table
-
-    rng = np.random.default_rng(10 + n_k)
-    B, N = 40, 7
-    p = rng.normal(size=(B, N, 2)) * 1.5
-    v = rng.normal(size=(B, N, 2))
-    o = rng.normal(size=(B, n_k, 2)) * 1.5
-    if n_k:
-        o[0, 0] = p[0, 0]  # a robot on an obstacle's centre (D = 0)
-    ov = rng.normal(size=(B, n_k, 2))
-    ov[rng.random(ov.shape) < 0.3] = -0.0
-    r = rng.uniform(0.1, 0.5, size=(B, n_k))
-    table = geometry._obstacle_distances(p, o, r)
-    assert table.d is None  # batch-last at this size
-    ov_inf = ov.copy()
-    if n_k:
-        ov_inf[1, 0, 0] = np.inf  # not finite: the natural layout's sums, not the in-range ones
-    for fp in (FP, FieldParams(k_do=0.0)):
-        for vel in (ov, ov_inf):
-            with np.errstate(invalid="ignore"):  # inf * 0 out of range: NaN in both layouts
-                a = _field_acceleration(p, v, o, vel, r, fp, M, obstacle_dist=table)
-                b = _field_acceleration(p, v, o, vel, r, fp, M,
-                                        obstacle_dist=_natural_table(table))
-            for x, y in zip(a, b, strict=True):
-                assert x.shape == y.shape and x.tobytes() == y.tobytes()
-        assert obstacle_signal(p, o, r, fp).tobytes() == a.obstacle_force_sum.tobytes()
-    if n_k:
-        near = geometry.nearest_obstacle_clearance(p, o, r)
-        assert geometry._nearest_clearance(table).tobytes() == near.tobytes()
+def test_robot_on_an_obstacle_centre_and_coincident_robots_stay_finite():
+    # D = 0 (a robot on an obstacle's centre) and R = 0 (two robots at one point) take the
+    # guarded divisions: finite forces, no warning.
+    p = np.array([[0.0, 0.0], [0.0, 0.0], [2.0, 0.0]])
+    v = np.array([[0.5, 0.0], [0.0, 0.5], [0.0, 0.0]])
+    with np.errstate(all="raise"):
+        r = field_acceleration(p, v, np.array([[2.0, 0.0]]), np.array([[0.1, 0.0]]),
+                               np.array([0.3]), FP, M)
+    for x in r:
+        assert np.isfinite(x).all()
+    assert r.obstacle_force[2] == pytest.approx(1.0 / FP.delta - 1.0 / (FP.obstacle_cutoff
+                                                                          - FP.R_o))
