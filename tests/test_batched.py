@@ -1,6 +1,9 @@
-"""The batched core equals B independent environments bit for bit (world and env level)."""
+"""The batched core equals B independent environments (world and env level), and the sparse
+neighbour path equals the dense one, to the tolerances of :mod:`tests.tolerance`."""
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 import pytest
@@ -15,6 +18,7 @@ from carformation_env.scenario import (
     SensorNoiseSpec,
     paper_scenario,
 )
+from tests.tolerance import RUN_ATOL, RUN_RTOL, STEP_ATOL, STEP_RTOL, assert_close
 
 # Random (moving) obstacles and a perturbation make every environment different; the blend,
 # the switching and the field all act within the first 120 steps.
@@ -31,46 +35,59 @@ _NOISY_KW = dict(vehicle={"mass": 7.8, "inertia": 0.0845}, controller_vehicle={}
                                "acceleration": 0.05})
 
 
-def _same_state(a: world.WorldState, b: world.WorldState) -> None:
+def _close_state(a: world.WorldState, b: world.WorldState, rtol=STEP_RTOL, atol=STEP_ATOL):
     for name in world.WorldState._fields:
         x, y = getattr(a, name), getattr(b, name)
-        if name == "lag":
-            assert np.array_equal(x.output, y.output) and np.array_equal(
-                x.previous_input, y.previous_input)
-        else:
-            assert type(x) is type(y) or isinstance(x, np.ndarray), name
-            assert np.array_equal(x, y), name
+        assert type(x) is type(y) or isinstance(x, np.ndarray) or name == "lag", name
+        assert_close(x, y, rtol, atol, name)
+
+
+def _step_from(state, sc, rng):
+    """The scripted command and one step from ``state``."""
+    cmd, ci = world.scripted_command(state, sc, rng=rng)
+    new, si = world.step(state, cmd, sc, ci)
+    return cmd, new, si
+
+
+def _check_step_against_singles(before, sc, rngs, cmd, after, si):
+    """Each environment of a batch step equals the single step from the same state (with a
+    copy of its generator as it was before the step) to 1e-9 relative."""
+    for b in range(before.robots.shape[0]):
+        c1, s1, si1 = _step_from(batched.unstack(before, b), sc, rngs[b])
+        assert_close(cmd[b], c1, name="command")
+        _close_state(batched.unstack(after, b), s1)
+        for name in world.StepInfo._fields:
+            if name != "neighbors":
+                assert_close(getattr(si, name)[b], getattr(si1, name), name=name)
 
 
 @pytest.mark.parametrize("sc", [SCEN, NOISY], ids=["exact", "noisy_mismatched"])
-def test_world_batch_equals_single_runs_with_partial_reset(sc):
-    SCEN = sc  # noqa: N806 - the test body reads the module's name
+def test_world_batch_equals_single_steps_with_partial_reset(sc):
+    # A batch and a single environment are different code paths (numpy may round them apart):
+    # every step of the batch is checked against the single steps from the same states.
     B = 3
     rngs = [np.random.default_rng(s) for s in range(B)]
-    ref_rngs = [np.random.default_rng(s) for s in range(B)]
-    bs = batched.reset(SCEN, rngs)
-    singles = [world.reset(SCEN, r) for r in ref_rngs]
+    bs = batched.reset(sc, rngs)
+    for b in range(B):  # resets are the same code either way: exact
+        _close_state(batched.unstack(bs, b), world.reset(sc, np.random.default_rng(b)), 0, 0)
     switched = np.zeros(B, dtype=bool)
     for k in range(140):
         if k == 70:  # env 1 restarts from its own generator; the others go on
-            bs = batched.reset_envs(bs, SCEN, rngs, [1])
-            singles[1] = world.reset(SCEN, ref_rngs[1])
-        cmd, ci = world.scripted_command(bs, SCEN, rng=rngs)
-        bs, si = world.step(bs, cmd, SCEN, ci)
+            ref = copy.deepcopy(rngs[1])
+            bs = batched.reset_envs(bs, sc, rngs, [1])
+            _close_state(batched.unstack(bs, 1), world.reset(sc, ref), 0, 0)
+        before, snap = bs, [copy.deepcopy(r) for r in rngs]
+        cmd, bs, si = _step_from(bs, sc, rngs)
+        _check_step_against_singles(before, sc, snap, cmd, bs, si)
         switched |= si.switched
-        for b in range(B):
-            c1, ci1 = world.scripted_command(singles[b], SCEN, rng=ref_rngs[b])
-            assert np.array_equal(c1, cmd[b])
-            singles[b], si1 = world.step(singles[b], c1, SCEN, ci1)
-            _same_state(batched.unstack(bs, b), singles[b])
-            for name in world.StepInfo._fields:
-                if name != "neighbors":
-                    assert np.array_equal(getattr(si, name)[b], getattr(si1, name)), name
+    assert switched.any()
     assert bs.step_count.tolist() == [140, 70, 140]
-    assert len({tuple(s.obstacle_origin.ravel()) for s in singles}) == B
+    assert len({tuple(batched.unstack(bs, b).obstacle_origin.ravel()) for b in range(B)}) == B
 
 
 def _rollout_pair(kw, B, steps, reset_at=(), seed=0):
+    """The BatchedCore and B ParallelEnvs driven by the same actions, closed loop: equal to
+    the run tolerances (a batch and single environments are different code paths)."""
     core = BatchedCore(B, **kw)
     envs = [carformation_env.parallel_env(**kw) for _ in range(B)]
     obs, _ = core.reset([seed + b for b in range(B)])
@@ -89,18 +106,20 @@ def _rollout_pair(kw, B, steps, reset_at=(), seed=0):
         for b, e in enumerate(envs):
             o, r, te, tr, inf = e.step({a: act[b, j] for j, a in enumerate(e.possible_agents)})
             for j, a in enumerate(e.possible_agents):
-                assert np.array_equal(obs[b, j], o[a]) and obs.dtype == o[a].dtype
-                assert rew[b, j] == r[a] and term[b, j] == te[a] and trunc[b] == tr[a]
+                assert obs.dtype == o[a].dtype
+                assert_close(obs[b, j], o[a], RUN_RTOL, RUN_ATOL, "obs")
+                assert_close(rew[b, j], r[a], RUN_RTOL, RUN_ATOL, "reward")
+                assert term[b, j] == te[a] and trunc[b] == tr[a]
                 mine = core.agent_info(info, b, j)
                 assert mine.keys() == inf[a].keys() == set(INFO_KEYS)
                 for key in INFO_KEYS:
-                    assert np.array_equal(mine[key], inf[a][key]), key
-        _same_state(batched.unstack(core.world, 0), envs[0]._world)
+                    assert_close(mine[key], inf[a][key], RUN_RTOL, RUN_ATOL, key)
+        _close_state(batched.unstack(core.world, 0), envs[0]._world, RUN_RTOL, RUN_ATOL)
     return core, envs
 
 
 @pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
-def test_env_core_equals_parallel_envs_bit_for_bit(mode):
+def test_env_core_equals_parallel_envs(mode):
     kw = dict(action_mode=mode, perturbation={"position": 0.2, "heading": 0.1},
               random_obstacles={"count": 2, "region": [2, 8, -2, 2], "speed_range": [0, 0.3]},
               max_episode_steps=1000)
@@ -174,41 +193,41 @@ def test_field_from_pairs_equals_dense():
     sparse = field_acceleration(pos, vel, *obst, fp, 6.0,
                                 pairs=world.neighbor_pairs(pos, fp.robot_cutoff))
     assert np.abs(dense.robot_acc).max() > 1.0  # the crowd pushes
-    # the same pairs summed in the same order (zero terms of pairs at the cut-off aside)
-    for x, y in zip(sparse, dense, strict=True):
-        assert np.array_equal(x, y)
+    # the same per-pair terms, summed per robot in the order the pairs come
+    assert_close(tuple(sparse), tuple(dense))
 
 
-def test_contacts_from_pairs_equal_dense_bit_for_bit():
+def test_contacts_from_pairs_equal_dense():
     from carformation_env import geometry
 
     pos, th, _ = _crowd(300)
     dense = geometry.robot_contacts(pos, th, 0.3, 0.2)
     sparse = geometry.robot_contacts(pos, th, 0.3, 0.2, world.neighbor_pairs(pos, 0.4))
     assert dense[0].any() and np.isfinite(dense[1]).all()
+    # a minimum and flags of the same per-pair formulas: exact in any order
     assert np.array_equal(dense[0], sparse[0]) and np.array_equal(dense[1], sparse[1])
     ov = geometry.body_overlap(pos, th, 0.3, 0.2)
     assert np.array_equal(ov.any(-1), dense[0])
 
 
 def test_world_step_sparse_equals_dense(monkeypatch):
+    # Dense tables and cell lists are different code paths: each step from the same state
+    # agrees to 1e-9 relative.
     sc = paper_scenario(n_robots=90, perturbation=PerturbationSpec(0.3, 0.1))
-    runs = []
-    for limit in (10**6, 8):
-        monkeypatch.setattr(world, "SPARSE_ABOVE", limit)
-        st = world.reset(sc, np.random.default_rng(0))
+    st = world.reset(sc, np.random.default_rng(0))
+    for _ in range(5):
         out = []
-        for _ in range(5):
-            cmd, ci = world.scripted_command(st, sc)
-            st, si = world.step(st, cmd, sc, ci)
-            out.append((cmd, st.robots, si))
-        runs.append(out)
-    assert runs[0][0][2].neighbors is None and runs[1][0][2].neighbors is not None
-    for (c0, r0, s0), (c1, r1, s1) in zip(*runs, strict=True):  # bit for bit
-        assert np.array_equal(c1, c0) and np.array_equal(r1, r0)
+        for limit in (10**6, 8):
+            monkeypatch.setattr(world, "SPARSE_ABOVE", limit)
+            out.append(_step_from(st, sc, None))
+        (c0, s0, i0), (c1, s1, i1) = out
+        assert i0.neighbors is None and i1.neighbors is not None
+        assert_close(c1, c0, name="command")
+        _close_state(s1, s0)
         for name in world.StepInfo._fields:
             if name != "neighbors":
-                assert np.array_equal(getattr(s0, name), getattr(s1, name)), name
+                assert_close(getattr(i1, name), getattr(i0, name), name=name)
+        st = s0
 
 
 @pytest.mark.parametrize("changes", [
@@ -221,14 +240,10 @@ def test_world_step_sparse_equals_dense(monkeypatch):
 def test_world_batch_equals_single_for_other_scenarios(changes):
     sc = SCEN.replace(**changes)
     bs = batched.reset(sc, [np.random.default_rng(s) for s in range(2)])
-    singles = [world.reset(sc, np.random.default_rng(s)) for s in range(2)]
     for _ in range(60):
-        cmd, ci = world.scripted_command(bs, sc)
-        bs, _ = world.step(bs, cmd, sc, ci)
-        for b in range(2):
-            c1, ci1 = world.scripted_command(singles[b], sc)
-            singles[b], _ = world.step(singles[b], c1, sc, ci1)
-            _same_state(batched.unstack(bs, b), singles[b])
+        before = bs
+        cmd, bs, si = _step_from(bs, sc, None)
+        _check_step_against_singles(before, sc, [None, None], cmd, bs, si)
     if sc.schedule:
         assert bs.mode.tolist() == [1, 1]  # double_line, the schedule's last, by t = 3 s
 

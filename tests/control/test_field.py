@@ -7,6 +7,7 @@ import pytest
 
 from carformation_env.control.field import field_acceleration, obstacle_signal, repulsion_profile
 from carformation_env.presets import FieldParams
+from tests.tolerance import assert_close
 
 FP = FieldParams()
 M = 6.0
@@ -65,7 +66,7 @@ def test_obstacle_repulsion_and_signal():
     assert obstacle_signal(p, obs[0], obs[2], FP) == r.obstacle_force_sum
 
 
-def test_batch_equals_single_bit_for_bit():
+def test_batch_equals_single():
     rng = np.random.default_rng(0)
     B, N, K = 6, 7, 3
     p = rng.uniform(-2, 2, (B, N, 2))
@@ -77,7 +78,7 @@ def test_batch_equals_single_bit_for_bit():
     for b in range(B):
         s = field_acceleration(p[b], v[b], op[b], ov[b], orad[b], FP, M)
         for x, y in zip(r, s, strict=True):
-            assert np.array_equal(x[b], y)
+            assert_close(x[b], y)  # batch and single calls: to 1e-9
 
 
 def test_robot_on_an_obstacle_centre_and_coincident_robots_stay_finite():

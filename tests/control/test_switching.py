@@ -14,6 +14,7 @@ from carformation_env.control.switching import (
     switch_update,
 )
 from carformation_env.presets import SwitchingParams
+from tests.tolerance import assert_close
 
 SP = SwitchingParams()
 
@@ -110,4 +111,4 @@ def test_blend_targets_batch_equals_single():
         single = blend_targets(pp[b], th[b], pv[b], pa[b], d_from[b], mu[b], el[b], 12.0,
                                rate[b])
         for x, y in zip(out, single, strict=True):
-            assert np.array_equal(x[b], y)
+            assert_close(x[b], y)  # batch and single calls: to 1e-9

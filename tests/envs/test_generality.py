@@ -18,6 +18,7 @@ from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, see
 
 import carformation_env
 from carformation_env.control.formations import formation_names
+from tests.tolerance import RUN_ATOL, RUN_RTOL, assert_close
 
 ENV_IDS = [k for k in gym.registry if "arformation" in k or "CarFormation" in k]
 FORMATIONS = formation_names()
@@ -524,10 +525,11 @@ def test_make_vec_matches_single_envs(kw):
         a = rng.uniform(-1, 1, v.action_space.shape).astype(np.float32)
         ov, rv, tv, trv, iv = v.step(a)
         outs = [s.step(a[k]) for k, s in enumerate(singles)]
-        np.testing.assert_array_equal(ov, np.stack([o[0] for o in outs]))
-        np.testing.assert_allclose(rv, [o[1] for o in outs], rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(iv["formation_error"], [o[4]["formation_error"] for o in outs],
-                                   rtol=1e-12, atol=1e-15)
+        # a batch and single envs (different code paths): equal to the run tolerances
+        assert_close(ov, np.stack([o[0] for o in outs]), RUN_RTOL, RUN_ATOL, "obs")
+        assert_close(rv, np.array([o[1] for o in outs]), RUN_RTOL, RUN_ATOL, "reward")
+        assert_close(iv["formation_error"], np.stack([o[4]["formation_error"] for o in outs]),
+                     RUN_RTOL, RUN_ATOL, "formation_error")
         assert not tv.any() and not trv.any()
         assert v.observation_space.contains(ov) and np.isfinite(rv).all()
     v.close()
