@@ -85,6 +85,7 @@ from carformation_env.control.switching import (
     reanchor,
     smooth_step,
     switch_update,
+    world_offset,
 )
 from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
@@ -353,11 +354,7 @@ def _obstacles_at(c: ScenarioConstants, state_like, t):
 def _world_offsets(c: ScenarioConstants, robots, mode) -> np.ndarray:
     """The formation's slot offsets from each predecessor, in the world frame, ``(..., N, 2)``."""
     pi = np.maximum(c.tables.predecessor[mode], 0)
-    th = np.take_along_axis(robots[..., 2], pi, axis=-1)
-    mu = c.offsets[mode]
-    cos, sin = np.cos(th), np.sin(th)
-    return np.stack((cos * mu[..., 0] - sin * mu[..., 1], sin * mu[..., 0] + cos * mu[..., 1]),
-                    axis=-1)
+    return world_offset(np.take_along_axis(robots[..., 2], pi, axis=-1), c.offsets[mode])
 
 
 def reset(scenario: Scenario, rng: np.random.Generator,

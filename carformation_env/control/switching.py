@@ -36,8 +36,8 @@ import numpy as np
 
 from carformation_env.presets import SwitchingParams
 
-__all__ = ["SwitchState", "smooth_step", "blend_targets", "blend_rate", "next_mode",
-           "switch_update", "reanchor"]
+__all__ = ["SwitchState", "smooth_step", "world_offset", "blend_targets", "blend_rate",
+           "next_mode", "switch_update", "reanchor"]
 
 
 class SwitchState(NamedTuple):
@@ -65,6 +65,15 @@ def smooth_step(x):
     return s, ds, dds
 
 
+def world_offset(heading, offset):
+    """R(theta) mu ``(..., N, 2)``: body-frame offsets ``mu (..., N, 2)`` of each slot from its
+    predecessor, turned into the world frame by the predecessor's heading ``theta (..., N)``
+    (eq (19)/(20), erratum 18)."""
+    c, s = np.cos(heading), np.sin(heading)
+    mu = np.asarray(offset, dtype=np.float64)
+    return np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]), axis=-1)
+
+
 def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration, offset_from,
                   offset_to, elapsed, blend_time: float, rate=1.0):
     """Blended slot, desired velocity and acceleration, each ``(..., N, 2)``.
@@ -82,10 +91,7 @@ def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration,
     Velocity and acceleration are the predecessor's plus the blend's q-dot and q-ddot terms; the
     predecessor's theta-dot terms are left out (errata 18 and 20, spec section 7).
     """
-    c, s = np.cos(pred_heading), np.sin(pred_heading)
-    mu = np.asarray(offset_to, dtype=np.float64)
-    to = np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]),
-                  axis=-1)  # R(theta_p) mu_to
+    to = world_offset(pred_heading, offset_to)
     if blend_time <= 0:
         return pred_position + to, np.asarray(pred_velocity) + 0.0, \
             np.asarray(pred_acceleration) + 0.0
