@@ -15,7 +15,7 @@ step:
   collision and distance reports,
 * ``world.scripted_command`` at the new state: the controller (slots, blend, tracking law,
   potential field),
-* ``world.step_and_command``: both, with their shared work done once (what the core calls),
+* ``world.step_and_command``: both, one after the other (what the core calls),
 * ``observe_world``: the observations,
 * the whole ``core.step`` (the rest is actions, rewards and infos),
 
@@ -62,6 +62,7 @@ def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
     for _ in range(10):  # a few steps into the run, so that the states are not the reset ones
         core.step(a)
     sc, cfg = core.scenario, core.config
+    const = world.prepare(sc)  # the scenario's constant tables, as the envs pass them
     W, ctl = core.world, core.ctl
     command, _ = actions_to_command(core.base, W.robots, core.rows, a, cfg, core._limits,
                                     core._residual_scale, sc.assumed_vehicle, core._u_min)
@@ -79,13 +80,13 @@ def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
         "bare RK4 (dynamics only)": 1e3 / _rate(lambda: integrators.step(state, u, sc.dt),
                                                 seconds),
         "world.step (actuators, RK4, switching, reports)":
-            1e3 / _rate(lambda: world.step(W, command, sc, ctl), seconds),
+            1e3 / _rate(lambda: world.step(W, command, sc, ctl, constants=const), seconds),
         "world.scripted_command (controller, field)":
-            1e3 / _rate(lambda: world.scripted_command(W1, sc, sinfo.neighbors, rng=core.rngs),
-                        seconds),
-        "world.step_and_command (both, shared work once)":
-            1e3 / _rate(lambda: world.step_and_command(W, command, sc, ctl, rng=core.rngs),
-                        seconds),
+            1e3 / _rate(lambda: world.scripted_command(W1, sc, sinfo.neighbors, rng=core.rngs,
+                                                       constants=const), seconds),
+        "world.step_and_command (both)":
+            1e3 / _rate(lambda: world.step_and_command(W, command, sc, ctl, rng=core.rngs,
+                                                       constants=const), seconds),
         "observe_world (observations)": 1e3 / _rate(obs, seconds),
         "core.step (everything)": 1e3 / _rate(lambda: core.step(a), seconds),
     }
