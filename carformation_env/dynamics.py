@@ -170,15 +170,15 @@ def reduced_derivative_unchecked(state: np.ndarray, control: np.ndarray,
                                  params: VehicleParams) -> np.ndarray:
     """:func:`reduced_derivative` without the checks (float arrays whose batch shapes
     broadcast); the derivative the integrators and the world use."""
-    ct, st, cp, sp = trig(state)
+    tr = trig(state)
+    cp, sp = tr.cos_phi, tr.sin_phi
     u = state[..., U]
     tau1, tau2 = control[..., 0], control[..., 1]
     m_eff = _effective_mass(sp, params)
     dm_eff = _effective_mass_derivative(sp, cp, params)
     shape = np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (REDUCED_DIM,)
     out = np.empty(shape)
-    out[..., X] = u * (cp * ct - 0.5 * sp * st)
-    out[..., Y] = u * (cp * st + 0.5 * sp * ct)
+    out[..., X:Y + 1] = center_velocity_unchecked(state, tr)  # x_dot, y_dot
     out[..., THETA] = u * sp / params.wheelbase
     out[..., PHI] = tau2
     out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
