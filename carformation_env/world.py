@@ -73,9 +73,11 @@ from carformation_env import actuators, dynamics, geometry, integrators
 from carformation_env.control.field import field_acceleration, obstacle_signal
 from carformation_env.control.formations import (
     FormationTable,
+    body_offsets,
     formation_table,
     rigid_offsets,
     stack_tables,
+    world_offset,
 )
 from carformation_env.control.paths import path_eval
 from carformation_env.control.switching import (
@@ -85,7 +87,6 @@ from carformation_env.control.switching import (
     reanchor,
     smooth_step,
     switch_update,
-    world_offset,
 )
 from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
@@ -276,8 +277,7 @@ def prepare(scenario: Scenario) -> ScenarioConstants:
     st = np.array([t for t, _ in scenario.schedule], dtype=np.float64)
     sm = np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.intp)
     paths = tuple((k, ob.path) for k, ob in enumerate(scenario.obstacles) if ob.path is not None)
-    L = np.where(tables.predecessor < 0, 0.0, tables.distance)
-    offs = np.stack((L * np.cos(tables.bearing), L * np.sin(tables.bearing)), axis=-1)
+    offs = body_offsets(tables)
     for a in (st, sm, offs):
         a.setflags(write=False)
     return ScenarioConstants(scenario, preset, tables, offs, st, sm, paths,

@@ -46,6 +46,8 @@ __all__ = [
     "formation_table",
     "stack_tables",
     "validate_table",
+    "body_offsets",
+    "world_offset",
     "slot_positions",
     "chain_targets",
     "rigid_offsets",
@@ -187,6 +189,21 @@ def stack_tables(names, n: int, params: FormationParams | None = None) -> Format
     return out
 
 
+def body_offsets(table: FormationTable) -> np.ndarray:
+    """mu = L [cos alpha, sin alpha] ``([M,] N, 2)`` [m]: each slot's offset from its predecessor
+    in the predecessor's body frame (0 for the leader)."""
+    L = np.where(table.predecessor < 0, 0.0, table.distance)
+    return np.stack((L * np.cos(table.bearing), L * np.sin(table.bearing)), axis=-1)
+
+
+def world_offset(heading, offset):
+    """R(theta) mu ``(..., N, 2)``: body-frame offsets ``mu (..., N, 2)`` turned into the world
+    frame by the headings ``theta (..., N)`` (eq (19)/(20), erratum 18)."""
+    c, s = np.cos(heading), np.sin(heading)
+    mu = np.asarray(offset, dtype=np.float64)
+    return np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]), axis=-1)
+
+
 def slot_positions(positions, headings, table: FormationTable) -> np.ndarray:
     """Slots ``(..., [M,] N, 2)`` in the world frame from the predecessors' current poses.
 
@@ -199,10 +216,7 @@ def slot_positions(positions, headings, table: FormationTable) -> np.ndarray:
     leader's path).
     """
     pred = np.maximum(table.predecessor, 0)
-    pp = positions[..., pred, :]
-    th = headings[..., pred] + table.bearing
-    L = np.where(table.predecessor < 0, 0.0, table.distance)
-    return pp + np.stack((L * np.cos(th), L * np.sin(th)), axis=-1)
+    return positions[..., pred, :] + world_offset(headings[..., pred], body_offsets(table))
 
 
 def chain_targets(positions, headings, velocities, accelerations, table: FormationTable):
@@ -223,9 +237,7 @@ def rigid_offsets(table: FormationTable, heading) -> np.ndarray:
     ``heading`` has shape ``(...)``; ``table`` has ``(N,)`` arrays.
     """
     heading = np.asarray(heading, dtype=np.float64)[..., None]
-    L = np.where(table.predecessor < 0, 0.0, table.distance)
-    th = heading + table.bearing
-    off = np.stack((L * np.cos(th), L * np.sin(th)), axis=-1)
+    off = world_offset(heading, body_offsets(table))
     anc = np.where(table.predecessor < 0, 0, table.predecessor)
     n = anc.shape[0]
     for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):

@@ -34,10 +34,11 @@ from typing import NamedTuple
 
 import numpy as np
 
+from carformation_env.control.formations import world_offset
 from carformation_env.presets import SwitchingParams
 
-__all__ = ["SwitchState", "smooth_step", "world_offset", "blend_targets", "blend_rate",
-           "next_mode", "switch_update", "reanchor"]
+__all__ = ["SwitchState", "smooth_step", "blend_targets", "blend_rate", "next_mode",
+           "switch_update", "reanchor"]
 
 
 class SwitchState(NamedTuple):
@@ -63,15 +64,6 @@ def smooth_step(x):
     ds = 30.0 * x2 * (1.0 - x) ** 2
     dds = 60.0 * x * (1.0 - x) * (1.0 - 2.0 * x)
     return s, ds, dds
-
-
-def world_offset(heading, offset):
-    """R(theta) mu ``(..., N, 2)``: body-frame offsets ``mu (..., N, 2)`` of each slot from its
-    predecessor, turned into the world frame by the predecessor's heading ``theta (..., N)``
-    (eq (19)/(20), erratum 18)."""
-    c, s = np.cos(heading), np.sin(heading)
-    mu = np.asarray(offset, dtype=np.float64)
-    return np.stack((c * mu[..., 0] - s * mu[..., 1], s * mu[..., 0] + c * mu[..., 1]), axis=-1)
 
 
 def blend_targets(pred_position, pred_heading, pred_velocity, pred_acceleration, offset_from,
