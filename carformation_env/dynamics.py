@@ -61,6 +61,7 @@ __all__ = [
     "trig",
     "center_velocity_unchecked",
     "reduced_derivative_unchecked",
+    "yaw_rate_unchecked",
     "body_accelerations_unchecked",
 ]
 
@@ -166,6 +167,14 @@ def center_velocity_unchecked(state: np.ndarray, tr: Trig | None = None) -> np.n
                      u * (cp * st + 0.5 * sp * ct)), axis=-1)
 
 
+def yaw_rate_unchecked(state: np.ndarray, params: VehicleParams,
+                       tr: Trig | None = None) -> np.ndarray:
+    """theta_dot = u sin phi / l ``(...)`` [rad/s] of float reduced states (``tr``: their
+    :func:`trig`, if at hand)."""
+    sp = np.sin(state[..., PHI]) if tr is None else tr.sin_phi
+    return state[..., U] * sp / params.wheelbase
+
+
 def reduced_derivative_unchecked(state: np.ndarray, control: np.ndarray,
                                  params: VehicleParams) -> np.ndarray:
     """:func:`reduced_derivative` without the checks (float arrays whose batch shapes
@@ -179,7 +188,7 @@ def reduced_derivative_unchecked(state: np.ndarray, control: np.ndarray,
     shape = np.broadcast_shapes(state.shape[:-1], control.shape[:-1]) + (REDUCED_DIM,)
     out = np.empty(shape)
     out[..., X:Y + 1] = center_velocity_unchecked(state, tr)  # x_dot, y_dot
-    out[..., THETA] = u * sp / params.wheelbase
+    out[..., THETA] = yaw_rate_unchecked(state, params, tr)
     out[..., PHI] = tau2
     out[..., U] = (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
     return out
@@ -223,7 +232,7 @@ def reduced_to_full(state, params: VehicleParams | None = None) -> np.ndarray:
     out[..., 2] = s[..., Y]
     out[..., 3] = v[..., 1]
     out[..., 4] = s[..., THETA]
-    out[..., 5] = s[..., U] * np.sin(s[..., PHI]) / params.wheelbase
+    out[..., 5] = yaw_rate_unchecked(s, params)
     out[..., 6] = s[..., PHI]
     return out
 
