@@ -364,6 +364,7 @@ class CarFormationParallelEnv(ParallelEnv):
         checks.check_config(cfg)
         sc = cfg.scenario
         self.scenario = sc
+        self._constants = world.prepare(sc)  # the scenario's constant tables, built once
         self.n_robots = sc.n_robots
         first = 0 if cfg.leader_is_agent else 1
         self._agent_rows = np.arange(first, sc.n_robots)
@@ -439,12 +440,12 @@ class CarFormationParallelEnv(ParallelEnv):
         seed = checks.validate_seed(seed)
         if seed is not None or self._rng is None:
             self._rng = np.random.default_rng(seed)
-        self._world = world.reset(self.scenario, self._rng)
+        self._world = world.reset(self.scenario, self._rng, self._constants)
         self._steps = 0
         self._collided = np.zeros(self.n_robots, dtype=bool)
         self.agents = list(self.possible_agents)
         self._base, self._ctl = world.scripted_command(self._world, self.scenario,
-                                                       rng=self._rng)
+                                                       rng=self._rng, constants=self._constants)
         self._base_used, self._pre_sat = residual_base(self._base, self._world.applied,
                                                        self.config, self._limits)
         H = self.config.history_length
@@ -508,7 +509,8 @@ class CarFormationParallelEnv(ParallelEnv):
         self._history = push_history(self._history, self._world, self._limits)
         # world.step, then world.scripted_command at the new state (shared work done once).
         self._world, sinfo, self._base, self._ctl = world.step_and_command(
-            self._world, command, self.scenario, self._ctl, rng=self._rng)
+            self._world, command, self.scenario, self._ctl, rng=self._rng,
+            constants=self._constants)
         terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
                                            self._limits)
         sinfo = merge_saturation(sinfo, pre_sat)

@@ -100,6 +100,7 @@ class BatchedCore:
         self.template = t
         self.config = t.config
         self.scenario = t.scenario
+        self._constants = t._constants
         self.num_envs = int(num_envs)
         self.possible_agents = list(t.possible_agents)
         self.n_agents = len(self.possible_agents)
@@ -156,10 +157,12 @@ class BatchedCore:
                 self.rngs[b] = np.random.default_rng(s)
         scenarios = [self.scenario] * idx.size if layouts is None else self._layout_scenarios(
             layouts, idx.size)
-        sub = batched.stack([world.reset(sc, self.rngs[b])
+        # a layout's scenario has its own constants (the world checks they belong to it)
+        sub = batched.stack([world.reset(sc, self.rngs[b], None if layouts else self._constants)
                              for sc, b in zip(scenarios, idx.tolist(), strict=True)])
         base, ctl = world.scripted_command(sub, self.scenario,
-                                           rng=[self.rngs[b] for b in idx.tolist()])
+                                           rng=[self.rngs[b] for b in idx.tolist()],
+                                           constants=self._constants)
         base_used, pre_sat = residual_base(base, sub.applied, self.config, self._limits)
         if pre_sat is None:
             pre_sat = np.zeros(base.shape[:-1], dtype=bool)
@@ -231,7 +234,7 @@ class BatchedCore:
         self.history = push_history(self.history, self.world, self._limits)
         # world.step, then world.scripted_command at the new state (shared work done once).
         self.world, sinfo, self.base, self.ctl = world.step_and_command(
-            self.world, command, sc, self.ctl, rng=self.rngs)
+            self.world, command, sc, self.ctl, rng=self.rngs, constants=self._constants)
         terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
                                            self._limits)
         sinfo = merge_saturation(sinfo, self.pre_sat if cfg.residual_base != "raw" else None)
