@@ -68,7 +68,8 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
     """
     steps = scenario.n_steps if max_steps is None else int(max_steps)
     rng = np.random.default_rng(seed)  # the run's one generator: reset, then sensor noise
-    st = world.reset(scenario, rng)
+    const = world.prepare(scenario)  # the scenario's constant tables, built once
+    st = world.reset(scenario, rng, const)
     n, k = scenario.n_robots, st.obstacle_radii.shape[0]
     log: dict[str, Any] = {
         "t": np.zeros(steps), "robots": np.zeros((steps, n, 5)), "slot": np.zeros((steps, n, 2)),
@@ -84,9 +85,9 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         "nearest_obstacle_clearance": np.zeros((steps, n)),
     }
     for i in range(steps):
-        cmd_s, ci = world.scripted_command(st, scenario, rng=rng)
+        cmd_s, ci = world.scripted_command(st, scenario, rng=rng, constants=const)
         cmd = cmd_s if policy is None else np.asarray(policy(st, scenario), dtype=np.float64)
-        de, ae = world.relative_errors(st, scenario, ci.slot)
+        de, ae = world.relative_errors(st, scenario, ci.slot, constants=const)
         log["t"][i] = st.t
         log["robots"][i] = st.robots
         log["slot"][i] = ci.slot
@@ -100,7 +101,7 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         log["angle_error"][i] = ae
         log["formation_error"][i] = np.hypot(*(st.robots[:, :2] - ci.slot).T)
         log["switch_signal"][i] = ci.obstacle_force_sum
-        st, si = world.step(st, cmd, scenario, ci if policy is None else None)
+        st, si = world.step(st, cmd, scenario, ci if policy is None else None, constants=const)
         log["applied"][i] = si.applied
         log["saturated"][i] = si.saturated
         log["steering_limited"][i] = si.steering_limited

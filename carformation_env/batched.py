@@ -13,9 +13,10 @@ that: stacking single states, reading one environment back, and resetting chosen
     state, sinfo = world.step(state, command, scenario, cinfo)
     state = batched.reset_envs(state, scenario, rngs, [3, 17])  # only envs 3 and 17 restart
 
-Environment b of the batch equals a single environment run with the same generator, bit for
-bit (``tests/test_batched.py``). Resets loop over the environments being reset (each draws from
-its own generator, e.g. random obstacles by rejection sampling); stepping never loops.
+Environment b of the batch equals a single environment run with the same generator, to the
+tolerances of ``tests/tolerance.py`` (``tests/test_batched.py``). Resets loop over the
+environments being reset (each draws from its own generator, e.g. random obstacles by rejection
+sampling); stepping never loops.
 """
 
 from __future__ import annotations

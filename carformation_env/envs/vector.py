@@ -16,8 +16,9 @@ observations and rewards of all B environments in one call of the same functions
 PettingZoo ParallelEnv uses; no Python loop over environments or robots on the step path
 (only the environments being reset are visited, each drawing from its own
 ``np.random.Generator``). Environment b equals a ``CarFormationParallelEnv`` with the same
-config, seed and actions bit for bit: states, observations, rewards and infos
-(``tests/test_batched.py``).
+config, seed and actions to the closed-loop tolerance of ``tests/tolerance.py`` (a different
+code path: batch axes change numpy's rounding): states, observations, rewards and infos
+(``tests/test_batched.py``); the same batch and seeds give the same run bit for bit.
 
 ## BatchedCore
 
