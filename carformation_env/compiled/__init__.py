@@ -1,0 +1,69 @@
+"""The compiled core: the world step of B environments x N robots in one numba call.
+
+::
+
+    from carformation_env import compiled, world
+    prep = compiled.prepare(scenario)          # the scenario's constants as plain arrays, once
+    state = world.reset(scenario, rng)         # (or batched.reset: a (B, ...) state)
+    base, ctl = world.scripted_command(state, scenario, rng=rng)
+    state, sinfo, base, ctl = compiled.step_and_command(state, command, prep, ctl, rng=rng)
+
+:func:`step_and_command` does what ``world.step_and_command`` does (the numpy reference, which
+stays the readable definition): the actuator chain (eq 13, the lag of eq 14-15, the steering
+limit of erratum 16), RK4 (or Euler) of the reduced model, obstacle motion, formation switching
+and slot blending, and the scripted command at the new state (tracking eq 8-10, the corrected
+field of eq 21), with the ``StepInfo`` and ``ControlInfo`` reports; it takes and returns the same
+``WorldState``/``StepInfo``/``ControlInfo`` NamedTuples. Rewards, the environments' action modes
+and the observations stay in ``carformation_env.envs``. The sensor noise of
+``scenario.sensor_noise`` is drawn in Python from the environment's generator, in the numpy
+core's order, and passed to the kernel.
+
+Layout: :mod:`.equations` holds the per-robot equations as scalar functions (floats in, tuples
+of floats out; no allocation, no Python objects, so ``numba.cuda.jit(device=True)`` could compile
+them), :mod:`.kernel` the loops over environments and robots that call them (``prange`` over
+environments for a batch, over robot chunks for one large environment; cell lists for large
+formations) and :mod:`.core` the packing of the scenario (:func:`prepare`) and of the state.
+The results equal the numpy core's to about 1e-12 relative, not bit for bit (other summation
+orders, libm instead of numpy's vector sin/cos; ``tests/compiled``).
+
+**Warm-up.** The first call in a fresh environment compiles the kernels (about half a minute
+per driver: the serial one for small calls, the threaded ones for B x N >= ``PARALLEL_FROM``).
+The machine code is cached on disk (``cache=True``, in ``__pycache__`` next to the sources or
+in ``NUMBA_CACHE_DIR``), so later processes load it in about a second. Call :func:`warm_up` to
+pay that cost up front. ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (slow; for
+debugging and coverage).
+"""
+
+from __future__ import annotations
+
+from carformation_env.compiled.core import (
+    CHUNK,
+    PARALLEL_FROM,
+    CompiledScenario,
+    prepare,
+    step_and_command,
+)
+
+__all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALLEL_FROM",
+           "CHUNK"]
+
+
+def warm_up(parallel: bool = True) -> None:
+    """Compile (or load from the cache) the kernels by stepping a small scenario once with the
+    serial driver and, if ``parallel``, with both threaded ones."""
+    import numpy as np
+
+    from carformation_env import batched, world
+    from carformation_env.scenario import Scenario
+
+    sc = Scenario(n_robots=3)
+    prep = prepare(sc)
+    st = world.reset(sc, np.random.default_rng(0))
+    step_and_command(st, np.zeros((3, 2)), prep)
+    if parallel:
+        big = Scenario(n_robots=PARALLEL_FROM)
+        step_and_command(world.reset(big, np.random.default_rng(0)),
+                         np.zeros((PARALLEL_FROM, 2)), prepare(big))
+        b = PARALLEL_FROM // 3 + 1
+        bs = batched.reset(sc, [np.random.default_rng(i) for i in range(b)])
+        step_and_command(bs, np.zeros((b, 3, 2)), prep)

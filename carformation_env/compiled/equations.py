@@ -1,0 +1,289 @@
+"""The per-robot equations as scalar numba functions (floats in, a tuple of floats out).
+
+Each function evaluates one equation of ``docs/model.md`` / ``docs/paper-reproduction.md`` for
+one robot (or one robot pair, one robot-obstacle pair, one environment's path), citing the
+equation and the erratum of the project's model-and-errata spec, in the same order of operations
+as the numpy reference (``carformation_env.dynamics``, ``actuators``, ``integrators``,
+``control.*``), so that the two agree to a few ulps. None of them allocates or touches a Python
+object: they take floats (and, for the paths, plain float arrays) and return tuples of floats, so
+``numba.cuda.jit(device=True)`` could compile the same source. ``NUMBA_DISABLE_JIT=1`` runs them
+as plain Python.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+# Path kinds of ``path_eval`` (the row layout is :func:`carformation_env.compiled.core.prepare`'s).
+PATH_LINE, PATH_SINUSOID, PATH_CIRCLE, PATH_POLYLINE = 0, 1, 2, 3
+# Lag modes of ``lag_step``.
+LAG_NONE, LAG_EXACT, LAG_PAPER = 0, 1, 2
+LAG_TOL = 1e-9
+"""Relative tolerance below which the lag did not act (``actuators._LAG_TOL``)."""
+
+
+# ----------------------------------------------------------------------------- actuators
+@njit(cache=True)
+def saturate(tau1, tau2, lim1, lim2):
+    """Eq (13): U_s = U / rho, rho = max(|tau1|/tau1max, |tau2|/tau2max, 1), with the component
+    that sets rho put exactly at its limit (deviation 6). Returns ``(s1, s2, saturated)``."""
+    r1 = abs(tau1) / lim1
+    r2 = abs(tau2) / lim2
+    rmax = max(r1, r2)
+    rho = max(rmax, 1.0)
+    sat = rho > 1.0
+    s1 = min(max(tau1 / rho, -lim1), lim1)
+    s2 = min(max(tau2 / rho, -lim2), lim2)
+    if sat and r1 == rmax:
+        s1 = math.copysign(lim1, tau1)
+    if sat and r2 == rmax:
+        s2 = math.copysign(lim2, tau2)
+    return s1, s2, sat
+
+
+@njit(cache=True)
+def lag_component(mode, a, h, prev_out, prev_in, cmd, lim):
+    """Eq (14)-(15), one input: the lag's raw output, clipped to +-lim (erratum 15).
+
+    ``mode`` LAG_EXACT: a prev_out + (1 - a) cmd, a = exp(-dt/tau_f) (the exact hold form);
+    LAG_PAPER: eq (15) as printed, a prev_out + (cmd + a prev_in) h, h = dt / (2 tau_f);
+    LAG_NONE: cmd."""
+    if mode == LAG_EXACT:
+        raw = a * prev_out + (1.0 - a) * cmd
+    elif mode == LAG_PAPER:
+        if math.isinf(h):  # tau_f subnormal: infinite gain along the command (actuators)
+            raw = a * prev_out + (math.copysign(math.inf, cmd) if cmd != 0.0 else 0.0)
+        else:
+            raw = a * prev_out + (cmd + a * prev_in) * h
+    else:
+        raw = cmd
+    return min(max(raw, -lim), lim)
+
+
+@njit(cache=True)
+def limit_steering(tau2, phi, dt, phi_max):
+    """Erratum 16: tau2 <- clip(tau2, (-phi_max - phi)/dt, (phi_max - phi)/dt), since
+    phi_dot = tau2 is held over the step. Returns ``(tau2, limited)``."""
+    out = min(max(tau2, (-phi_max - phi) / dt), (phi_max - phi) / dt)
+    return out, out != tau2
+
+
+# ----------------------------------------------------------------------------- dynamics
+@njit(cache=True)
+def center_velocity(ct, st, cp, sp, u):
+    """Spec section 2: v_c = u e(beta) - (l/2) theta_dot n(theta), i.e.
+    x_dot = u (cos phi cos theta - 1/2 sin phi sin theta),
+    y_dot = u (cos phi sin theta + 1/2 sin phi cos theta) (erratum 11)."""
+    hsp = 0.5 * sp
+    return u * (cp * ct - hsp * st), u * (cp * st + hsp * ct)
+
+
+@njit(cache=True)
+def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
+    """The reduced form of spec section 2 (``dynamics.reduced_derivative``), s = [x, y, theta,
+    phi, u]: returns (x_dot, y_dot, theta_dot, phi_dot, u_dot) with
+    theta_dot = u sin phi / l, phi_dot = tau2, u_dot = (tau1 - 1/2 m_eff'(phi) u tau2) / m_eff,
+    m_eff = M (1 - 3/4 sin^2 phi) + (I/l^2) sin^2 phi, m_eff' = 2 sin phi cos phi (I/l^2 - 3/4 M).
+    ``il2`` = I / l^2."""
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(ph), math.sin(ph)
+    xd, yd = center_velocity(ct, st, cp, sp, u)
+    s2 = sp * sp
+    m_eff = mass * (1.0 - 0.75 * s2) + il2 * s2
+    dm_eff = 2.0 * sp * cp * (il2 - 0.75 * mass)
+    return xd, yd, u * sp / wheelbase, tau2, (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
+
+
+@njit(cache=True)
+def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
+    """One classical RK4 step of the reduced form with the input held over ``h``
+    (``integrators.rk4``; docs/model.md deviation 4: RK4, not the paper's Euler)."""
+    a1, b1, c1, d1, e1 = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
+    hh = 0.5 * h
+    a2, b2, c2, d2, e2 = reduced_derivative(th + c1 * hh, ph + d1 * hh, u + e1 * hh, tau1, tau2,
+                                            mass, il2, wheelbase)
+    a3, b3, c3, d3, e3 = reduced_derivative(th + c2 * hh, ph + d2 * hh, u + e2 * hh, tau1, tau2,
+                                            mass, il2, wheelbase)
+    a4, b4, c4, d4, e4 = reduced_derivative(th + c3 * h, ph + d3 * h, u + e3 * h, tau1, tau2,
+                                            mass, il2, wheelbase)
+    k = h / 6.0
+    return (x + k * ((a1 + 2.0 * (a2 + a3)) + a4), y + k * ((b1 + 2.0 * (b2 + b3)) + b4),
+            th + k * ((c1 + 2.0 * (c2 + c3)) + c4), ph + k * ((d1 + 2.0 * (d2 + d3)) + d4),
+            u + k * ((e1 + 2.0 * (e2 + e3)) + e4))
+
+
+@njit(cache=True)
+def euler_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
+    """One explicit Euler step of the reduced form (the paper's scheme, ``integrators.euler``)."""
+    a, b, c, d, e = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
+    return x + h * a, y + h * b, th + h * c, ph + h * d, u + h * e
+
+
+@njit(cache=True)
+def world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2):
+    """The centre's world-frame acceleration R(theta) [a_t, a_n] of spec section 2 (the
+    measured acceleration fed forward along the chain, errata 18 and 20):
+    a_t = -u^2 sin^2 phi / (2 l) + [l^2 cos phi tau1 - 1/4 (4 I + M l^2) u sin phi tau2] / D,
+    a_n = u^2 sin phi cos phi / l + [1/2 l^2 sin phi tau1 + 1/2 M l^2 u cos phi tau2] / D,
+    D = l^2 m_eff(phi)."""
+    l = wheelbase
+    s2 = sp * sp
+    D = l * l * (mass * (1.0 - 0.75 * s2) + il2 * s2)
+    a_t = -u * u * sp * sp / (2 * l) + (l * l * cp * tau1 - 0.25 * (4 * inertia + mass * l * l)
+                                         * u * sp * tau2) / D
+    a_n = u * u * sp * cp / l + (0.5 * l * l * sp * tau1 + 0.5 * mass * l * l * u * cp
+                                 * tau2) / D
+    return ct * a_t - st * a_n, st * a_t + ct * a_n
+
+
+# ----------------------------------------------------------------------------- tracking
+@njit(cache=True)
+def outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, adx, ady, k1, k2, k3, k4, bound):
+    """Eq (8) (erratum 13: k1, k3 velocity gains, k2, k4 position gains), with the position
+    error clipped to the norm ``bound`` (deviation 13; inf: the paper). Returns V."""
+    ex, ey = px - sx, py - sy
+    if math.isfinite(bound):
+        scale = bound / max(math.sqrt(ex * ex + ey * ey), bound)
+        ex, ey = ex * scale, ey * scale
+    return adx - k1 * (vx - vdx) - k2 * ex, ady - k3 * (vy - vdy) - k4 * ey
+
+
+@njit(cache=True)
+def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
+    """Eq (10) in the closed form of spec section 3 (deviation 11):
+    w_t = cos th (Vx + yd thd) + sin th (Vy - xd thd), w_n = -sin th (...) + cos th (...),
+    tau1 = M cos phi w_t + 2 c_n sin phi w_n, tau2 = (2 cos phi w_n - sin phi w_t) / u_reg,
+    u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1 (erratum 12)."""
+    thd = u * sp / wheelbase
+    ax = Vx + yd * thd
+    ay = Vy - xd * thd
+    w_t = ct * ax + st * ay
+    w_n = -st * ax + ct * ay
+    u_reg = max(u, u_min) if u >= 0.0 else min(u, -u_min)
+    return mass * cp * w_t + 2.0 * c_n * sp * w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
+
+
+# ----------------------------------------------------------------------------- field, eq (21)
+@njit(cache=True)
+def repulsion_profile(gap, cutoff_gap, delta):
+    """g(s, s_c) = 1/max(s, delta) - 1/s_c for s < s_c, else 0 (erratum 21: bounded, and zero
+    at the cut-off)."""
+    if gap < cutoff_gap:
+        return max(1.0 / max(gap, delta) - 1.0 / cutoff_gap, 0.0)
+    return 0.0
+
+
+@njit(cache=True)
+def taper(gap, cutoff_gap):
+    """Damping weight clip(1 - gap / cutoff_gap, 0, 1) (deviation 22; 1 for an infinite
+    cut-off)."""
+    if math.isinf(cutoff_gap):
+        return 1.0
+    return min(max(1.0 - gap / cutoff_gap, 0.0), 1.0)
+
+
+@njit(cache=True)
+def spring_force(dx, dy, R, gap, cutoff_gap, gain, delta):
+    """The spring of eq (21) along (dx, dy) = p_i - p_j (or p_i - o_k) at centre distance R and
+    gap R - R_eq (robots) or clearance - R_o (obstacles), inside the cut-off (erratum 21:
+    repulsive (x_i - x_j), bounded by 1/delta, zero at the cut-off; deviation 24):
+    ``(coef dx, coef dy, g)`` with g = g(gap, cutoff_gap) and coef = k g / R."""
+    g = repulsion_profile(gap, cutoff_gap, delta)
+    coef = gain * g / (R if R > 1e-12 else 1.0)
+    return coef * dx, coef * dy, g
+
+
+# ----------------------------------------------------------------------------- switching
+@njit(cache=True)
+def smooth_step(x):
+    """Quintic smooth step q(x) = 10x^3 - 15x^4 + 6x^5 on [0, 1] and q', q'' (deviation 27)."""
+    x = min(max(x, 0.0), 1.0)
+    x2 = x * x
+    return (x2 * x * (10.0 - 15.0 * x + 6.0 * x2), 30.0 * x2 * ((1.0 - x) * (1.0 - x)),
+            60.0 * x * (1.0 - x) * (1.0 - 2.0 * x))
+
+
+@njit(cache=True)
+def blend_rate(lvx, lvy, pvx, pvy, leader_progress, min_rate):
+    """d(blend clock)/dt (deviation 28): 1 for the time clock; else the leader's measured velocity
+    projected on its path velocity over the path speed squared, clipped to [min_rate, 1]
+    (1 where the path speed is 0)."""
+    if not leader_progress:
+        return 1.0
+    sp2 = pvx * pvx + pvy * pvy
+    proj = (lvx * pvx + lvy * pvy) / (sp2 if sp2 > 0 else 1.0)
+    if sp2 > 1e-12:
+        return min(max(proj, min_rate), 1.0)
+    return 1.0
+
+
+@njit(cache=True)
+def rotate(c, s, mx, my):
+    """R(theta) mu for mu in the predecessor's body frame (erratum 18)."""
+    return c * mx - s * my, s * mx + c * my
+
+
+# ----------------------------------------------------------------------------- geometry
+@njit(cache=True)
+def bodies_overlap(dx, dy, ci, si, cj, sj, half_length, half_width):
+    """Separating-axis test of two ``length x width`` body rectangles (``geometry.pair_overlap``)
+    with centre offset (dx, dy) (either sign); touching counts as overlapping."""
+    a, b = half_length, half_width
+    C = abs(ci * cj + si * sj)
+    S = abs(ci * sj - si * cj)
+    ext_e = a + (a * C + b * S)
+    ext_n = b + (a * S + b * C)
+    if abs(ci * dx + si * dy) > ext_e or abs(ci * dy - si * dx) > ext_n:
+        return False
+    return not (abs(cj * dx + sj * dy) > ext_e or abs(cj * dy - sj * dx) > ext_n)
+
+
+# ----------------------------------------------------------------------------- paths
+@njit(cache=True)
+def path_eval(par, seg, n_seg, t):
+    """Position, velocity and acceleration (6 floats) of a path at time t (``paths.path_eval``).
+
+    ``par``: the path's row [kind, x0, y0, cos heading, sin heading, speed, amplitude,
+    2 pi / period, cx, cy, radius, start_angle]; ``seg``: a polyline's filleted segments
+    (``paths._compile_polyline``'s rows), ``n_seg`` of them."""
+    kind = int(par[0])
+    v = par[5]
+    if kind == PATH_CIRCLE:
+        r = par[10]
+        w = v / r
+        ang = par[11] + w * t
+        c, s = math.cos(ang), math.sin(ang)
+        rw = r * w
+        rww = r * w * w
+        return par[8] + r * c, par[9] + r * s, rw * -s, rw * c, -rww * c, -rww * s
+    if kind == PATH_POLYLINE:
+        dist = v * t
+        k = 0
+        while k + 1 < n_seg and seg[k + 1, 1] <= dist:
+            k += 1
+        ds = dist - seg[k, 1]
+        if seg[k, 0] > 0:  # a fillet arc
+            r = seg[k, 9]
+            sgn = seg[k, 11]
+            ang = seg[k, 10] + sgn * ds / r
+            c, s = math.cos(ang), math.sin(ang)
+            a = v * v / r
+            return (seg[k, 7] + r * c, seg[k, 8] + r * s, v * (sgn * -s), v * (sgn * c),
+                    -a * c, -a * s)
+        ex, ey = seg[k, 5], seg[k, 6]
+        return seg[k, 3] + ds * ex, seg[k, 4] + ds * ey, v * ex, v * ey, 0.0, 0.0
+    ch, sh = par[3], par[4]
+    st = v * t
+    px, py = par[1] + st * ch, par[2] + st * sh
+    vx, vy = v * ch, v * sh
+    ax, ay = 0.0, 0.0
+    if kind == PATH_SINUSOID:
+        A, w = par[6], par[7]
+        sw, cw = math.sin(w * t), math.cos(w * t)
+        ps, vs, acs = A * sw, A * w * cw, A * w * w * sw
+        px, py = px + ps * -sh, py + ps * ch
+        vx, vy = vx + vs * -sh, vy + vs * ch
+        ax, ay = ax - acs * -sh, ay - acs * ch
+    return px, py, vx, vy, ax, ay

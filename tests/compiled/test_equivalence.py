@@ -1,0 +1,231 @@
+"""The compiled step against the numpy reference, one step at a time from the same state.
+
+Each setup runs the numpy core (``world.step_and_command``) and, at every step, the compiled
+step (``compiled.step_and_command``) from the numpy run's state and ControlInfo, so that the
+chaos of long chains does not amplify rounding; every field of the new state, of StepInfo and of
+ControlInfo, and the scripted command, must agree within ``RTOL`` relative (``ATOL`` absolute
+near zero; booleans and integers exactly) at each step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from carformation_env import batched, compiled, world
+from carformation_env.control.paths import PathSpec
+from carformation_env.envs.parallel import make_config
+from carformation_env.params import ActuatorParams, VehicleParams
+from carformation_env.scenario import (
+    ObstacleSpec,
+    PerturbationSpec,
+    RandomObstacleSpec,
+    Scenario,
+    SensorNoiseSpec,
+    paper_scenario,
+)
+
+RTOL = 1e-9
+ATOL = 1e-11
+"""[units of the field] for values near zero (forces that cancel to rounding, e.g. the field of
+two robots at rest in a convoy)."""
+
+_PERTURBED = PerturbationSpec(0.3, 0.17)
+
+
+def shipped(name: str) -> Scenario:
+    return make_config(name).scenario
+
+
+def _as_float(x) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)
+
+
+def assert_same(c, n, where: str) -> None:
+    """Every field of two world NamedTuples (or arrays) within the tolerance."""
+    if isinstance(n, tuple):
+        assert type(c) is type(n), where
+        for name, a, b in zip(n._fields, c, n, strict=True):
+            if name == "neighbors":
+                continue  # the compiled core keeps its cell lists inside the kernel
+            if name == "lag":
+                assert_same(np.stack(a), np.stack(b), f"{where}.lag")
+                continue
+            assert_same(a, b, f"{where}.{name}")
+        return
+    a, b = np.asarray(c), np.asarray(n)
+    assert a.shape == b.shape, f"{where}: shape {a.shape} != {b.shape}"
+    if b.dtype == bool or np.issubdtype(b.dtype, np.integer):
+        assert np.array_equal(a, b), f"{where}: {a} != {b}"
+        return
+    np.testing.assert_allclose(_as_float(a), _as_float(b), rtol=RTOL, atol=ATOL, err_msg=where)
+
+
+def run_lockstep(sc: Scenario, steps: int, *, seeds=(0,), commands=None, reset_at=None):
+    """Step numpy and compiled side by side from numpy's states; returns what happened.
+
+    ``seeds``: one environment (a single state) for one seed, a batch for several.
+    ``commands(k, base)``: the command of step k (default: the scripted ``base``).
+    ``reset_at``: ``{step: [env, ...]}`` partial resets of a batch."""
+    prep = compiled.prepare(sc)
+    single = len(seeds) == 1
+    rng_n = [np.random.default_rng(s) for s in seeds]
+    rng_c = [np.random.default_rng(s) for s in seeds]  # the same draws for the compiled noise
+    if single:
+        W = world.reset(sc, rng_n[0])
+        world.reset(sc, rng_c[0])
+    else:
+        W = batched.reset(sc, rng_n)
+        batched.reset(sc, rng_c)
+    arg_n = rng_n[0] if single else rng_n
+    arg_c = rng_c[0] if single else rng_c
+    base, ctl = world.scripted_command(W, sc, rng=arg_n)
+    if sc.noisy:  # the compiled generators draw the reset's noise too, to stay in step
+        world.scripted_command(W, sc, rng=arg_c)
+    seen = {"switched": 0, "saturated": 0, "collision": 0, "lagged": 0, "limited": 0}
+    for k in range(steps):
+        if reset_at and k in reset_at:
+            idx = reset_at[k]
+            W = batched.reset_envs(W, sc, rng_n, idx)
+            batched.reset_envs(W, sc, rng_c, idx)
+            base, ctl = world.scripted_command(W, sc, rng=arg_n)
+            if sc.noisy:
+                world.scripted_command(W, sc, rng=arg_c)
+        cmd = base if commands is None else commands(k, base)
+        got = compiled.step_and_command(W, cmd, prep, ctl, rng=arg_c)
+        W, sinfo, base, ctl = world.step_and_command(W, cmd, sc, ctl, rng=arg_n)
+        for what, c, n in zip(("state", "sinfo", "base", "cinfo"), got, (W, sinfo, base, ctl),
+                              strict=True):
+            assert_same(c, n, f"step {k} {what}")
+        seen["switched"] += int(np.sum(sinfo.switched))
+        seen["saturated"] += int(np.sum(sinfo.saturated))
+        seen["collision"] += int(np.sum(sinfo.collision))
+        seen["lagged"] += int(np.sum(sinfo.lagged))
+        seen["limited"] += int(np.sum(sinfo.steering_limited))
+    return W, seen
+
+
+def _late_paper() -> Scenario:
+    """The paper run started 5 m on (3.4 m before the first obstacle): switching, blends,
+    saturation and the steering limit all happen within 200 steps."""
+    return paper_scenario(leader_path=PathSpec("line", start=(5.0, 0.0), speed=0.5))
+
+
+def test_paper_run_through_the_obstacles():
+    _, seen = run_lockstep(_late_paper(), 200)
+    assert seen["switched"] >= 1 and seen["saturated"] > 0
+
+
+def test_paper_run_from_the_start():
+    run_lockstep(paper_scenario(), 200)
+
+
+@pytest.mark.parametrize("mode,tf", [("paper", 0.2), ("exact", 0.3), ("none", 0.1)])
+def test_actuator_lag_modes(mode, tf):
+    sc = _late_paper().replace(actuator=ActuatorParams(lag_mode=mode, lag_time_constant=tf))
+    _, seen = run_lockstep(sc, 200)
+    assert (seen["lagged"] > 0) == (mode != "none")
+
+
+def test_sensor_noise_and_model_mismatch():
+    sc = _late_paper().replace(
+        vehicle=VehicleParams(mass=7.8, inertia=0.0845), controller_vehicle=VehicleParams(),
+        sensor_noise=SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05), perturbation=_PERTURBED)
+    run_lockstep(sc, 200, seeds=(3,))
+
+
+def test_random_moving_obstacles():
+    sc = shipped("random_obstacles").replace(
+        random_obstacles=RandomObstacleSpec(count=6, region=(2.0, 12.0, -3.0, 3.0),
+                                            speed_range=(0.0, 0.3)))
+    run_lockstep(sc, 200, seeds=(5,))
+
+
+def test_crossing_obstacle():
+    sc = shipped("crossing")
+    run_lockstep(sc.replace(obstacles=(ObstacleSpec((3.0, -2.0), 0.3, (0.0, 0.3)),)), 200)
+
+
+def test_circle_path():
+    W, _ = run_lockstep(shipped("circle"), 200)
+    assert W.t == pytest.approx(10.0)
+
+
+def test_torque_like_arbitrary_commands():
+    rng = np.random.default_rng(11)
+    sc = paper_scenario(perturbation=_PERTURBED)
+
+    def commands(k, base):
+        return rng.uniform(-3.0, 3.0, size=base.shape)  # saturating, steering into the limit
+
+    _, seen = run_lockstep(sc, 200, seeds=(1,), commands=commands)
+    assert seen["saturated"] > 0 and seen["limited"] > 0
+
+
+def test_euler_substeps_schedule_and_paths():
+    sc = paper_scenario(
+        integrator="euler", substeps=3, perturbation=_PERTURBED,
+        leader_path=PathSpec("sinusoid", speed=0.5, amplitude=1.0, period=15.0),
+        obstacles=(ObstacleSpec(radius=0.3, path=PathSpec(
+            "polyline", speed=0.3, waypoints=((3.0, -3.0), (4.0, 0.0), (2.0, 2.0)))),
+            ObstacleSpec(radius=0.3, path=PathSpec("circle", center=(5.0, 0.0), radius=1.0,
+                                                   speed=0.2))),
+        schedule=((2.0, "double_line"), (5.0, "convoy"), (8.0, "arrowhead")))
+    _, seen = run_lockstep(sc, 200, seeds=(2,))
+    assert seen["switched"] == 3
+
+
+def test_paper_literal_preset():
+    sc = paper_scenario(preset="paper-literal", perturbation=_PERTURBED)
+    run_lockstep(sc, 200, seeds=(4,))
+
+
+@pytest.mark.parametrize("n", [30, 100])
+def test_larger_formations(n):
+    sc = Scenario(n_robots=n, formations=("arrowhead", "convoy"), perturbation=_PERTURBED,
+                  obstacles=(ObstacleSpec((6.0, 0.5), 0.4),))
+    run_lockstep(sc, 200, seeds=(n,))
+
+
+def test_3000_robots_cell_lists():
+    sc = Scenario(n_robots=3000, formations=("arrowhead",), perturbation=_PERTURBED,
+                  obstacles=(ObstacleSpec((3.0, 0.5), 0.4),))
+    run_lockstep(sc, 4, seeds=(7,))
+
+
+def test_batch_of_8_with_partial_resets():
+    sc = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1),
+                        random_obstacles=RandomObstacleSpec(count=2, region=(2, 8, -2, 2),
+                                                            speed_range=(0.0, 0.3)))
+    W, _ = run_lockstep(sc, 200, seeds=tuple(range(8)), reset_at={60: [1, 6], 130: [3]})
+    assert W.step_count.tolist() == [200, 140, 200, 70, 200, 200, 140, 200]
+
+
+def test_batch_noisy_over_the_thread_threshold():
+    sc = _late_paper().replace(sensor_noise=SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05),
+                               perturbation=_PERTURBED)
+    B = compiled.PARALLEL_FROM // 7 + 1  # the threaded driver over environments
+    run_lockstep(sc, 3, seeds=tuple(range(B)))
+
+
+def test_same_seed_same_backend_is_bit_identical():
+    sc = _late_paper().replace(sensor_noise=SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05),
+                               perturbation=_PERTURBED)
+    prep = compiled.prepare(sc)
+
+    def run():
+        rng = np.random.default_rng(9)
+        W = world.reset(sc, rng)
+        base, ctl = world.scripted_command(W, sc, rng=rng)
+        out = []
+        for _ in range(150):
+            W, sinfo, base, ctl = compiled.step_and_command(W, base, prep, ctl, rng=rng)
+            out.append(np.concatenate((W.robots.ravel(), base.ravel(), sinfo.formation_error)))
+        return np.stack(out), W
+
+    a, Wa = run()
+    b, Wb = run()
+    assert np.array_equal(a, b)
+    assert Wa.mode == Wb.mode and math.isfinite(Wa.t)
