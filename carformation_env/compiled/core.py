@@ -9,6 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from carformation_env import world
+from carformation_env.actuators import LagState as _LagState
 from carformation_env.compiled import kernel
 from carformation_env.compiled.equations import (
     LAG_EXACT,
@@ -39,13 +40,20 @@ _PAR_COLS = 12
 
 
 class CompiledScenario(NamedTuple):
-    """A scenario's constant tables as plain arrays and numbers (:func:`prepare`)."""
+    """A scenario's constant tables as plain arrays (:func:`prepare`)."""
 
     scenario: Scenario
-    tables: kernel.Tables
+    par: np.ndarray
+    """The scalars, at the indices ``kernel.P_*``."""
+    tables: tuple
+    """(pred (M, N) int64, offs (M, N, 2), thresholds, schedule times, schedule modes,
+    path rows (P, 12), polyline segments (P, S, 12), segment counts (P,), obstacle path rows
+    (K,)): the formations, the switching schedule and the paths (row 0: the leader's)."""
     noise_std: np.ndarray | None
     """``(7,)`` std of the measurement noise (columns of ``ControlInfo.measured_predecessor``),
     None without noise."""
+    sparse: bool
+    """Neighbours from cell lists (N > ``world.SPARSE_ABOVE`` and a finite robot cut-off)."""
 
 
 def _path_row(spec: PathSpec) -> np.ndarray:
@@ -88,7 +96,7 @@ def prepare(scenario: Scenario) -> CompiledScenario:
     path_seg = np.zeros((len(specs), n_seg, 12))
     for r, s in enumerate(segs):
         path_seg[r, :len(s)] = s
-    obs_row, r = [], 1
+    obs_row, r = [], 1  # obstacle k's path row, or -1 (constant velocity, random ones too)
     for ob in scenario.obstacles:
         obs_row.append(r if ob.path is not None else -1)
         r += ob.path is not None
@@ -101,47 +109,45 @@ def prepare(scenario: Scenario) -> CompiledScenario:
     lag_mode = LAG_NONE if tf == 0.0 else _LAG_MODES[act.lag_mode]
     diag = math.hypot(veh.length, veh.width)
     sparse = n > world.SPARSE_ABOVE and math.isfinite(fp.robot_cutoff)
-    T = kernel.Tables(
-        pred=np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs=offs,
-        n_modes=len(scenario.formations),
-        init_mode=scenario.formations.index(scenario.initial_formation),
-        thresholds=np.asarray(sw.thresholds, dtype=np.float64), hysteresis=float(sw.hysteresis),
-        dwell_time=float(sw.dwell_time), blend_time=float(sw.blend_time),
-        leader_progress=sw.blend_clock == "leader_progress",
-        min_blend_rate=float(sw.min_blend_rate),
-        sched_t=np.array([t for t, _ in scenario.schedule], dtype=np.float64),
-        sched_mode=np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.int64),
-        path_par=np.stack([_path_row(s) for s in specs]), path_seg=path_seg,
-        path_nseg=np.array([len(s) for s in segs], dtype=np.int64),
-        obs_row=np.array(obs_row, dtype=np.int64),
-        dt=float(scenario.dt), lim1=float(act.tau1_max), lim2=float(act.tau2_max),
-        phi_max=float(act.phi_max), lag_mode=lag_mode,
-        lag_a=math.exp(-scenario.dt / tf) if tf > 0 else 0.0,
-        lag_h=scenario.dt / (2.0 * tf) if tf > 0 else 0.0,
-        rk4=scenario.integrator == "rk4", substeps=int(scenario.substeps),
-        mass=float(veh.mass), inertia=float(veh.inertia), wheelbase=float(veh.wheelbase),
-        il2=veh.inertia / veh.wheelbase ** 2, half_length=0.5 * veh.length,
-        half_width=0.5 * veh.width, diag=diag,
-        c_mass=float(cv.mass), c_inertia=float(cv.inertia), c_wheelbase=float(cv.wheelbase),
-        c_il2=cv.inertia / cv.wheelbase ** 2, c_cn=float(cv.c_n),
-        k1=float(ctl.k1), k2=float(ctl.k2), k3=float(ctl.k3), k4=float(ctl.k4),
-        u_min=float(ctl.u_min), bound=float(ctl.position_error_bound),
-        k_p=float(fp.k_p), k_d=float(fp.k_d), R_R=float(fp.R_R),
-        robot_cutoff=float(fp.robot_cutoff), k_po=float(fp.k_po), k_do=float(fp.k_do),
-        R_o=float(fp.R_o), obstacle_cutoff=float(fp.obstacle_cutoff), delta=float(fp.delta),
-        sparse=sparse, cell=max(fp.robot_cutoff, diag) if sparse else 1.0,
+    par = np.zeros(kernel.N_PAR)
+    K = kernel
+    for i, v in ((K.P_DT, scenario.dt), (K.P_LIM1, act.tau1_max), (K.P_LIM2, act.tau2_max),
+                 (K.P_PHI_MAX, act.phi_max), (K.P_LAG_MODE, lag_mode),
+                 (K.P_LAG_A, math.exp(-scenario.dt / tf) if tf > 0 else 0.0),
+                 (K.P_LAG_H, scenario.dt / (2.0 * tf) if tf > 0 else 0.0),
+                 (K.P_RK4, scenario.integrator == "rk4"), (K.P_SUBSTEPS, scenario.substeps),
+                 (K.P_MASS, veh.mass), (K.P_IL2, veh.inertia / veh.wheelbase ** 2),
+                 (K.P_WHEELBASE, veh.wheelbase), (K.P_HALF_LENGTH, 0.5 * veh.length),
+                 (K.P_HALF_WIDTH, 0.5 * veh.width), (K.P_DIAG, diag),
+                 (K.P_C_MASS, cv.mass), (K.P_C_INERTIA, cv.inertia),
+                 (K.P_C_WHEELBASE, cv.wheelbase), (K.P_C_IL2, cv.inertia / cv.wheelbase ** 2),
+                 (K.P_C_CN, cv.c_n), (K.P_K1, ctl.k1), (K.P_K2, ctl.k2), (K.P_K3, ctl.k3),
+                 (K.P_K4, ctl.k4), (K.P_U_MIN, ctl.u_min), (K.P_BOUND, ctl.position_error_bound),
+                 (K.P_K_P, fp.k_p), (K.P_K_D, fp.k_d), (K.P_R_R, fp.R_R),
+                 (K.P_ROBOT_CUTOFF, fp.robot_cutoff), (K.P_K_PO, fp.k_po), (K.P_K_DO, fp.k_do),
+                 (K.P_R_O, fp.R_o), (K.P_OBSTACLE_CUTOFF, fp.obstacle_cutoff),
+                 (K.P_DELTA, fp.delta), (K.P_N_MODES, len(scenario.formations)),
+                 (K.P_INIT_MODE, scenario.formations.index(scenario.initial_formation)),
+                 (K.P_HYSTERESIS, sw.hysteresis), (K.P_DWELL, sw.dwell_time),
+                 (K.P_BLEND_TIME, sw.blend_time),
+                 (K.P_LEADER_PROGRESS, sw.blend_clock == "leader_progress"),
+                 (K.P_MIN_RATE, sw.min_blend_rate), (K.P_SPARSE, sparse),
+                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0)):
+        par[i] = float(v)
+    tables = (
+        np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,
+        np.asarray(sw.thresholds, dtype=np.float64),
+        np.array([t for t, _ in scenario.schedule], dtype=np.float64),
+        np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.int64),
+        np.stack([_path_row(s) for s in specs]), path_seg,
+        np.array([len(s) for s in segs], dtype=np.int64), np.array(obs_row, dtype=np.int64),
     )
     std = None
     if scenario.noisy:
         sn = scenario.sensor_noise
         std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
                         sn.acceleration, sn.acceleration])
-    return CompiledScenario(scenario, T, std)
-
-
-def _batch(a, batched: bool, dtype=np.float64) -> np.ndarray:
-    a = np.asarray(a, dtype=dtype)
-    return np.ascontiguousarray(a if batched else a[None])
+    return CompiledScenario(scenario, par, tables, std, sparse)
 
 
 def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.ndarray:
@@ -165,7 +171,8 @@ def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.nda
     return z
 
 
-def _check_state(W: world.WorldState, prep: CompiledScenario):
+def _check_state(W: world.WorldState, prep: CompiledScenario) -> bool:
+    """True for a batched state; raises naming ``state`` for one that does not fit ``prep``."""
     if not isinstance(W, world.WorldState):
         raise TypeError(f"state must be a WorldState, got {type(W).__name__}")
     r = np.asarray(W.robots)
@@ -173,7 +180,7 @@ def _check_state(W: world.WorldState, prep: CompiledScenario):
     if r.ndim not in (2, 3) or r.shape[-2:] != (n, 5):
         raise ValueError(f"state.robots must have shape (N, 5) or (B, N, 5) with N = {n} (the "
                          f"scenario's n_robots), got {r.shape}")
-    k = prep.tables.obs_row.shape[0]
+    k = prep.tables[-1].shape[0]
     if np.shape(W.obstacle_radii)[-1] != k:
         raise ValueError(f"state has {np.shape(W.obstacle_radii)[-1]} obstacles, the scenario "
                          f"{k}: was the state reset with another scenario?")
@@ -190,27 +197,6 @@ def _check_command(command, shape) -> np.ndarray:
     if not np.isfinite(cmd).all():
         raise ValueError("command must be finite (no NaN or inf)")
     return cmd
-
-
-def _alloc_outputs(B: int, n: int, k: int) -> kernel.Outputs:
-    f2 = [np.empty((B, n, 2)) for _ in range(15)]
-    return kernel.Outputs(
-        robots=np.empty((B, n, 5)), lag_out=f2[0], lag_in=f2[1], applied=f2[2],
-        obs_pos=np.empty((B, k, 2)), obs_vel=np.empty((B, k, 2)),
-        mode=np.empty(B, dtype=np.int64), mode_time=np.empty(B), blend_offset=f2[3],
-        blend_elapsed=np.empty(B), signal=np.empty(B), switched=np.empty(B, dtype=np.bool_),
-        saturated=np.empty((B, n), dtype=np.bool_), lagged=np.empty((B, n), dtype=np.bool_),
-        steering_limited=np.empty((B, n), dtype=np.bool_),
-        body_overlap=np.empty((B, n), dtype=np.bool_),
-        too_close=np.empty((B, n), dtype=np.bool_),
-        obstacle_collision=np.empty((B, n), dtype=np.bool_),
-        collision=np.empty((B, n), dtype=np.bool_), nearest_robot=np.empty((B, n)),
-        nearest_obstacle=np.empty((B, n)), formation_error=np.empty((B, n)), report_slot=f2[4],
-        slot=f2[5], desired_vel=f2[6], feedforward_acc=f2[7], field_acc=f2[8],
-        desired_acc=f2[9], V=f2[10], obstacle_force=np.empty((B, n)),
-        obstacle_force_sum=np.empty(B), velocity=f2[11], acceleration=f2[12],
-        blend=np.empty(B), base=f2[13], measured=np.empty((B, n, 7)),
-    )
 
 
 _NO_NOISE = np.zeros((1, 1, 7))
@@ -230,93 +216,109 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
         rng: the environment's generator (a sequence of B for a batch), from which the sensor
             noise is drawn (``scenario.sensor_noise`` only), in ``world.sensor_noise``'s order.
 
+    The arrays returned are views into a few per-call buffers (rows of named columns).
     ``StepInfo.neighbors`` is None (the kernel's cell lists stay inside it).
     """
     if not isinstance(prep, CompiledScenario):
         raise TypeError(f"prep must be a CompiledScenario (compiled.prepare(scenario)), got "
                         f"{type(prep).__name__}")
     batched = _check_state(state, prep)
-    T = prep.tables
-    robots = _batch(state.robots, batched)
+    K = kernel
+    robots = np.ascontiguousarray(state.robots, dtype=np.float64)
+    if not batched:
+        robots = robots[None]
     B, n = robots.shape[:2]
-    cmd = _check_command(command, robots.shape[:-1] + (2,) if batched else (n, 2))
-    obs_pos = _batch(state.obstacle_positions, batched)
-    obs_radii = _batch(state.obstacle_radii, batched)
+    cmd = _check_command(command, (B, n, 2) if batched else (n, 2))
+    radii = np.asarray(state.obstacle_radii, dtype=np.float64)
+    k = radii.shape[-1]
+    lag = state.lag
+    rin = np.concatenate((lag.output, lag.previous_input, cmd, state.blend_offset), axis=-1)
+    obs_in = np.concatenate((state.obstacle_origin, state.obstacle_velocities,
+                             np.asarray(state.obstacle_radii)[..., None]), axis=-1)
+    if batched:
+        env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
+                           state.blend_elapsed, state.switch_signal), axis=-1).astype(np.float64,
+                                                                    copy=False)
+    else:
+        rin, obs_in = rin[None], obs_in[None]
+        env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
+                            state.blend_elapsed, 0.0]])
     if control_info is not None:
-        signal = _batch(control_info.obstacle_force_sum, batched).reshape(B)
+        env_in[:, K.V_SIGNAL] = control_info.obstacle_force_sum
     else:
         signal = np.empty(B)
-        kernel.signals(T, robots, obs_pos, obs_radii, signal)
+        K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
+                  radii.reshape(B, k), signal)
+        env_in[:, K.V_SIGNAL] = signal
     noisy = prep.noise_std is not None
-    S = kernel.Inputs(
-        robots=robots, lag_out=_batch(state.lag.output, batched),
-        lag_in=_batch(state.lag.previous_input, batched), command=_batch(cmd, batched),
-        obs_origin=_batch(state.obstacle_origin, batched),
-        obs_vel=_batch(state.obstacle_velocities, batched), obs_radii=obs_radii,
-        t=_batch(state.t, batched).reshape(B),
-        step_count=_batch(state.step_count, batched, np.int64).reshape(B),
-        mode=_batch(state.mode, batched, np.int64).reshape(B),
-        mode_time=_batch(state.mode_time, batched).reshape(B),
-        blend_offset=_batch(state.blend_offset, batched),
-        blend_elapsed=_batch(state.blend_elapsed, batched).reshape(B), signal=signal,
-        noise=_noise(prep, rng, B, n, batched) if noisy else _NO_NOISE, noisy=noisy,
-    )
-    k = obs_radii.shape[1]
-    O = _alloc_outputs(B, n, k)
-    cells = n if T.sparse else 1
-    Wk = kernel.Work(rate=np.empty(B), elapsed=np.empty(B), env=np.empty((B, 10)),
-                     trig=np.empty((B, n, 4)), keys=np.empty((B, cells), dtype=np.int64),
-                     order=np.empty((B, cells), dtype=np.int64), grid=np.empty((B, 3)))
+    noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
+    robots_out = np.empty((B, n, 5))
+    rf = np.empty((B, n, K.N_RF))
+    rb = np.empty((B, n, K.N_RB), dtype=np.bool_)
+    obs_out = np.empty((B, k, 4))
+    env_out = np.empty((B, K.N_ENV))
+    cells = n if prep.sparse else 1
+    keys = np.empty((B, cells), dtype=np.int64)
+    order = np.empty((B, cells), dtype=np.int64)
+    args = (prep.par, *prep.tables, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
+            rb, obs_out, env_out, keys, order)
     if B * n < PARALLEL_FROM:
-        kernel.step_serial(T, S, O, Wk)
+        K.step_serial(*args)
     elif B == 1:
-        kernel.step_env_parallel(T, S, O, Wk, CHUNK)
+        K.step_env_parallel(*args, CHUNK)
     else:
-        kernel.step_batch_parallel(T, S, O, Wk)
-    return _results(state, cmd, prep, O, batched)
+        K.step_batch_parallel(*args)
+    return _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched)
 
 
-def _results(state, cmd, prep, O: kernel.Outputs, batched: bool):
+def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bool):
     """The kernel's outputs as ``world``'s NamedTuples (single environments unbatched)."""
-    from carformation_env.actuators import LagState
+    K = kernel
+    e = env_out.T  # (N_ENV, B): one row per output
+    if batched:
+        mode = e[K.E_MODE].astype(np.intp)
+        step = state.step_count + 1
+        t, mode_time, elapsed, signal = step * prep.scenario.dt, e[K.E_MODE_TIME], \
+            e[K.E_ELAPSED], e[K.E_SIGNAL]
+        switched, fsum, blend = e[K.E_SWITCHED] != 0, e[K.E_FSUM], e[K.E_BLEND]
+        f = rf.transpose(2, 0, 1)  # (N_RF, B, N): rows of the named columns
+        g = rb.transpose(2, 0, 1)
+        ob = obs_out
+    else:
+        mode = int(e[K.E_MODE, 0])
+        step = int(state.step_count) + 1
+        t = step * prep.scenario.dt
+        mode_time, elapsed, signal = (float(e[K.E_MODE_TIME, 0]), float(e[K.E_ELAPSED, 0]),
+                                      float(e[K.E_SIGNAL, 0]))
+        switched, fsum, blend = (bool(e[K.E_SWITCHED, 0]), float(e[K.E_FSUM, 0]),
+                                 float(e[K.E_BLEND, 0]))
+        rf, robots_out, ob = rf[0], robots_out[0], obs_out[0]
+        f = rf.T  # (N_RF, N)
+        g = rb[0].T
 
-    def arr(a):
-        return a if batched else a[0]
+    def pair(c):  # the (..., N, 2) view of columns c, c + 1
+        return rf[..., c:c + 2]
 
-    def num(a, cast=float):
-        return a if batched else cast(a[0])
-
-    mode = O.mode.astype(np.intp)
-    t_new = (np.asarray(state.step_count) + 1) * prep.scenario.dt
+    applied = pair(K.R_APPLIED)
     new_state = world.WorldState(
-        t=t_new if batched else float(t_new),
-        step_count=np.asarray(state.step_count) + 1 if batched else int(state.step_count) + 1,
-        robots=arr(O.robots), lag=LagState(arr(O.lag_out), arr(O.lag_in)),
-        command=cmd.copy(), applied=arr(O.applied), obstacle_positions=arr(O.obs_pos),
-        obstacle_velocities=arr(O.obs_vel), obstacle_radii=state.obstacle_radii,
-        obstacle_origin=state.obstacle_origin, obstacle_path=state.obstacle_path,
-        mode=num(mode, int), mode_time=num(O.mode_time), blend_offset=arr(O.blend_offset),
-        blend_elapsed=num(O.blend_elapsed), switch_signal=num(O.signal),
-    )
+        t=t, step_count=step, robots=robots_out,
+        lag=_LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
+        applied=applied, obstacle_positions=ob[..., 0:2], obstacle_velocities=ob[..., 2:4],
+        obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
+        obstacle_path=state.obstacle_path, mode=mode, mode_time=mode_time,
+        blend_offset=pair(K.R_OFFSET), blend_elapsed=elapsed, switch_signal=signal)
     sinfo = world.StepInfo(
-        command=cmd, applied=arr(O.applied), saturated=arr(O.saturated),
-        lagged=arr(O.lagged), steering_limited=arr(O.steering_limited),
-        body_overlap=arr(O.body_overlap), too_close=arr(O.too_close),
-        obstacle_collision=arr(O.obstacle_collision), collision=arr(O.collision),
-        nearest_robot_distance=arr(O.nearest_robot),
-        nearest_obstacle_clearance=arr(O.nearest_obstacle),
-        formation_error=arr(O.formation_error), slot=arr(O.report_slot),
-        mode=num(mode, int), switched=num(O.switched, bool), switch_signal=num(O.signal),
-        neighbors=None,
-    )
+        command=cmd, applied=applied, saturated=g[K.F_SAT], lagged=g[K.F_LAGGED],
+        steering_limited=g[K.F_LIMITED], body_overlap=g[K.F_OVERLAP], too_close=g[K.F_CLOSE],
+        obstacle_collision=g[K.F_OBSTACLE], collision=g[K.F_COLLISION],
+        nearest_robot_distance=f[K.R_NEAR], nearest_obstacle_clearance=f[K.R_CLEAR],
+        formation_error=f[K.R_FERR], slot=pair(K.R_RSLOT), mode=mode, switched=switched,
+        switch_signal=signal, neighbors=None)
+    base = pair(K.R_BASE)
     cinfo = world.ControlInfo(
-        slot=arr(O.slot), desired_vel=arr(O.desired_vel),
-        feedforward_acc=arr(O.feedforward_acc), field_acc=arr(O.field_acc),
-        desired_acc=arr(O.desired_acc), V=arr(O.V),
-        predecessor=prep.tables.pred[mode] if batched else prep.tables.pred[int(mode[0])],
-        obstacle_force=arr(O.obstacle_force),
-        obstacle_force_sum=num(O.obstacle_force_sum), velocity=arr(O.velocity),
-        acceleration=arr(O.acceleration), blend=num(O.blend), command=arr(O.base),
-        measured_predecessor=arr(O.measured),
-    )
-    return new_state, sinfo, arr(O.base), cinfo
+        slot=pair(K.R_SLOT), desired_vel=pair(K.R_VD), feedforward_acc=pair(K.R_AFF),
+        field_acc=pair(K.R_FIELD), desired_acc=pair(K.R_ADES), V=pair(K.R_V),
+        predecessor=prep.tables[0][mode], obstacle_force=f[K.R_OFORCE],
+        obstacle_force_sum=fsum, velocity=pair(K.R_VEL), acceleration=pair(K.R_ACC),
+        blend=blend, command=base, measured_predecessor=rf[..., K.R_MEAS:K.R_MEAS + 7])
+    return new_state, sinfo, base, cinfo

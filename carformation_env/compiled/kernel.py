@@ -15,22 +15,25 @@ One step is the phases of ``world.step_and_command``, in its order:
    formation error, the potential field (eq 21, corrected) and the tracking command (eq 8-10);
 8. per environment: the switching signal of the new state.
 
-Small formations (N <= ``SPARSE_ABOVE``, or an unlimited robot cut-off) visit every other
+Small formations (N <= ``world.SPARSE_ABOVE``, or an unlimited robot cut-off) visit every other
 robot of the environment in increasing index, as the numpy reference's dense tables do; larger
 ones visit the 3 x 3 neighbouring cells of a grid of side ``max(robot_cutoff, body diagonal)``
-(the robots sorted by cell key, cells found by binary search: O(N log N) per environment, with
-the same range cut-offs), and find the exact nearest robot by growing rings of cells (falling
-back to all robots of the environment beyond ``_NEAREST_RINGS`` rings).
+(the robots sorted by cell key, a cell found by binary search: O(N log N) per environment, with
+the numpy core's range cut-offs), and find the exact nearest robot by growing rings of cells
+(all robots of the environment beyond ``NEAREST_RINGS`` rings, as the numpy core's fallback).
 
-The drivers: :func:`step_serial` (loop over environments), :func:`step_batch_parallel`
-(``prange`` over environments) and :func:`step_env_parallel` (one environment, ``prange`` over
-robot chunks in every per-robot phase). Arrays in, arrays out; nothing is allocated per robot.
+Data are plain arrays (numba passes them without reference counting; tuples of arrays cost a
+reference count per access): the scenario's scalars in ``par`` (indices ``P_*``), its tables
+(formations, switching schedule, paths), and per robot / per environment rows of named columns
+(``R_*``, ``F_*``, ``E_*``, ``I_*``, ``O_*``). The drivers: :func:`step_serial` (loop over
+environments), :func:`step_batch_parallel` (``prange`` over environments) and
+:func:`step_env_parallel` (one environment, ``prange`` over robot chunks in every per-robot
+phase). Nothing is allocated per robot.
 """
 
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 
 import numpy as np
 from numba import njit, prange
@@ -55,103 +58,75 @@ from carformation_env.compiled.equations import (
     world_acceleration,
 )
 
-Tables = namedtuple("Tables", [
-    # formations (M levels): predecessor (M, N) int64, offsets L [cos a, sin a] (M, N, 2)
-    "pred", "offs", "n_modes", "init_mode",
-    # switching (section 7)
-    "thresholds", "hysteresis", "dwell_time", "blend_time", "leader_progress",
-    "min_blend_rate", "sched_t", "sched_mode",
-    # paths: row 0 the leader's, then the obstacles'; obs_row (K,): an obstacle's path row or -1
-    "path_par", "path_seg", "path_nseg", "obs_row",
-    # time, actuators, integrator
-    "dt", "lim1", "lim2", "phi_max", "lag_mode", "lag_a", "lag_h", "rk4", "substeps",
-    # the true vehicle (plant, bodies) and the controller's assumed one
-    "mass", "inertia", "wheelbase", "il2", "half_length", "half_width", "diag",
-    "c_mass", "c_inertia", "c_wheelbase", "c_il2", "c_cn",
-    # controller (eq 8-10)
-    "k1", "k2", "k3", "k4", "u_min", "bound",
-    # field (eq 21)
-    "k_p", "k_d", "R_R", "robot_cutoff", "k_po", "k_do", "R_o", "obstacle_cutoff", "delta",
-    # large formations
-    "sparse", "cell",
-])
-"""The scenario's constants (:func:`carformation_env.compiled.core.prepare`)."""
+# ----------------------------------------------------------------------------- layouts
+# par: the scenario's scalars (core.prepare)
+(P_DT, P_LIM1, P_LIM2, P_PHI_MAX, P_LAG_MODE, P_LAG_A, P_LAG_H, P_RK4, P_SUBSTEPS,
+ P_MASS, P_IL2, P_WHEELBASE, P_HALF_LENGTH, P_HALF_WIDTH, P_DIAG,
+ P_C_MASS, P_C_INERTIA, P_C_WHEELBASE, P_C_IL2, P_C_CN,
+ P_K1, P_K2, P_K3, P_K4, P_U_MIN, P_BOUND,
+ P_K_P, P_K_D, P_R_R, P_ROBOT_CUTOFF, P_K_PO, P_K_DO, P_R_O, P_OBSTACLE_CUTOFF, P_DELTA,
+ P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
+ P_MIN_RATE, P_SPARSE, P_CELL, N_PAR) = range(45)
+# rin (B, N, 8): per robot inputs
+I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
+# env_in (B, 6): per environment inputs
+(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, N_ENV_IN) = range(7)
+# obs_in (B, K, 5): origin (x, y), velocity (x, y), radius; obs_out (B, K, 4): centre, velocity
+O_ORIGIN, O_VEL, O_RADIUS, N_OBS_IN = 0, 2, 4, 5
+# rf (B, N, N_RF): per robot float outputs (pairs: x, y)
+(R_LAG_OUT, R_LAG_IN, R_APPLIED, R_OFFSET, R_NEAR, R_CLEAR, R_FERR, R_RSLOT, R_SLOT, R_VD,
+ R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, N_RF) = (
+    0, 2, 4, 6, 8, 9, 10, 11, 13, 15, 17, 19, 21, 23, 25, 26, 28, 30, 32, 39, 43)
+# rb (B, N, N_RB): per robot flags
+(F_SAT, F_LAGGED, F_LIMITED, F_OVERLAP, F_CLOSE, F_OBSTACLE, F_COLLISION, N_RB) = range(8)
+# env_out (B, N_ENV): per environment outputs and scratch
+(E_MODE, E_MODE_TIME, E_ELAPSED, E_SIGNAL, E_SWITCHED, E_FSUM, E_BLEND, E_RATE_PRE, E_EL_PRE,
+ E_LEADER, E_RATE, E_Q, E_DQ, E_DDQ, E_GRID, N_ENV) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 18, 19, 22)
 
-Inputs = namedtuple("Inputs", [
-    "robots", "lag_out", "lag_in", "command", "obs_origin", "obs_vel", "obs_radii",
-    "t", "step_count", "mode", "mode_time", "blend_offset", "blend_elapsed", "signal",
-    "noise", "noisy",
-])
-"""The world state ``(B, ...)`` arrays, the command, the pre-step switching signal and the
-sensor noise ``(B, N, 7)`` (read only if ``noisy``)."""
-
-Outputs = namedtuple("Outputs", [
-    # the new state
-    "robots", "lag_out", "lag_in", "applied", "obs_pos", "obs_vel", "mode", "mode_time",
-    "blend_offset", "blend_elapsed", "signal", "switched",
-    # StepInfo (at the new state)
-    "saturated", "lagged", "steering_limited", "body_overlap", "too_close",
-    "obstacle_collision", "collision", "nearest_robot", "nearest_obstacle",
-    "formation_error", "report_slot",
-    # ControlInfo (at the new state)
-    "slot", "desired_vel", "feedforward_acc", "field_acc", "desired_acc", "V",
-    "obstacle_force", "obstacle_force_sum", "velocity", "acceleration", "blend", "base",
-    "measured",
-])
-"""Everything the step writes, preallocated by the caller."""
-
-Work = namedtuple("Work", [
-    "rate", "elapsed",  # (B,): the pre-step blend rate and the advanced blend clock
-    "env",  # (B, 10): leader path at t + dt (6), blend rate, q, q', q''
-    "trig",  # (B, N, 4): cos theta, sin theta, cos phi, sin phi of the new state
-    "keys", "order", "grid",  # cell lists: sorted keys (B, N), robot order (B, N), (B, 3)
-])
-"""Scratch arrays."""
-
-_NEAREST_RINGS = 6
+NEAREST_RINGS = 6
 """Rings of cells searched for the nearest robot before falling back to all robots."""
 
 
 # ----------------------------------------------------------------------------- phase 1
 @njit(cache=True)
-def actuate_and_integrate(T, S, O, b, i):
+def actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i):
     """Actuator chain, then the plant over dt, for robot i of environment b."""
-    s1, s2, sat = saturate(S.command[b, i, 0], S.command[b, i, 1], T.lim1, T.lim2)
-    o1 = lag_component(T.lag_mode, T.lag_a, T.lag_h, S.lag_out[b, i, 0], S.lag_in[b, i, 0], s1,
-                       T.lim1)
-    o2 = lag_component(T.lag_mode, T.lag_a, T.lag_h, S.lag_out[b, i, 1], S.lag_in[b, i, 1], s2,
-                       T.lim2)
-    lagged = abs(o1 - s1) > 1e-9 * T.lim1 or abs(o2 - s2) > 1e-9 * T.lim2
-    x, y, th, ph, u = (S.robots[b, i, 0], S.robots[b, i, 1], S.robots[b, i, 2],
-                       S.robots[b, i, 3], S.robots[b, i, 4])
-    tau2, limited = limit_steering(o2, ph, T.dt, T.phi_max)
-    h = T.dt / T.substeps
-    for _ in range(T.substeps):
-        if T.rk4:
-            x, y, th, ph, u = rk4_step(x, y, th, ph, u, o1, tau2, h, T.mass, T.il2, T.wheelbase)
+    lim1, lim2 = par[P_LIM1], par[P_LIM2]
+    mode, a, h = int(par[P_LAG_MODE]), par[P_LAG_A], par[P_LAG_H]
+    s1, s2, sat = saturate(rin[b, i, I_COMMAND], rin[b, i, I_COMMAND + 1], lim1, lim2)
+    o1 = lag_component(mode, a, h, rin[b, i, I_LAG_OUT], rin[b, i, I_LAG_IN], s1, lim1)
+    o2 = lag_component(mode, a, h, rin[b, i, I_LAG_OUT + 1], rin[b, i, I_LAG_IN + 1], s2, lim2)
+    x, y, th, ph, u = robots[b, i, 0], robots[b, i, 1], robots[b, i, 2], robots[b, i, 3], \
+        robots[b, i, 4]
+    tau2, limited = limit_steering(o2, ph, par[P_DT], par[P_PHI_MAX])
+    n_sub = int(par[P_SUBSTEPS])
+    hs = par[P_DT] / n_sub
+    M, il2, l = par[P_MASS], par[P_IL2], par[P_WHEELBASE]
+    for _ in range(n_sub):
+        if par[P_RK4] != 0:
+            x, y, th, ph, u = rk4_step(x, y, th, ph, u, o1, tau2, hs, M, il2, l)
         else:
-            x, y, th, ph, u = euler_step(x, y, th, ph, u, o1, tau2, h, T.mass, T.il2,
-                                         T.wheelbase)
-    O.robots[b, i, 0] = x
-    O.robots[b, i, 1] = y
-    O.robots[b, i, 2] = th
-    O.robots[b, i, 3] = min(max(ph, -T.phi_max), T.phi_max)  # actuators.clamp_steering
-    O.robots[b, i, 4] = u
-    O.lag_out[b, i, 0] = o1
-    O.lag_out[b, i, 1] = o2
-    O.lag_in[b, i, 0] = s1
-    O.lag_in[b, i, 1] = s2
-    O.applied[b, i, 0] = o1
-    O.applied[b, i, 1] = tau2
-    O.saturated[b, i] = sat
-    O.lagged[b, i] = lagged
-    O.steering_limited[b, i] = limited
+            x, y, th, ph, u = euler_step(x, y, th, ph, u, o1, tau2, hs, M, il2, l)
+    robots_out[b, i, 0] = x
+    robots_out[b, i, 1] = y
+    robots_out[b, i, 2] = th
+    robots_out[b, i, 3] = min(max(ph, -par[P_PHI_MAX]), par[P_PHI_MAX])  # clamp_steering
+    robots_out[b, i, 4] = u
+    r = rf[b, i]
+    r[R_LAG_OUT], r[R_LAG_OUT + 1] = o1, o2  # the lag keeps its own output (erratum 16)
+    r[R_LAG_IN], r[R_LAG_IN + 1] = s1, s2
+    r[R_APPLIED], r[R_APPLIED + 1] = o1, tau2
+    rb[b, i, F_SAT] = sat
+    rb[b, i, F_LAGGED] = abs(o1 - s1) > 1e-9 * lim1 or abs(o2 - s2) > 1e-9 * lim2
+    rb[b, i, F_LIMITED] = limited
 
 
 # ----------------------------------------------------------------------------- phase 2
 @njit(cache=True)
-def obstacle_signal(T, robots, obs_pos, obs_radii, b):
+def obstacle_signal(par, robots, obs_pos, obs_radii, b):
     """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
+    cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
     total = 0.0
     for i in range(robots.shape[1]):
         per = 0.0
@@ -159,433 +134,449 @@ def obstacle_signal(T, robots, obs_pos, obs_radii, b):
             dx = robots[b, i, 0] - obs_pos[b, k, 0]
             dy = robots[b, i, 1] - obs_pos[b, k, 1]
             clear = math.sqrt(dx * dx + dy * dy) - obs_radii[b, k]
-            if clear < T.obstacle_cutoff:
-                per += repulsion_profile(clear - T.R_o, T.obstacle_cutoff - T.R_o, T.delta)
+            if clear < cut:
+                per += repulsion_profile(clear - R_o, cut - R_o, par[P_DELTA])
         total += per
     return total
 
 
 @njit(cache=True)
-def next_mode(T, mode, mode_time, signal):
+def next_mode(par, thresholds, mode, mode_time, signal):
     """Tighten at once to the highest level whose threshold the signal exceeds; loosen one
     level below ``hysteresis`` x the threshold after ``dwell_time`` (deviation 26)."""
-    n_th = min(T.thresholds.shape[0], T.n_modes - 1)
+    n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
     if n_th == 0:
         return mode
     level = 0
     for k in range(n_th):
-        if signal > T.thresholds[k]:
+        if signal > thresholds[k]:
             level += 1
-    lower = T.thresholds[min(max(mode - 1, 0), n_th - 1)] * T.hysteresis
+    lower = thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]
     if level > mode:
         return level
-    if mode > 0 and signal < lower and mode_time >= T.dwell_time:
+    if mode > 0 and signal < lower and mode_time >= par[P_DWELL]:
         return mode - 1
     return mode
 
 
 @njit(cache=True)
-def switch_env(T, S, O, W, b):
-    """The formation at t + dt (section 7 or the schedule) and the advanced timers."""
-    signal = S.signal[b]
-    O.signal[b] = signal
-    t_new = (S.step_count[b] + 1) * T.dt
-    c = S.robots[b, 0]
-    lvx, lvy = center_velocity(math.cos(c[2]), math.sin(c[2]), math.cos(c[3]), math.sin(c[3]),
-                               c[4])
-    p = path_eval(T.path_par[0], T.path_seg[0], T.path_nseg[0], S.t[b])
-    rate = blend_rate(lvx, lvy, p[2], p[3], T.leader_progress, T.min_blend_rate)
-    mode_time = S.mode_time[b] + T.dt
-    elapsed = S.blend_elapsed[b] + T.dt * rate
-    mode = S.mode[b]
-    if T.sched_t.shape[0] > 0:
+def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
+               env_in, env_out, b):
+    """The formation at t + dt (section 7, or the schedule) and the advanced timers."""
+    e, dt = env_out[b], par[P_DT]
+    signal = env_in[b, V_SIGNAL]
+    t_new = (env_in[b, V_STEP] + 1) * dt
+    th, ph = robots[b, 0, 2], robots[b, 0, 3]
+    lvx, lvy = center_velocity(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
+                               robots[b, 0, 4])
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], env_in[b, V_T])
+    rate = blend_rate(lvx, lvy, p[2], p[3], par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
+    mode_time = env_in[b, V_MODE_TIME] + dt
+    elapsed = env_in[b, V_ELAPSED] + dt * rate
+    mode = int(env_in[b, V_MODE])
+    if sched_t.shape[0] > 0:  # a schedule replaces the automatic switching
         n_le = 0
-        while n_le < T.sched_t.shape[0] and T.sched_t[n_le] <= t_new + 1e-9:
+        while n_le < sched_t.shape[0] and sched_t[n_le] <= t_new + 1e-9:
             n_le += 1
-        new = T.sched_mode[n_le - 1] if n_le > 0 else T.init_mode
+        new = sched_mode[n_le - 1] if n_le > 0 else int(par[P_INIT_MODE])
     else:
-        new = next_mode(T, mode, mode_time, signal)
+        new = next_mode(par, thresholds, mode, mode_time, signal)
     changed = new != mode
-    O.mode[b] = new
-    O.switched[b] = changed
-    O.mode_time[b] = 0.0 if changed else mode_time
-    O.blend_elapsed[b] = 0.0 if changed else elapsed
-    W.rate[b] = rate
-    W.elapsed[b] = elapsed
+    e[E_MODE] = new
+    e[E_SWITCHED] = 1.0 if changed else 0.0
+    e[E_MODE_TIME] = 0.0 if changed else mode_time
+    e[E_ELAPSED] = 0.0 if changed else elapsed
+    e[E_SIGNAL] = signal
+    e[E_RATE_PRE] = rate
+    e[E_EL_PRE] = elapsed
 
 
 # ----------------------------------------------------------------------------- phase 3
 @njit(cache=True)
-def blended_slot(T, mode, i, ppx, ppy, c, s, ofx, ofy, q):
+def blended_slot(par, offs, mode, i, ppx, ppy, c, s, ofx, ofy, q):
     """Slot of robot i: p_p + d_from + q (R(theta_p) mu_to - d_from) (deviation 27); the
     formation's p_p + R(theta_p) mu without a blend. Also R(theta_p) mu_to - d_from."""
-    tx, ty = rotate(c, s, T.offs[mode, i, 0], T.offs[mode, i, 1])
-    if T.blend_time <= 0:
+    tx, ty = rotate(c, s, offs[mode, i, 0], offs[mode, i, 1])
+    if par[P_BLEND_TIME] <= 0:
         return ppx + tx, ppy + ty, 0.0, 0.0
     dx, dy = tx - ofx, ty - ofy
     return ppx + ofx + q * dx, ppy + ofy + q * dy, dx, dy
 
 
 @njit(cache=True)
-def reanchor(T, S, O, W, b, i):
+def reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i):
     """Where the formation changed: d_from = the slot at t + dt under the old formation minus the
     new predecessor's position, so the slot is continuous across the switch (deviation 27)."""
-    if not O.switched[b] or i == 0:
-        O.blend_offset[b, i, 0] = 0.0 if O.switched[b] else S.blend_offset[b, i, 0]
-        O.blend_offset[b, i, 1] = 0.0 if O.switched[b] else S.blend_offset[b, i, 1]
+    switched = env_out[b, E_SWITCHED] != 0
+    if not switched or i == 0:
+        rf[b, i, R_OFFSET] = 0.0 if switched else rin[b, i, I_OFFSET]
+        rf[b, i, R_OFFSET + 1] = 0.0 if switched else rin[b, i, I_OFFSET + 1]
         return
-    old = S.mode[b]
-    j = max(T.pred[old, i], 0)
-    th = O.robots[b, j, 2]
-    q = smooth_step(W.elapsed[b] / T.blend_time)[0] if T.blend_time > 0 else 1.0
-    sx, sy, _, _ = blended_slot(T, old, i, O.robots[b, j, 0], O.robots[b, j, 1], math.cos(th),
-                                math.sin(th), S.blend_offset[b, i, 0], S.blend_offset[b, i, 1],
-                                q)
-    k = max(T.pred[O.mode[b], i], 0)
-    O.blend_offset[b, i, 0] = sx - O.robots[b, k, 0]
-    O.blend_offset[b, i, 1] = sy - O.robots[b, k, 1]
+    old = int(env_in[b, V_MODE])
+    j = max(pred[old, i], 0)
+    th = robots_out[b, j, 2]
+    bt = par[P_BLEND_TIME]
+    q = smooth_step(env_out[b, E_EL_PRE] / bt)[0] if bt > 0 else 1.0
+    sx, sy, _, _ = blended_slot(par, offs, old, i, robots_out[b, j, 0], robots_out[b, j, 1],
+                                math.cos(th), math.sin(th), rin[b, i, I_OFFSET],
+                                rin[b, i, I_OFFSET + 1], q)
+    k = max(pred[int(env_out[b, E_MODE]), i], 0)
+    rf[b, i, R_OFFSET] = sx - robots_out[b, k, 0]
+    rf[b, i, R_OFFSET + 1] = sy - robots_out[b, k, 1]
 
 
 # ----------------------------------------------------------------------------- phase 4
 @njit(cache=True)
-def move_obstacles(T, S, O, b):
+def move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b):
     """Obstacle centres and velocities at t + dt: origin + v t, or their path."""
-    t_new = (S.step_count[b] + 1) * T.dt
-    for k in range(S.obs_origin.shape[1]):
-        row = T.obs_row[k]
+    t_new = (env_in[b, V_STEP] + 1) * par[P_DT]
+    for k in range(obs_in.shape[1]):
+        o, out = obs_in[b, k], obs_out[b, k]
+        row = obs_row[k]
         if row < 0:
-            O.obs_pos[b, k, 0] = S.obs_origin[b, k, 0] + S.obs_vel[b, k, 0] * t_new
-            O.obs_pos[b, k, 1] = S.obs_origin[b, k, 1] + S.obs_vel[b, k, 1] * t_new
-            O.obs_vel[b, k, 0] = S.obs_vel[b, k, 0]
-            O.obs_vel[b, k, 1] = S.obs_vel[b, k, 1]
+            out[0] = o[O_ORIGIN] + o[O_VEL] * t_new
+            out[1] = o[O_ORIGIN + 1] + o[O_VEL + 1] * t_new
+            out[2], out[3] = o[O_VEL], o[O_VEL + 1]
         else:
-            p = path_eval(T.path_par[row], T.path_seg[row], T.path_nseg[row], t_new)
-            O.obs_pos[b, k, 0] = p[0]
-            O.obs_pos[b, k, 1] = p[1]
-            O.obs_vel[b, k, 0] = p[2]
-            O.obs_vel[b, k, 1] = p[3]
+            p = path_eval(path_par[row], path_seg[row], path_nseg[row], t_new)
+            out[0], out[1], out[2], out[3] = p[0], p[1], p[2], p[3]
 
 
 # ----------------------------------------------------------------------------- phase 5
 @njit(cache=True)
-def kinematics(T, O, W, b, i):
+def kinematics(par, robots_out, rf, b, i):
     """Centre velocity and measured acceleration (the applied input, the assumed vehicle) of
-    robot i at the new state."""
-    th, ph, u = O.robots[b, i, 2], O.robots[b, i, 3], O.robots[b, i, 4]
+    robot i at the new state; its trig for later phases."""
+    th, ph, u = robots_out[b, i, 2], robots_out[b, i, 3], robots_out[b, i, 4]
     ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
-    W.trig[b, i, 0] = ct
-    W.trig[b, i, 1] = st
-    W.trig[b, i, 2] = cp
-    W.trig[b, i, 3] = sp
-    vx, vy = center_velocity(ct, st, cp, sp, u)
-    O.velocity[b, i, 0] = vx
-    O.velocity[b, i, 1] = vy
-    ax, ay = world_acceleration(ct, st, cp, sp, u, O.applied[b, i, 0], O.applied[b, i, 1],
-                                T.c_mass, T.c_inertia, T.c_wheelbase, T.c_il2)
-    O.acceleration[b, i, 0] = ax
-    O.acceleration[b, i, 1] = ay
+    r = rf[b, i]
+    r[R_TRIG], r[R_TRIG + 1], r[R_TRIG + 2], r[R_TRIG + 3] = ct, st, cp, sp
+    r[R_VEL], r[R_VEL + 1] = center_velocity(ct, st, cp, sp, u)
+    r[R_ACC], r[R_ACC + 1] = world_acceleration(
+        ct, st, cp, sp, u, r[R_APPLIED], r[R_APPLIED + 1], par[P_C_MASS], par[P_C_INERTIA],
+        par[P_C_WHEELBASE], par[P_C_IL2])
 
 
 # ----------------------------------------------------------------------------- phase 6
 @njit(cache=True)
-def env_targets(T, S, O, W, b):
+def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
     """The leader's path at t + dt, the blend rate at the new state and the blend progress."""
-    t_new = (S.step_count[b] + 1) * T.dt
-    p = path_eval(T.path_par[0], T.path_seg[0], T.path_nseg[0], t_new)
+    e = env_out[b]
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], (env_in[b, V_STEP] + 1) * par[P_DT])
     for k in range(6):
-        W.env[b, k] = p[k]
-    W.env[b, 6] = blend_rate(O.velocity[b, 0, 0], O.velocity[b, 0, 1], p[2], p[3],
-                             T.leader_progress, T.min_blend_rate)
-    if T.blend_time > 0:
-        q, dq, ddq = smooth_step(O.blend_elapsed[b] / T.blend_time)
+        e[E_LEADER + k] = p[k]
+    e[E_RATE] = blend_rate(rf[b, 0, R_VEL], rf[b, 0, R_VEL + 1], p[2], p[3],
+                           par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
+    bt = par[P_BLEND_TIME]
+    if bt > 0:
+        e[E_Q], e[E_DQ], e[E_DDQ] = smooth_step(e[E_ELAPSED] / bt)
     else:
-        q, dq, ddq = 1.0, 0.0, 0.0
-    W.env[b, 7] = q
-    W.env[b, 8] = dq
-    W.env[b, 9] = ddq
-    O.blend[b] = q
+        e[E_Q], e[E_DQ], e[E_DDQ] = 1.0, 0.0, 0.0
+    e[E_BLEND] = e[E_Q]
 
 
 @njit(cache=True)
-def build_cells(T, O, W, b):
-    """Sorted cell lists of environment b's robots: cell side ``T.cell``, key cx * ny + cy,
-    ``W.keys[b]`` sorted with ``W.order[b]`` the robots in that order."""
-    n = O.robots.shape[1]
-    x0, y0 = O.robots[b, 0, 0], O.robots[b, 0, 1]
-    y1 = y0
+def cell_of(par, env_out, b, x, y):
+    """The (column, row) of a point in environment b's grid, >= 1 (room for the -1 cells)."""
+    h = par[P_CELL]
+    return int((x - env_out[b, E_GRID]) / h) + 1, int((y - env_out[b, E_GRID + 1]) / h) + 1
+
+
+@njit(cache=True)
+def build_cells(par, robots_out, env_out, keys, order, b):
+    """Sorted cell lists of environment b: key column * rows + row of each robot, sorted in
+    ``keys[b]``, ``order[b]`` the robots in that order."""
+    n = robots_out.shape[1]
+    x0, y0, y1 = robots_out[b, 0, 0], robots_out[b, 0, 1], robots_out[b, 0, 1]
     for i in range(n):
-        x0 = min(x0, O.robots[b, i, 0])
-        y0 = min(y0, O.robots[b, i, 1])
-        y1 = max(y1, O.robots[b, i, 1])
-    ny = int((y1 - y0) / T.cell) + 3
-    W.grid[b, 0] = x0
-    W.grid[b, 1] = y0
-    W.grid[b, 2] = ny
+        x0 = min(x0, robots_out[b, i, 0])
+        y0 = min(y0, robots_out[b, i, 1])
+        y1 = max(y1, robots_out[b, i, 1])
+    rows = int((y1 - y0) / par[P_CELL]) + 3
+    env_out[b, E_GRID], env_out[b, E_GRID + 1], env_out[b, E_GRID + 2] = x0, y0, rows
     for i in range(n):
-        cx, cy = cell_of(T, W, b, O.robots[b, i, 0], O.robots[b, i, 1])
-        W.keys[b, i] = cx * ny + cy
-    order = np.argsort(W.keys[b], kind="mergesort")
+        cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+        keys[b, i] = cx * rows + cy
+    srt = np.argsort(keys[b], kind="mergesort")
+    sorted_keys = keys[b][srt]
     for r in range(n):
-        W.order[b, r] = order[r]
-    sorted_keys = W.keys[b][order]
-    for r in range(n):
-        W.keys[b, r] = sorted_keys[r]
+        order[b, r] = srt[r]
+        keys[b, r] = sorted_keys[r]
 
 
 @njit(cache=True)
-def cell_of(T, W, b, x, y):
-    """The (column, row) of a point, >= 1 (room for the -1 neighbours)."""
-    return int((x - W.grid[b, 0]) / T.cell) + 1, int((y - W.grid[b, 1]) / T.cell) + 1
-
-
-@njit(cache=True)
-def cell_run(W, b, key):
-    """``[lo, hi)``: the positions in the sorted robots of the cell ``key`` (binary search)."""
-    keys = W.keys[b]
-    lo, hi = 0, keys.shape[0]
+def cell_run(keys, b, key):
+    """``[lo, hi)``: the positions of cell ``key`` among environment b's sorted robots."""
+    lo, hi = 0, keys.shape[1]
     while lo < hi:
         mid = (lo + hi) // 2
-        if keys[mid] < key:
+        if keys[b, mid] < key:
             lo = mid + 1
         else:
             hi = mid
     end = lo
-    while end < keys.shape[0] and keys[end] == key:
+    while end < keys.shape[1] and keys[b, end] == key:
         end += 1
     return lo, end
 
 
 # ----------------------------------------------------------------------------- phase 7
 @njit(cache=True)
-def visit_pair(T, O, W, b, i, j, acc):
+def visit_pair(par, robots_out, rf, b, i, j, acc):
     """Robot j's contribution to robot i: nearest distance, body overlap, eq (21) agent term.
 
-    ``acc`` (7,) float: [nearest, overlap, spring x, spring y, damping weight, damping x, y]."""
-    dx = O.robots[b, i, 0] - O.robots[b, j, 0]  # p_i - p_j
-    dy = O.robots[b, i, 1] - O.robots[b, j, 1]
+    ``acc`` (7,): [nearest, overlap, spring x, spring y, damping weight, damping x, y]."""
+    dx = robots_out[b, i, 0] - robots_out[b, j, 0]  # p_i - p_j
+    dy = robots_out[b, i, 1] - robots_out[b, j, 1]
     R = math.sqrt(dx * dx + dy * dy)
     if R < acc[0]:
         acc[0] = R
-    if R <= T.diag and acc[1] == 0.0:
-        if bodies_overlap(dx, dy, W.trig[b, i, 0], W.trig[b, i, 1], W.trig[b, j, 0],
-                          W.trig[b, j, 1], T.half_length, T.half_width):
+    if R <= par[P_DIAG] and acc[1] == 0.0:
+        ti, tj = rf[b, i], rf[b, j]
+        if bodies_overlap(dx, dy, ti[R_TRIG], ti[R_TRIG + 1], tj[R_TRIG], tj[R_TRIG + 1],
+                          par[P_HALF_LENGTH], par[P_HALF_WIDTH]):
             acc[1] = 1.0
-    if R < T.robot_cutoff:
-        gap = R - T.R_R
-        fx, fy, _ = spring_force(dx, dy, R, gap, T.robot_cutoff - T.R_R, T.k_p, T.delta)
+    cutoff, R_R = par[P_ROBOT_CUTOFF], par[P_R_R]
+    if R < cutoff:
+        gap = R - R_R
+        fx, fy, _ = spring_force(dx, dy, R, gap, cutoff - R_R, par[P_K_P], par[P_DELTA])
         acc[2] += fx
         acc[3] += fy
-        if T.k_d > 0:
-            w = T.k_d * taper(max(gap, 0.0), T.robot_cutoff - T.R_R)
+        if par[P_K_D] > 0:
+            w = par[P_K_D] * taper(max(gap, 0.0), cutoff - R_R)
             acc[4] += w
-            acc[5] += w * O.velocity[b, j, 0]
-            acc[6] += w * O.velocity[b, j, 1]
+            acc[5] += w * rf[b, j, R_VEL]
+            acc[6] += w * rf[b, j, R_VEL + 1]
 
 
 @njit(cache=True)
-def robot_neighbours(T, O, W, b, i, acc):
+def nearer(robots_out, b, i, j, best):
+    """min(best, |p_i - p_j|)."""
+    dx = robots_out[b, i, 0] - robots_out[b, j, 0]
+    dy = robots_out[b, i, 1] - robots_out[b, j, 1]
+    return min(best, math.sqrt(dx * dx + dy * dy))
+
+
+@njit(cache=True)
+def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i, acc):
     """Every other robot (dense) or those of the 3 x 3 cells around robot i (sparse), then the
-    exact nearest robot by growing rings (sparse)."""
-    n = O.robots.shape[1]
+    exact nearest robot by growing rings of cells (sparse)."""
+    n = robots_out.shape[1]
     acc[0] = math.inf
     for k in range(1, 7):
         acc[k] = 0.0
-    if not T.sparse:
+    if par[P_SPARSE] == 0:
         for j in range(n):
             if j != i:
-                visit_pair(T, O, W, b, i, j, acc)
+                visit_pair(par, robots_out, rf, b, i, j, acc)
         return
-    ny = int(W.grid[b, 2])
-    cx, cy = cell_of(T, W, b, O.robots[b, i, 0], O.robots[b, i, 1])
-    for ring in range(_NEAREST_RINGS + 1):
-        if ring >= 2 and acc[0] <= (ring - 1) * T.cell:
+    h = par[P_CELL]
+    rows = int(env_out[b, E_GRID + 2])
+    cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+    for ring in range(NEAREST_RINGS + 1):
+        if ring >= 2 and acc[0] <= (ring - 1) * h:
             return  # every robot beyond this ring is farther than the nearest found
         for ox in range(-ring, ring + 1):
             for oy in range(-ring, ring + 1):
-                if max(abs(ox), abs(oy)) != ring or not 0 <= cy + oy < ny:
+                if max(abs(ox), abs(oy)) != ring or not 0 <= cy + oy < rows:
                     continue
-                lo, hi = cell_run(W, b, (cx + ox) * ny + cy + oy)
+                lo, hi = cell_run(keys, b, (cx + ox) * rows + cy + oy)
                 for r in range(lo, hi):
-                    j = W.order[b, r]
+                    j = order[b, r]
                     if j == i:
                         continue
                     if ring <= 1:
-                        visit_pair(T, O, W, b, i, j, acc)
+                        visit_pair(par, robots_out, rf, b, i, j, acc)
                     else:
-                        dx = O.robots[b, i, 0] - O.robots[b, j, 0]
-                        dy = O.robots[b, i, 1] - O.robots[b, j, 1]
-                        acc[0] = min(acc[0], math.sqrt(dx * dx + dy * dy))
-    if acc[0] > _NEAREST_RINGS * T.cell:  # no robot within the rings: all of them
+                        acc[0] = nearer(robots_out, b, i, j, acc[0])
+    if acc[0] > NEAREST_RINGS * h:  # no robot within the rings: all of them
         for j in range(n):
             if j != i:
-                dx = O.robots[b, i, 0] - O.robots[b, j, 0]
-                dy = O.robots[b, i, 1] - O.robots[b, j, 1]
-                acc[0] = min(acc[0], math.sqrt(dx * dx + dy * dy))
+                acc[0] = nearer(robots_out, b, i, j, acc[0])
 
 
 @njit(cache=True)
-def robot_reports_and_command(T, S, O, W, b, i, acc):
-    """Robot i of environment b at the new state: reports, slot, field and command."""
-    px, py = O.robots[b, i, 0], O.robots[b, i, 1]
-    vx, vy = O.velocity[b, i, 0], O.velocity[b, i, 1]
-    # robots: contacts, nearest distance, eq (21) agent term
-    robot_neighbours(T, O, W, b, i, acc)
-    if T.k_d > 0:
-        frx = acc[2] + acc[5] - acc[4] * vx
-        fry = acc[3] + acc[6] - acc[4] * vy
-    else:
-        frx, fry = acc[2], acc[3]
-    O.nearest_robot[b, i] = acc[0]
-    O.body_overlap[b, i] = acc[1] != 0.0
-    O.too_close[b, i] = acc[0] < T.R_R
-    # obstacles: clearance, eq (21) obstacle term (deviation 24: clearance from the surface)
+def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
+    """Eq (21)'s obstacle term on robot i (deviation 24: clearance from the surface), the
+    nearest clearance and sum_k g (the robot's share of the switching signal)."""
     nearest = math.inf
-    fox = foy = ws = fdx = fdy = g_sum = 0.0
-    ocut = T.obstacle_cutoff - T.R_o
-    for k in range(O.obs_pos.shape[1]):
-        dx = px - O.obs_pos[b, k, 0]
-        dy = py - O.obs_pos[b, k, 1]
+    fx = fy = ws = fdx = fdy = g_sum = 0.0
+    cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
+    k_do = par[P_K_DO]
+    for k in range(obs_out.shape[1]):
+        dx = px - obs_out[b, k, 0]
+        dy = py - obs_out[b, k, 1]
         D = math.sqrt(dx * dx + dy * dy)
-        clear = D - S.obs_radii[b, k]
+        clear = D - obs_in[b, k, O_RADIUS]
         nearest = min(nearest, clear)
-        if clear < T.obstacle_cutoff:
-            gap = clear - T.R_o
-            fx, fy, g = spring_force(dx, dy, D, gap, ocut, T.k_po, T.delta)
-            fox += fx
-            foy += fy
+        if clear < cut:
+            gap = clear - R_o
+            sx, sy, g = spring_force(dx, dy, D, gap, cut - R_o, par[P_K_PO], par[P_DELTA])
+            fx += sx
+            fy += sy
             g_sum += g
-            if T.k_do > 0:
-                w = T.k_do * taper(max(gap, 0.0), ocut)
+            if k_do > 0:
+                w = k_do * taper(max(gap, 0.0), cut - R_o)
                 ws += w
-                fdx += w * O.obs_vel[b, k, 0]
-                fdy += w * O.obs_vel[b, k, 1]
-    if T.k_do > 0:
-        fox = fox + fdx - ws * vx
-        foy = foy + fdy - ws * vy
-    O.nearest_obstacle[b, i] = nearest
-    O.obstacle_collision[b, i] = nearest < T.R_o
-    O.collision[b, i] = O.body_overlap[b, i] or O.too_close[b, i] or nearest < T.R_o
-    O.obstacle_force[b, i] = g_sum
-    inv_m = 1.0 / T.c_mass
+                fdx += w * obs_out[b, k, 2]
+                fdy += w * obs_out[b, k, 3]
+    if k_do > 0:
+        fx = fx + fdx - ws * vx
+        fy = fy + fdy - ws * vy
+    return fx, fy, nearest, g_sum
+
+
+@njit(cache=True)
+def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
+                              obs_out, env_out, keys, order, b, i, acc):
+    """Robot i of environment b at the new state: reports, slot, field and command."""
+    r, e = rf[b, i], env_out[b]
+    px, py = robots_out[b, i, 0], robots_out[b, i, 1]
+    vx, vy = r[R_VEL], r[R_VEL + 1]
+    # robots: contacts, nearest distance, eq (21) agent term
+    robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i, acc)
+    frx, fry = acc[2], acc[3]
+    if par[P_K_D] > 0:
+        frx = frx + acc[5] - acc[4] * vx
+        fry = fry + acc[6] - acc[4] * vy
+    fox, foy, clear, g_sum = obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy)
+    r[R_NEAR], r[R_CLEAR], r[R_OFORCE] = acc[0], clear, g_sum
+    f = rb[b, i]
+    f[F_OVERLAP] = acc[1] != 0.0
+    f[F_CLOSE] = acc[0] < par[P_R_R]
+    f[F_OBSTACLE] = clear < par[P_R_O]
+    f[F_COLLISION] = f[F_OVERLAP] or f[F_CLOSE] or f[F_OBSTACLE]
+    inv_m = 1.0 / par[P_C_MASS]  # the field's 1/M (erratum 21)
     fax, fay = frx * inv_m + fox * inv_m, fry * inv_m + foy * inv_m
-    O.field_acc[b, i, 0] = fax
-    O.field_acc[b, i, 1] = fay
-    # slots (deviation 27) from the predecessor's measurement (+ sensor noise)
-    mode = O.mode[b]
-    j = max(T.pred[mode, i], 0)
-    e = W.env[b]
-    q = e[7]
-    k_rate = e[6] / T.blend_time if T.blend_time > 0 else 0.0
-    mx, my, mth = O.robots[b, j, 0], O.robots[b, j, 1], O.robots[b, j, 2]
-    mvx, mvy = O.velocity[b, j, 0], O.velocity[b, j, 1]
-    max_, may = O.acceleration[b, j, 0], O.acceleration[b, j, 1]
-    if S.noisy:  # what the follower measures of its predecessor (zero row for the leader)
-        nz = S.noise[b, i]
-        mx, my, mth = mx + nz[0], my + nz[1], mth + nz[2]
-        mvx, mvy, max_, may = mvx + nz[3], mvy + nz[4], max_ + nz[5], may + nz[6]
-    m = O.measured[b, i]
-    m[0], m[1], m[2], m[3], m[4], m[5], m[6] = mx, my, mth, mvx, mvy, max_, may
-    ofx, ofy = O.blend_offset[b, i, 0], O.blend_offset[b, i, 1]
-    if S.noisy:
-        c, s = math.cos(mth), math.sin(mth)
+    r[R_FIELD], r[R_FIELD + 1] = fax, fay
+    # the slot (eq 19-20, deviation 27) from the predecessor's measurement (errata 18, 20)
+    mode = int(e[E_MODE])
+    j = max(pred[mode, i], 0)
+    rj = rf[b, j]
+    m = r[R_MEAS:R_MEAS + 7]
+    m[0], m[1], m[2] = robots_out[b, j, 0], robots_out[b, j, 1], robots_out[b, j, 2]
+    m[3], m[4], m[5], m[6] = rj[R_VEL], rj[R_VEL + 1], rj[R_ACC], rj[R_ACC + 1]
+    if noisy:  # what the follower measures of its predecessor (zero row for the leader)
+        for k in range(7):
+            m[k] += noise[b, i, k]
+        c, s = math.cos(m[2]), math.sin(m[2])
     else:
-        c, s = W.trig[b, j, 0], W.trig[b, j, 1]
-    sx, sy, dx, dy = blended_slot(T, mode, i, mx, my, c, s, ofx, ofy, q)
-    vdx, vdy = mvx + e[8] * k_rate * dx, mvy + e[8] * k_rate * dy
-    adx, ady = max_ + e[9] * k_rate * k_rate * dx, may + e[9] * k_rate * k_rate * dy
+        c, s = rj[R_TRIG], rj[R_TRIG + 1]
+    ofx, ofy = r[R_OFFSET], r[R_OFFSET + 1]
+    sx, sy, dx, dy = blended_slot(par, offs, mode, i, m[0], m[1], c, s, ofx, ofy, e[E_Q])
+    bt = par[P_BLEND_TIME]
+    k_rate = e[E_RATE] / bt if bt > 0 else 0.0
+    vdx, vdy = m[3] + e[E_DQ] * k_rate * dx, m[4] + e[E_DQ] * k_rate * dy
+    adx, ady = m[5] + e[E_DDQ] * k_rate * k_rate * dx, m[6] + e[E_DDQ] * k_rate * k_rate * dy
     if i == 0:  # the leader tracks its path
-        sx, sy, vdx, vdy, adx, ady = e[0], e[1], e[2], e[3], e[4], e[5]
-    O.slot[b, i, 0], O.slot[b, i, 1] = sx, sy
-    O.desired_vel[b, i, 0], O.desired_vel[b, i, 1] = vdx, vdy
-    O.feedforward_acc[b, i, 0], O.feedforward_acc[b, i, 1] = adx, ady
-    # the report's slot: the same without the noise
-    if S.noisy and i > 0:
-        rx, ry, _, _ = blended_slot(T, mode, i, O.robots[b, j, 0], O.robots[b, j, 1],
-                                    W.trig[b, j, 0], W.trig[b, j, 1], ofx, ofy, q)
-    else:
-        rx, ry = sx, sy
-    O.report_slot[b, i, 0], O.report_slot[b, i, 1] = rx, ry
-    O.formation_error[b, i] = math.hypot(px - rx, py - ry)
-    # eq (8)-(10)
+        L = E_LEADER
+        sx, sy, vdx, vdy, adx, ady = e[L], e[L + 1], e[L + 2], e[L + 3], e[L + 4], e[L + 5]
+    r[R_SLOT], r[R_SLOT + 1], r[R_VD], r[R_VD + 1] = sx, sy, vdx, vdy
+    r[R_AFF], r[R_AFF + 1] = adx, ady
+    rx, ry = sx, sy  # the report's slot: the same without the noise
+    if noisy and i > 0:
+        rx, ry, _, _ = blended_slot(par, offs, mode, i, robots_out[b, j, 0],
+                                    robots_out[b, j, 1], rj[R_TRIG], rj[R_TRIG + 1], ofx, ofy,
+                                    e[E_Q])
+    r[R_RSLOT], r[R_RSLOT + 1] = rx, ry
+    r[R_FERR] = math.hypot(px - rx, py - ry)
+    # eq (8)-(10) on the desired acceleration plus the field
     tx, ty = adx + fax, ady + fay
-    O.desired_acc[b, i, 0], O.desired_acc[b, i, 1] = tx, ty
-    Vx, Vy = outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, tx, ty, T.k1, T.k2, T.k3, T.k4,
-                        T.bound)
-    O.V[b, i, 0], O.V[b, i, 1] = Vx, Vy
-    t = W.trig[b, i]
-    c1, c2 = linearizing_command(t[0], t[1], t[2], t[3], O.robots[b, i, 4], vx, vy, Vx, Vy,
-                                 T.c_mass, T.c_cn, T.c_wheelbase, T.u_min)
-    O.base[b, i, 0], O.base[b, i, 1] = c1, c2
+    r[R_ADES], r[R_ADES + 1] = tx, ty
+    Vx, Vy = outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, tx, ty, par[P_K1], par[P_K2],
+                        par[P_K3], par[P_K4], par[P_BOUND])
+    r[R_V], r[R_V + 1] = Vx, Vy
+    r[R_BASE], r[R_BASE + 1] = linearizing_command(
+        r[R_TRIG], r[R_TRIG + 1], r[R_TRIG + 2], r[R_TRIG + 3], robots_out[b, i, 4], vx, vy, Vx,
+        Vy, par[P_C_MASS], par[P_C_CN], par[P_C_WHEELBASE], par[P_U_MIN])
+
+
+@njit(cache=True)
+def signal_sum(rf, env_out, b):
+    """The switching signal of the new state: the robots' shares summed."""
+    total = 0.0
+    for i in range(rf.shape[1]):
+        total += rf[b, i, R_OFORCE]
+    env_out[b, E_FSUM] = total
 
 
 # ----------------------------------------------------------------------------- drivers
 @njit(cache=True)
-def env_step(T, S, O, W, b):
+def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg,
+             obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb, obs_out,
+             env_out, keys, order, b):
     """Every phase of environment b, robot by robot."""
-    n = S.robots.shape[1]
+    n = robots.shape[1]
     for i in range(n):
-        actuate_and_integrate(T, S, O, b, i)
-    switch_env(T, S, O, W, b)
+        actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i)
+    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
+               env_in, env_out, b)
     for i in range(n):
-        reanchor(T, S, O, W, b, i)
-    move_obstacles(T, S, O, b)
-    for i in range(n):
-        kinematics(T, O, W, b, i)
-    env_targets(T, S, O, W, b)
-    if T.sparse:
-        build_cells(T, O, W, b)
+        reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i)
+        kinematics(par, robots_out, rf, b, i)
+    move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
+    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
+    if par[P_SPARSE] != 0:
+        build_cells(par, robots_out, env_out, keys, order, b)
     acc = np.empty(7)
     for i in range(n):
-        robot_reports_and_command(T, S, O, W, b, i, acc)
-    total = 0.0
-    for i in range(n):
-        total += O.obstacle_force[b, i]
-    O.obstacle_force_sum[b] = total
+        robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
+                                  obs_out, env_out, keys, order, b, i, acc)
+    signal_sum(rf, env_out, b)
 
 
 @njit(cache=True)
-def step_serial(T, S, O, W):
-    """All environments, one after the other (small batches: no thread start-up)."""
-    for b in range(S.robots.shape[0]):
-        env_step(T, S, O, W, b)
+def step_serial(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
+                rb, obs_out, env_out, keys, order):
+    """All environments, one after the other (small calls: no thread start-up)."""
+    for b in range(robots.shape[0]):
+        env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                 path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
+                 rb, obs_out, env_out, keys, order, b)
 
 
 @njit(cache=True, parallel=True)
-def step_batch_parallel(T, S, O, W):
+def step_batch_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                        path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in,
+                        robots_out, rf, rb, obs_out, env_out, keys, order):
     """Environments in parallel (``prange``), each stepped robot by robot."""
-    for b in prange(S.robots.shape[0]):
-        env_step(T, S, O, W, b)
+    for b in prange(robots.shape[0]):
+        env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                 path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
+                 rb, obs_out, env_out, keys, order, b)
 
 
 @njit(cache=True, parallel=True)
-def step_env_parallel(T, S, O, W, chunk):
+def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                      path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in,
+                      robots_out, rf, rb, obs_out, env_out, keys, order, chunk):
     """One large environment (b = 0): every per-robot phase in parallel over robot chunks."""
-    n = S.robots.shape[1]
+    n = robots.shape[1]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            actuate_and_integrate(T, S, O, 0, i)
-    switch_env(T, S, O, W, 0)
+            actuate_and_integrate(par, robots, rin, robots_out, rf, rb, 0, i)
+    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
+               env_in, env_out, 0)
     for c in prange(n_chunks):
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            reanchor(T, S, O, W, 0, i)
-            kinematics(T, O, W, 0, i)
-    move_obstacles(T, S, O, 0)
-    env_targets(T, S, O, W, 0)
-    if T.sparse:
-        build_cells(T, O, W, 0)
+            reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, i)
+            kinematics(par, robots_out, rf, 0, i)
+    move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, 0)
+    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, 0)
+    if par[P_SPARSE] != 0:
+        build_cells(par, robots_out, env_out, keys, order, 0)
     for c in prange(n_chunks):
         acc = np.empty(7)
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            robot_reports_and_command(T, S, O, W, 0, i, acc)
-    total = 0.0
-    for i in range(n):
-        total += O.obstacle_force[0, i]
-    O.obstacle_force_sum[0] = total
+            robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
+                                      obs_in, obs_out, env_out, keys, order, 0, i, acc)
+    signal_sum(rf, env_out, 0)
 
 
 @njit(cache=True)
-def signals(T, robots, obs_pos, obs_radii, out):
+def signals(par, robots, obs_pos, obs_radii, out):
     """The switching signal of every environment at ``robots`` (no ControlInfo at hand)."""
     for b in range(robots.shape[0]):
-        out[b] = obstacle_signal(T, robots, obs_pos, obs_radii, b)
+        out[b] = obstacle_signal(par, robots, obs_pos, obs_radii, b)
