@@ -45,7 +45,38 @@ from carformation_env.compiled.core import (
 )
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALLEL_FROM",
-           "CHUNK"]
+           "CHUNK", "BACKENDS", "DEFAULT_BACKEND", "check_backend", "prepare_backend",
+           "step_world"]
+
+BACKENDS = ("numpy", "compiled")
+"""The world-step backends of the environments (``backend=`` of ``parallel_env``,
+``gymnasium.make("CarFormation-v0")``, ``BatchedCore`` and the vector envs built on it)."""
+DEFAULT_BACKEND = "numpy"
+"""The environments' default backend."""
+
+
+def check_backend(backend) -> str:
+    """``backend`` if it is one of :data:`BACKENDS`; else ``ValueError`` naming it."""
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
+    return backend
+
+
+def prepare_backend(backend, scenario) -> CompiledScenario | None:
+    """What :func:`step_world` needs for ``backend``: :func:`prepare` of ``scenario`` for
+    ``"compiled"``, None for ``"numpy"`` (raises ``ValueError`` for another value)."""
+    return prepare(scenario) if check_backend(backend) == "compiled" else None
+
+
+def step_world(state, command, scenario, prep: CompiledScenario | None, control_info=None,
+               rng=None):
+    """``world.step_and_command`` (``prep`` None) or the compiled :func:`step_and_command`:
+    ``(new_state, sinfo, base, cinfo)``."""
+    if prep is None:
+        from carformation_env import world
+
+        return world.step_and_command(state, command, scenario, control_info, rng=rng)
+    return step_and_command(state, command, prep, control_info, rng=rng)
 
 
 def warm_up(parallel: bool = True) -> None:

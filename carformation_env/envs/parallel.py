@@ -79,6 +79,17 @@ YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `resid
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
 Unknown keys raise `ValueError` naming the key.
 
+## Backends (`backend`)
+
+`backend="numpy"` (the default) steps the world with `world.step_and_command`, the readable
+reference; `backend="compiled"` with `carformation_env.compiled.step_and_command`, the same
+physics and scripted controller as numba kernels (equal to the numpy core to about 1e-12
+relative, `tests/compiled`; its first call in a fresh install compiles, about a minute, then the
+machine code is cached on disk). Observations, rewards and infos are computed the same way for
+both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
+`BatchedCore(B, backend=...)` and the vector envs on it accept it; another value raises
+`ValueError`.
+
 ## Version history
 
 * v0: initial release.
@@ -104,7 +115,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from carformation_env import actuators, world
+from carformation_env import actuators, compiled, world
 from carformation_env.control import tracking
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
@@ -225,17 +236,21 @@ class CarFormationParallelEnv(ParallelEnv):
         "is_parallelizable": True,
     }
 
-    def __init__(self, render_mode: str | None = None, config: Any = None, **kwargs: Any):
+    def __init__(self, render_mode: str | None = None, config: Any = None,
+                 backend: str = compiled.DEFAULT_BACKEND, **kwargs: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
+        self.backend = compiled.check_backend(backend)
         self.config = make_config(config, **kwargs)
         cfg = self.config
         sc = cfg.scenario
         self.scenario = sc
+        # the world step's backend: None for numpy, else the scenario's compiled tables
+        self._prep = compiled.prepare_backend(backend, sc)
         self.n_robots = sc.n_robots
         first = 0 if cfg.leader_is_agent else 1
         self._agent_rows = np.arange(first, sc.n_robots)
@@ -355,9 +370,10 @@ class CarFormationParallelEnv(ParallelEnv):
                                               cfg, self._limits, self._residual_scale,
                                               self.scenario.assumed_vehicle, self._u_min)
         base_cmd = self._base
-        # world.step, then world.scripted_command at the new state (shared work done once).
-        self._world, sinfo, self._base, self._ctl = world.step_and_command(
-            self._world, command, self.scenario, self._ctl, rng=self._rng)
+        # world.step, then world.scripted_command at the new state (shared work done once),
+        # by the numpy core or the compiled one (``backend``).
+        self._world, sinfo, self._base, self._ctl = compiled.step_world(
+            self._world, command, self.scenario, self._prep, self._ctl, rng=self._rng)
         sinfo = merge_saturation(sinfo, pre_sat)
         self._steps += 1
         self._collided = sinfo.collision
@@ -539,5 +555,6 @@ class CarFormationParallelEnv(ParallelEnv):
 
 def parallel_env(render_mode: str | None = None, config: Any = None, **kwargs: Any
                  ) -> CarFormationParallelEnv:
-    """The PettingZoo ParallelEnv; see the module docstring for the manual."""
+    """The PettingZoo ParallelEnv; see the module docstring for the manual (``backend=``:
+    *Backends*)."""
     return CarFormationParallelEnv(render_mode=render_mode, config=config, **kwargs)

@@ -74,7 +74,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from carformation_env import batched, world
+from carformation_env import batched, compiled, world
 from carformation_env.envs.parallel import (
     CarFormationParallelEnv,
     actions_to_command,
@@ -99,7 +99,8 @@ class BatchedCore:
     Args:
         num_envs: B >= 1.
         config, **kwargs: as :func:`carformation_env.parallel_env` (an ``EnvConfig``, a mapping
-            or a file, and/or keyword arguments; unknown keys raise ``ValueError``).
+            or a file, and/or keyword arguments; unknown keys raise ``ValueError``), including
+            ``backend="numpy" | "compiled"`` (the world step's; see the ParallelEnv's manual).
     """
 
     def __init__(self, num_envs: int, config: Any = None, **kwargs: Any):
@@ -133,6 +134,8 @@ class BatchedCore:
         self.ctl: world.ControlInfo | None = None
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
         self._pairs_ok = t._pairs_ok
+        self.backend = t.backend
+        self._prep = t._prep
 
     # ------------------------------------------------------------------ reset
     def reset(self, seeds=None, indices=None) -> tuple[np.ndarray, np.ndarray]:
@@ -198,9 +201,10 @@ class BatchedCore:
         command, pre_sat = actions_to_command(base_cmd, self.world.robots, rows, clipped_a, cfg,
                                               self._limits, self._residual_scale,
                                               sc.assumed_vehicle, self._u_min)
-        # world.step, then world.scripted_command at the new state (shared work done once).
-        self.world, sinfo, self.base, self.ctl = world.step_and_command(
-            self.world, command, sc, self.ctl, rng=self.rngs)
+        # world.step, then world.scripted_command at the new state (shared work done once),
+        # by the backend of the template env (numpy or compiled).
+        self.world, sinfo, self.base, self.ctl = compiled.step_world(
+            self.world, command, sc, self._prep, self.ctl, rng=self.rngs)
         sinfo = merge_saturation(sinfo, pre_sat)
         self.steps += 1
         obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base,

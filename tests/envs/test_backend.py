@@ -1,0 +1,101 @@
+"""``backend="numpy" | "compiled"`` on the ParallelEnv, ``gymnasium.make`` and ``BatchedCore``.
+
+Compiled against numpy one env step at a time from the numpy env's world (so that chaos does
+not amplify rounding): observations, rewards and every info within 1e-9 relative; the same
+backend and seed twice: bit for bit."""
+
+from __future__ import annotations
+
+import copy
+
+import gymnasium
+import numpy as np
+import pytest
+
+import carformation_env
+from carformation_env.envs.vector import INFO_KEYS, BatchedCore
+
+RTOL, ATOL = 1e-9, 1e-11
+_KW = dict(perturbation={"position": 0.2, "heading": 0.1},
+           sensor_noise={"position": 0.02, "velocity": 0.02, "heading": 0.0175,
+                         "acceleration": 0.05})
+
+
+def _close(a, b, where):
+    a, b = np.asarray(a), np.asarray(b)
+    if b.dtype == bool or np.issubdtype(b.dtype, np.integer) or b.dtype.kind in "US":
+        assert np.array_equal(a, b), where
+    else:
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL, err_msg=where)
+
+
+def _sync(dst, src, names):
+    for name in names:
+        setattr(dst, name, copy.deepcopy(getattr(src, name)))
+
+
+@pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
+def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
+    kw = dict(_KW, action_mode=mode)
+    ref = carformation_env.parallel_env(**kw)
+    env = carformation_env.parallel_env(backend="compiled", **kw)
+    assert (ref.backend, env.backend) == ("numpy", "compiled")
+    ref.reset(seed=4)
+    env.reset(seed=4)
+    rng = np.random.default_rng(0)
+    for k in range(200):
+        _sync(env, ref, ("_world", "_ctl", "_base", "_rng", "_steps"))
+        acts = {a: rng.uniform(-1.0, 1.0, 2) * 0.3 for a in ref.agents}
+        o1, r1, te1, tr1, i1 = ref.step(acts)
+        o2, r2, te2, tr2, i2 = env.step(acts)
+        for a in ref.agents:
+            _close(o2[a], o1[a], f"step {k} obs {a}")
+            _close(r2[a], r1[a], f"step {k} reward {a}")
+            assert (te2[a], tr2[a]) == (te1[a], tr1[a])
+            for key in INFO_KEYS:
+                _close(i2[a][key], i1[a][key], f"step {k} info {a} {key}")
+
+
+def test_batched_core_compiled_equals_numpy_step_by_step():
+    ref = BatchedCore(4, **_KW, max_episode_steps=60)
+    core = BatchedCore(4, backend="compiled", **_KW, max_episode_steps=60)
+    ref.reset(seeds=10)
+    core.reset(seeds=10)
+    rng = np.random.default_rng(1)
+    for k in range(150):
+        _sync(core, ref, ("world", "ctl", "base", "rngs", "steps"))
+        a = rng.uniform(-1.0, 1.0, (4, ref.n_agents, 2)) * 0.3
+        out_ref, out = ref.step(a), core.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated"), out[:4], out_ref[:4],
+                              strict=True):
+            _close(x, y, f"step {k} {name}")
+        for key in INFO_KEYS:
+            _close(out[4][key], out_ref[4][key], f"step {k} info {key}")
+        done = np.flatnonzero(out_ref[3])
+        if done.size:  # partial resets, from the same generators
+            ref.reset(indices=done)
+            _sync(core, ref, ("world", "ctl", "base", "rngs", "steps"))
+
+
+def test_compiled_env_same_seed_is_bit_identical():
+    def run():
+        env = gymnasium.make("CarFormation-v0", backend="compiled", **_KW)
+        obs, _ = env.reset(seed=3)
+        out = [obs]
+        for _ in range(100):
+            obs, reward, *_ = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+            out.append(np.append(obs, reward))
+        return np.concatenate(out)
+
+    assert np.array_equal(run(), run())
+
+
+@pytest.mark.parametrize("make", [
+    lambda b: carformation_env.parallel_env(backend=b),
+    lambda b: gymnasium.make("CarFormation-v0", backend=b),
+    lambda b: BatchedCore(2, backend=b),
+])
+@pytest.mark.parametrize("bad", ["numba", "", None, 1])
+def test_bad_backend_names_the_argument(make, bad):
+    with pytest.raises(ValueError, match=r"backend must be one of \['numpy', 'compiled'\]"):
+        make(bad)
