@@ -51,8 +51,9 @@ __all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALL
 BACKENDS = ("numpy", "compiled")
 """The world-step backends of the environments (``backend=`` of ``parallel_env``,
 ``gymnasium.make("CarFormation-v0")``, ``BatchedCore`` and the vector envs built on it)."""
-DEFAULT_BACKEND = "numpy"
-"""The environments' default backend."""
+DEFAULT_BACKEND = "compiled"
+"""The environments' default backend (every equivalence test of ``tests/compiled`` and
+``tests/envs/test_backend.py`` passes for every feature of the world)."""
 
 
 def check_backend(backend) -> str:

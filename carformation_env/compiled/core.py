@@ -22,6 +22,7 @@ from carformation_env.compiled.equations import (
 )
 from carformation_env.control.formations import stack_tables
 from carformation_env.control.paths import PathSpec, _compile_polyline
+from carformation_env.dynamics import check_array
 from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
 
@@ -188,14 +189,10 @@ def _check_state(W: world.WorldState, prep: CompiledScenario) -> bool:
 
 
 def _check_command(command, shape) -> np.ndarray:
-    try:
-        cmd = np.asarray(command, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"command must be a numeric array of shape {shape}") from None
+    """``command`` as a float array of ``shape``; ``ValueError`` naming it otherwise."""
+    cmd = check_array(command, "command", 2)
     if cmd.shape != shape:
         raise ValueError(f"command must have shape {shape}, got {cmd.shape}")
-    if not np.isfinite(cmd).all():
-        raise ValueError("command must be finite (no NaN or inf)")
     return cmd
 
 

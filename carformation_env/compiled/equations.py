@@ -81,14 +81,12 @@ def center_velocity(ct, st, cp, sp, u):
 
 
 @njit(cache=True)
-def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
+def reduced_derivative_trig(ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase):
     """The reduced form of spec section 2 (``dynamics.reduced_derivative``), s = [x, y, theta,
-    phi, u]: returns (x_dot, y_dot, theta_dot, phi_dot, u_dot) with
-    theta_dot = u sin phi / l, phi_dot = tau2, u_dot = (tau1 - 1/2 m_eff'(phi) u tau2) / m_eff,
-    m_eff = M (1 - 3/4 sin^2 phi) + (I/l^2) sin^2 phi, m_eff' = 2 sin phi cos phi (I/l^2 - 3/4 M).
-    ``il2`` = I / l^2."""
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(ph), math.sin(ph)
+    phi, u], from cos/sin of theta and phi: returns (x_dot, y_dot, theta_dot, phi_dot, u_dot)
+    with theta_dot = u sin phi / l, phi_dot = tau2, u_dot = (tau1 - 1/2 m_eff'(phi) u tau2) /
+    m_eff, m_eff = M (1 - 3/4 sin^2 phi) + (I/l^2) sin^2 phi,
+    m_eff' = 2 sin phi cos phi (I/l^2 - 3/4 M). ``il2`` = I / l^2."""
     xd, yd = center_velocity(ct, st, cp, sp, u)
     s2 = sp * sp
     m_eff = mass * (1.0 - 0.75 * s2) + il2 * s2
@@ -97,15 +95,28 @@ def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
 
 
 @njit(cache=True)
+def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
+    """:func:`reduced_derivative_trig` at the angles theta, phi."""
+    return reduced_derivative_trig(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph), u,
+                                   tau1, tau2, mass, il2, wheelbase)
+
+
+@njit(cache=True)
 def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One classical RK4 step of the reduced form with the input held over ``h``
-    (``integrators.rk4``; docs/model.md deviation 4: RK4, not the paper's Euler)."""
+    (``integrators.rk4``; docs/model.md deviation 4: RK4, not the paper's Euler). Since
+    phi_dot = tau2 in every stage, stages 2 and 3 have the same phi: its cos and sin are taken
+    once (as the numpy integrator does)."""
     a1, b1, c1, d1, e1 = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
     hh = 0.5 * h
-    a2, b2, c2, d2, e2 = reduced_derivative(th + c1 * hh, ph + d1 * hh, u + e1 * hh, tau1, tau2,
-                                            mass, il2, wheelbase)
-    a3, b3, c3, d3, e3 = reduced_derivative(th + c2 * hh, ph + d2 * hh, u + e2 * hh, tau1, tau2,
-                                            mass, il2, wheelbase)
+    ph2 = ph + d1 * hh
+    cp2, sp2 = math.cos(ph2), math.sin(ph2)
+    th2 = th + c1 * hh
+    a2, b2, c2, d2, e2 = reduced_derivative_trig(math.cos(th2), math.sin(th2), cp2, sp2,
+                                                 u + e1 * hh, tau1, tau2, mass, il2, wheelbase)
+    th3 = th + c2 * hh
+    a3, b3, c3, d3, e3 = reduced_derivative_trig(math.cos(th3), math.sin(th3), cp2, sp2,
+                                                 u + e2 * hh, tau1, tau2, mass, il2, wheelbase)
     a4, b4, c4, d4, e4 = reduced_derivative(th + c3 * h, ph + d3 * h, u + e3 * h, tau1, tau2,
                                             mass, il2, wheelbase)
     k = h / 6.0

@@ -525,26 +525,23 @@ def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_se
     signal_sum(rf, env_out, b)
 
 
+ROBOTS_ARG = 10
+"""Position of ``robots`` among the drivers' arguments (those of :func:`env_step` but b)."""
+
+
 @njit(cache=True)
-def step_serial(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
-                rb, obs_out, env_out, keys, order):
-    """All environments, one after the other (small calls: no thread start-up)."""
-    for b in range(robots.shape[0]):
-        env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                 path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
-                 rb, obs_out, env_out, keys, order, b)
+def step_serial(*args):
+    """All environments, one after the other (small calls: no thread start-up); ``args``:
+    those of :func:`env_step` without b."""
+    for b in range(args[ROBOTS_ARG].shape[0]):
+        env_step(*args, b)
 
 
 @njit(cache=True, parallel=True)
-def step_batch_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                        path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in,
-                        robots_out, rf, rb, obs_out, env_out, keys, order):
+def step_batch_parallel(*args):
     """Environments in parallel (``prange``), each stepped robot by robot."""
-    for b in prange(robots.shape[0]):
-        env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                 path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
-                 rb, obs_out, env_out, keys, order, b)
+    for b in prange(args[ROBOTS_ARG].shape[0]):
+        env_step(*args, b)
 
 
 @njit(cache=True, parallel=True)

@@ -81,9 +81,10 @@ Unknown keys raise `ValueError` naming the key.
 
 ## Backends (`backend`)
 
-`backend="numpy"` (the default) steps the world with `world.step_and_command`, the readable
-reference; `backend="compiled"` with `carformation_env.compiled.step_and_command`, the same
-physics and scripted controller as numba kernels (equal to the numpy core to about 1e-12
+`backend="compiled"` (the default) steps the world with
+`carformation_env.compiled.step_and_command`, the physics and the scripted controller as numba
+kernels; `backend="numpy"` with `world.step_and_command`, the readable reference. The compiled
+step (equal to the numpy core to about 1e-12
 relative, `tests/compiled`; its first call in a fresh install compiles, about a minute, then the
 machine code is cached on disk). Observations, rewards and infos are computed the same way for
 both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,

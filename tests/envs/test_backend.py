@@ -37,7 +37,7 @@ def _sync(dst, src, names):
 @pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
 def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
     kw = dict(_KW, action_mode=mode)
-    ref = carformation_env.parallel_env(**kw)
+    ref = carformation_env.parallel_env(backend="numpy", **kw)
     env = carformation_env.parallel_env(backend="compiled", **kw)
     assert (ref.backend, env.backend) == ("numpy", "compiled")
     ref.reset(seed=4)
@@ -57,7 +57,7 @@ def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
 
 
 def test_batched_core_compiled_equals_numpy_step_by_step():
-    ref = BatchedCore(4, **_KW, max_episode_steps=60)
+    ref = BatchedCore(4, backend="numpy", **_KW, max_episode_steps=60)
     core = BatchedCore(4, backend="compiled", **_KW, max_episode_steps=60)
     ref.reset(seeds=10)
     core.reset(seeds=10)
@@ -75,6 +75,11 @@ def test_batched_core_compiled_equals_numpy_step_by_step():
         if done.size:  # partial resets, from the same generators
             ref.reset(indices=done)
             _sync(core, ref, ("world", "ctl", "base", "rngs", "steps"))
+
+
+def test_compiled_is_the_default_backend():
+    assert carformation_env.parallel_env().backend == "compiled"
+    assert BatchedCore(1).backend == "compiled"
 
 
 def test_compiled_env_same_seed_is_bit_identical():

@@ -1,0 +1,137 @@
+"""The compiled backend against the numpy one, side by side in one process.
+
+Usage::
+
+    python -m benchmarks.bench_compiled [--seconds 0.5] [--batches 1,256,1024,4096]
+        [--sizes 1000,10000,100000] [--no-compile-time]
+
+Prints one markdown table of rates (each the fastest window of ``--seconds`` of wall clock,
+``benchmarks.bench_env._rate``; read the ratios on a shared machine):
+
+* the ParallelEnv with 7 robots (zero residual, full pipeline): env steps/s, and the world
+  step alone (``world.step_and_command`` / ``compiled.step_and_command``) in us per call;
+* ``BatchedCore`` with B environments x 7 robots (full pipeline) and the world step alone on
+  the same ``(B, 7, ...)`` state: robot-steps/s, with numba's threads and the driver used;
+* one environment of N robots, the world step alone: ms per step;
+
+then the compile time (first call with an empty numba cache, in a subprocess) and the cached
+start-up time (a fresh process loading the cached machine code), unless ``--no-compile-time``.
+Timings never go into tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from benchmarks.bench_env import _rate
+
+
+def _env_rate(backend: str, seconds: float) -> float:
+    import carformation_env
+
+    env = carformation_env.parallel_env(backend=backend, max_episode_steps=10**9)
+    env.reset(seed=0)
+    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+    return _rate(lambda: env.step(zeros), seconds)
+
+
+def _world_call(backend: str, sc, W, seconds: float) -> float:
+    """Calls per second of the world step alone from the state ``W``."""
+    from carformation_env import compiled, world
+
+    rngs = None
+    base, ctl = world.scripted_command(W, sc)
+    if backend == "numpy":
+        return _rate(lambda: world.step_and_command(W, base, sc, ctl, rng=rngs), seconds,
+                     warmup=1)
+    prep = compiled.prepare(sc)
+    return _rate(lambda: compiled.step_and_command(W, base, prep, ctl, rng=rngs), seconds,
+                 warmup=1)
+
+
+def _core_rate(backend: str, batch: int, seconds: float) -> float:
+    from carformation_env.envs.vector import BatchedCore
+
+    core = BatchedCore(batch, backend=backend, max_episode_steps=10**9)
+    core.reset(list(range(batch)))
+    a = np.zeros((batch, core.n_agents, 2))
+    return _rate(lambda: core.step(a), seconds, warmup=2)
+
+
+def _driver(cells: int) -> str:
+    from carformation_env import compiled
+
+    return "serial" if cells < compiled.PARALLEL_FROM else "threads"
+
+
+def _subprocess_seconds(code: str, cache: str) -> float:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--seconds", type=float, default=0.5)
+    p.add_argument("--batches", default="1,256,1024,4096")
+    p.add_argument("--sizes", default="1000,10000,100000")
+    p.add_argument("--no-compile-time", action="store_true")
+    args = p.parse_args(argv)
+    import numba
+
+    from carformation_env import batched, compiled, world
+    from carformation_env.scenario import PerturbationSpec, Scenario, paper_scenario
+
+    compiled.warm_up()
+    threads = numba.get_num_threads()
+    s = args.seconds
+    rows = []
+    num, com = _env_rate("numpy", s), _env_rate("compiled", s)
+    rows.append(("ParallelEnv, 7 robots, full pipeline", "env steps/s", num, com))
+    sc = paper_scenario()
+    W = world.reset(sc, np.random.default_rng(0))
+    num, com = 1e6 / _world_call("numpy", sc, W, s), 1e6 / _world_call("compiled", sc, W, s)
+    rows.append(("world step of that env (serial)", "us per call", num, com))
+    for b in (int(x) for x in args.batches.split(",")):
+        num, com = 7 * b * _core_rate("numpy", b, s), 7 * b * _core_rate("compiled", b, s)
+        drv = _driver(7 * b)
+        rows.append((f"BatchedCore B={b} x 7, full pipeline ({drv})", "robot-steps/s", num,
+                     com))
+        Wb = batched.reset(sc, [np.random.default_rng(i) for i in range(b)])
+        num = 7 * b * _world_call("numpy", sc, Wb, s)
+        com = 7 * b * _world_call("compiled", sc, Wb, s)
+        rows.append((f"world step B={b} x 7 ({drv})", "robot-steps/s", num, com))
+    for n in (int(x) for x in args.sizes.split(",")):
+        big = Scenario(n_robots=n, formations=("arrowhead",),
+                       perturbation=PerturbationSpec(0.3, 0.1))
+        Wn = world.reset(big, np.random.default_rng(0))
+        num = 1e3 / _world_call("numpy", big, Wn, min(s, 0.2) if n > 10**4 else s)
+        com = 1e3 / _world_call("compiled", big, Wn, s)
+        rows.append((f"world step, one env of N={n} ({_driver(n)})", "ms per step", num, com))
+    print(f"numba {numba.__version__}, {threads} threads (the threaded drivers from "
+          f"B x N >= {compiled.PARALLEL_FROM}); fastest windows of {s} s\n")
+    print("| case | unit | numpy | compiled | compiled / numpy speed |")
+    print("|---|---|---:|---:|---:|")
+    for name, unit, num, com in rows:
+        speed = com / num if "/s" in unit else num / com
+        print(f"| {name} | {unit} | {num:,.1f} | {com:,.1f} | {speed:.2f}x |")
+    if not args.no_compile_time:
+        code = "from carformation_env import compiled; compiled.warm_up()"
+        with tempfile.TemporaryDirectory() as cache:
+            first = _subprocess_seconds(code, cache)
+            again = _subprocess_seconds(code, cache)
+        base = _subprocess_seconds("import carformation_env", tempfile.gettempdir())
+        print(f"\nfirst call, empty cache (compile all three drivers, incl. imports): "
+              f"{first:.1f} s; cached start-up: {again:.1f} s (import alone: {base:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,68 @@
+"""The compiled entry's inputs: clear errors naming the argument; the prepared tables."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from carformation_env import compiled, world
+from carformation_env.scenario import Scenario, SensorNoiseSpec, paper_scenario
+
+
+@pytest.fixture(scope="module")
+def paper():
+    sc = paper_scenario()
+    return sc, compiled.prepare(sc), world.reset(sc, np.random.default_rng(0))
+
+
+def test_prepare_needs_a_scenario():
+    with pytest.raises(TypeError, match="scenario must be a Scenario"):
+        compiled.prepare({"n_robots": 7})
+
+
+def test_prepare_packs_the_formations_and_paths(paper):
+    sc, prep, _ = paper
+    pred, offs = prep.tables[0], prep.tables[1]
+    assert pred.shape == (3, 7) and offs.shape == (3, 7, 2)
+    assert (pred[:, 0] == -1).all() and (offs[:, 0] == 0).all()
+    assert prep.tables[5].shape == (1, 12)  # the leader's path only
+    assert prep.noise_std is None and not prep.sparse
+
+
+@pytest.mark.parametrize("cmd,match", [
+    (np.zeros((6, 2)), r"command must have shape \(7, 2\)"),
+    (np.full((7, 2), np.nan), "command must be finite"),
+    (np.zeros((7, 3)), r"command must have shape \(\.\.\., 2\)"),
+])
+def test_bad_command_names_it(paper, cmd, match):
+    _, prep, W = paper
+    with pytest.raises(ValueError, match=match):
+        compiled.step_and_command(W, cmd, prep)
+
+
+def test_state_of_another_scenario_is_rejected(paper):
+    _, prep, _ = paper
+    other = Scenario(n_robots=5)
+    with pytest.raises(ValueError, match="state.robots must have shape"):
+        compiled.step_and_command(world.reset(other, np.random.default_rng(0)),
+                                  np.zeros((5, 2)), prep)
+    with pytest.raises(TypeError, match="prep must be a CompiledScenario"):
+        compiled.step_and_command(world.reset(other, np.random.default_rng(0)),
+                                  np.zeros((5, 2)), other)
+
+
+def test_noise_needs_the_generator(paper):
+    sc = paper[0].replace(sensor_noise=SensorNoiseSpec(position=0.1))
+    prep = compiled.prepare(sc)
+    W = world.reset(sc, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="pass rng="):
+        compiled.step_and_command(W, np.zeros((7, 2)), prep)
+
+
+def test_without_control_info_the_signal_is_computed(paper):
+    sc, prep, W = paper
+    base, ctl = world.scripted_command(W, sc)
+    a = compiled.step_and_command(W, base, prep)
+    b = compiled.step_and_command(W, base, prep, ctl)
+    assert a[0].switch_signal == pytest.approx(b[0].switch_signal, rel=1e-12)
+    np.testing.assert_array_equal(a[2], b[2])
