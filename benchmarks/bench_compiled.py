@@ -42,18 +42,25 @@ def _env_rate(backend: str, seconds: float) -> float:
     return _rate(lambda: env.step(zeros), seconds)
 
 
-def _world_call(backend: str, sc, W, seconds: float) -> float:
-    """Calls per second of the world step alone from the state ``W``."""
+def _world_call(backend: str, sc, W, seconds: float, once: bool = False) -> float:
+    """Calls per second of the world step alone from the state ``W`` (``once``: of a single
+    call, for the slowest cases)."""
     from carformation_env import compiled, world
 
-    rngs = None
     base, ctl = world.scripted_command(W, sc)
     if backend == "numpy":
-        return _rate(lambda: world.step_and_command(W, base, sc, ctl, rng=rngs), seconds,
-                     warmup=1)
-    prep = compiled.prepare(sc)
-    return _rate(lambda: compiled.step_and_command(W, base, prep, ctl, rng=rngs), seconds,
-                 warmup=1)
+        def call():
+            return world.step_and_command(W, base, sc, ctl)
+    else:
+        prep = compiled.prepare(sc)
+
+        def call():
+            return compiled.step_and_command(W, base, prep, ctl)
+    if once:
+        t0 = time.perf_counter()
+        call()
+        return 1.0 / (time.perf_counter() - t0)
+    return _rate(call, seconds, warmup=1)
 
 
 def _core_rate(backend: str, batch: int, seconds: float) -> float:
@@ -113,7 +120,7 @@ def main(argv=None) -> None:
         big = Scenario(n_robots=n, formations=("arrowhead",),
                        perturbation=PerturbationSpec(0.3, 0.1))
         Wn = world.reset(big, np.random.default_rng(0))
-        num = 1e3 / _world_call("numpy", big, Wn, min(s, 0.2) if n > 10**4 else s)
+        num = 1e3 / _world_call("numpy", big, Wn, s, once=n > 10**4)
         com = 1e3 / _world_call("compiled", big, Wn, s)
         rows.append((f"world step, one env of N={n} ({_driver(n)})", "ms per step", num, com))
     print(f"numba {numba.__version__}, {threads} threads (the threaded drivers from "

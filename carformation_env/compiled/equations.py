@@ -25,7 +25,7 @@ LAG_TOL = 1e-9
 
 
 # ----------------------------------------------------------------------------- actuators
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def saturate(tau1, tau2, lim1, lim2):
     """Eq (13): U_s = U / rho, rho = max(|tau1|/tau1max, |tau2|/tau2max, 1), with the component
     that sets rho put exactly at its limit (deviation 6). Returns ``(s1, s2, saturated)``."""
@@ -43,7 +43,7 @@ def saturate(tau1, tau2, lim1, lim2):
     return s1, s2, sat
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lag_component(mode, a, h, prev_out, prev_in, cmd, lim):
     """Eq (14)-(15), one input: the lag's raw output, clipped to +-lim (erratum 15).
 
@@ -62,7 +62,7 @@ def lag_component(mode, a, h, prev_out, prev_in, cmd, lim):
     return min(max(raw, -lim), lim)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def limit_steering(tau2, phi, dt, phi_max):
     """Erratum 16: tau2 <- clip(tau2, (-phi_max - phi)/dt, (phi_max - phi)/dt), since
     phi_dot = tau2 is held over the step. Returns ``(tau2, limited)``."""
@@ -71,7 +71,7 @@ def limit_steering(tau2, phi, dt, phi_max):
 
 
 # ----------------------------------------------------------------------------- dynamics
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def center_velocity(ct, st, cp, sp, u):
     """Spec section 2: v_c = u e(beta) - (l/2) theta_dot n(theta), i.e.
     x_dot = u (cos phi cos theta - 1/2 sin phi sin theta),
@@ -80,7 +80,7 @@ def center_velocity(ct, st, cp, sp, u):
     return u * (cp * ct - hsp * st), u * (cp * st + hsp * ct)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reduced_derivative_trig(ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase):
     """The reduced form of spec section 2 (``dynamics.reduced_derivative``), s = [x, y, theta,
     phi, u], from cos/sin of theta and phi: returns (x_dot, y_dot, theta_dot, phi_dot, u_dot)
@@ -94,14 +94,14 @@ def reduced_derivative_trig(ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase)
     return xd, yd, u * sp / wheelbase, tau2, (tau1 - 0.5 * dm_eff * u * tau2) / m_eff
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
     """:func:`reduced_derivative_trig` at the angles theta, phi."""
     return reduced_derivative_trig(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph), u,
                                    tau1, tau2, mass, il2, wheelbase)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One classical RK4 step of the reduced form with the input held over ``h``
     (``integrators.rk4``; docs/model.md deviation 4: RK4, not the paper's Euler). Since
@@ -125,14 +125,14 @@ def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
             u + k * ((e1 + 2.0 * (e2 + e3)) + e4))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def euler_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One explicit Euler step of the reduced form (the paper's scheme, ``integrators.euler``)."""
     a, b, c, d, e = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
     return x + h * a, y + h * b, th + h * c, ph + h * d, u + h * e
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2):
     """The centre's world-frame acceleration R(theta) [a_t, a_n] of spec section 2 (the
     measured acceleration fed forward along the chain, errata 18 and 20):
@@ -150,7 +150,7 @@ def world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, 
 
 
 # ----------------------------------------------------------------------------- tracking
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, adx, ady, k1, k2, k3, k4, bound):
     """Eq (8) (erratum 13: k1, k3 velocity gains, k2, k4 position gains), with the position
     error clipped to the norm ``bound`` (deviation 13; inf: the paper). Returns V."""
@@ -161,7 +161,7 @@ def outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, adx, ady, k1, k2, k3, k4, bound
     return adx - k1 * (vx - vdx) - k2 * ex, ady - k3 * (vy - vdy) - k4 * ey
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
     """Eq (10) in the closed form of spec section 3 (deviation 11):
     w_t = cos th (Vx + yd thd) + sin th (Vy - xd thd), w_n = -sin th (...) + cos th (...),
@@ -177,7 +177,7 @@ def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase,
 
 
 # ----------------------------------------------------------------------------- field, eq (21)
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def repulsion_profile(gap, cutoff_gap, delta):
     """g(s, s_c) = 1/max(s, delta) - 1/s_c for s < s_c, else 0 (erratum 21: bounded, and zero
     at the cut-off)."""
@@ -186,7 +186,7 @@ def repulsion_profile(gap, cutoff_gap, delta):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def taper(gap, cutoff_gap):
     """Damping weight clip(1 - gap / cutoff_gap, 0, 1) (deviation 22; 1 for an infinite
     cut-off)."""
@@ -195,7 +195,7 @@ def taper(gap, cutoff_gap):
     return min(max(1.0 - gap / cutoff_gap, 0.0), 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def spring_force(dx, dy, R, gap, cutoff_gap, gain, delta):
     """The spring of eq (21) along (dx, dy) = p_i - p_j (or p_i - o_k) at centre distance R and
     gap R - R_eq (robots) or clearance - R_o (obstacles), inside the cut-off (erratum 21:
@@ -207,7 +207,7 @@ def spring_force(dx, dy, R, gap, cutoff_gap, gain, delta):
 
 
 # ----------------------------------------------------------------------------- switching
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def smooth_step(x):
     """Quintic smooth step q(x) = 10x^3 - 15x^4 + 6x^5 on [0, 1] and q', q'' (deviation 27)."""
     x = min(max(x, 0.0), 1.0)
@@ -216,7 +216,7 @@ def smooth_step(x):
             60.0 * x * (1.0 - x) * (1.0 - 2.0 * x))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def blend_rate(lvx, lvy, pvx, pvy, leader_progress, min_rate):
     """d(blend clock)/dt (deviation 28): 1 for the time clock; else the leader's measured velocity
     projected on its path velocity over the path speed squared, clipped to [min_rate, 1]
@@ -230,14 +230,14 @@ def blend_rate(lvx, lvy, pvx, pvy, leader_progress, min_rate):
     return 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rotate(c, s, mx, my):
     """R(theta) mu for mu in the predecessor's body frame (erratum 18)."""
     return c * mx - s * my, s * mx + c * my
 
 
 # ----------------------------------------------------------------------------- geometry
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def bodies_overlap(dx, dy, ci, si, cj, sj, half_length, half_width):
     """Separating-axis test of two ``length x width`` body rectangles (``geometry.pair_overlap``)
     with centre offset (dx, dy) (either sign); touching counts as overlapping."""
@@ -252,7 +252,7 @@ def bodies_overlap(dx, dy, ci, si, cj, sj, half_length, half_width):
 
 
 # ----------------------------------------------------------------------------- paths
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def path_eval(par, seg, n_seg, t):
     """Position, velocity and acceleration (6 floats) of a path at time t (``paths.path_eval``).
 

@@ -22,10 +22,13 @@ ones visit the 3 x 3 neighbouring cells of a grid of side ``max(robot_cutoff, bo
 the numpy core's range cut-offs), and find the exact nearest robot by growing rings of cells
 (all robots of the environment beyond ``NEAREST_RINGS`` rings, as the numpy core's fallback).
 
-Data are plain arrays (numba passes them without reference counting; tuples of arrays cost a
-reference count per access): the scenario's scalars in ``par`` (indices ``P_*``), its tables
-(formations, switching schedule, paths), and per robot / per environment rows of named columns
-(``R_*``, ``F_*``, ``E_*``, ``I_*``, ``O_*``). The drivers: :func:`step_serial` (loop over
+The per-robot functions are inlined into the drivers (``inline="always"``: a call passing a
+dozen arrays costs more than the arithmetic it does). Data are plain arrays, indexed in full
+(numba passes arrays without reference counting, but counts a reference for every member
+access of a tuple and for every view, and threads sharing one buffer then contend for its
+count): the scenario's scalars in ``par`` (indices ``P_*``), its tables (formations,
+switching schedule, paths), and per robot / per environment rows of named columns (``R_*``,
+``F_*``, ``E_*``, ``I_*``, ``O_*``). The drivers: :func:`step_serial` (loop over
 environments), :func:`step_batch_parallel` (``prange`` over environments) and
 :func:`step_env_parallel` (one environment, ``prange`` over robot chunks in every per-robot
 phase). Nothing is allocated per robot.
@@ -89,7 +92,7 @@ NEAREST_RINGS = 6
 
 
 # ----------------------------------------------------------------------------- phase 1
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i):
     """Actuator chain, then the plant over dt, for robot i of environment b."""
     lim1, lim2 = par[P_LIM1], par[P_LIM2]
@@ -113,17 +116,17 @@ def actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i):
     robots_out[b, i, 2] = th
     robots_out[b, i, 3] = min(max(ph, -par[P_PHI_MAX]), par[P_PHI_MAX])  # clamp_steering
     robots_out[b, i, 4] = u
-    r = rf[b, i]
-    r[R_LAG_OUT], r[R_LAG_OUT + 1] = o1, o2  # the lag keeps its own output (erratum 16)
-    r[R_LAG_IN], r[R_LAG_IN + 1] = s1, s2
-    r[R_APPLIED], r[R_APPLIED + 1] = o1, tau2
+    # (rows indexed in full, no views: a view counts a reference on the shared buffer)
+    rf[b, i, R_LAG_OUT], rf[b, i, R_LAG_OUT + 1] = o1, o2  # the lag's own output (erratum 16)
+    rf[b, i, R_LAG_IN], rf[b, i, R_LAG_IN + 1] = s1, s2
+    rf[b, i, R_APPLIED], rf[b, i, R_APPLIED + 1] = o1, tau2
     rb[b, i, F_SAT] = sat
     rb[b, i, F_LAGGED] = abs(o1 - s1) > 1e-9 * lim1 or abs(o2 - s2) > 1e-9 * lim2
     rb[b, i, F_LIMITED] = limited
 
 
 # ----------------------------------------------------------------------------- phase 2
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def obstacle_signal(par, robots, obs_pos, obs_radii, b):
     """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
     cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
@@ -140,7 +143,7 @@ def obstacle_signal(par, robots, obs_pos, obs_radii, b):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def next_mode(par, thresholds, mode, mode_time, signal):
     """Tighten at once to the highest level whose threshold the signal exceeds; loosen one
     level below ``hysteresis`` x the threshold after ``dwell_time`` (deviation 26)."""
@@ -159,7 +162,7 @@ def next_mode(par, thresholds, mode, mode_time, signal):
     return mode
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
                env_in, env_out, b):
     """The formation at t + dt (section 7, or the schedule) and the advanced timers."""
@@ -192,7 +195,7 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
 
 
 # ----------------------------------------------------------------------------- phase 3
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def blended_slot(par, offs, mode, i, ppx, ppy, c, s, ofx, ofy, q):
     """Slot of robot i: p_p + d_from + q (R(theta_p) mu_to - d_from) (deviation 27); the
     formation's p_p + R(theta_p) mu without a blend. Also R(theta_p) mu_to - d_from."""
@@ -203,7 +206,7 @@ def blended_slot(par, offs, mode, i, ppx, ppy, c, s, ofx, ofy, q):
     return ppx + ofx + q * dx, ppy + ofy + q * dy, dx, dy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i):
     """Where the formation changed: d_from = the slot at t + dt under the old formation minus the
     new predecessor's position, so the slot is continuous across the switch (deviation 27)."""
@@ -226,39 +229,40 @@ def reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i):
 
 
 # ----------------------------------------------------------------------------- phase 4
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b):
     """Obstacle centres and velocities at t + dt: origin + v t, or their path."""
     t_new = (env_in[b, V_STEP] + 1) * par[P_DT]
     for k in range(obs_in.shape[1]):
-        o, out = obs_in[b, k], obs_out[b, k]
         row = obs_row[k]
         if row < 0:
-            out[0] = o[O_ORIGIN] + o[O_VEL] * t_new
-            out[1] = o[O_ORIGIN + 1] + o[O_VEL + 1] * t_new
-            out[2], out[3] = o[O_VEL], o[O_VEL + 1]
+            vx, vy = obs_in[b, k, O_VEL], obs_in[b, k, O_VEL + 1]
+            obs_out[b, k, 0] = obs_in[b, k, O_ORIGIN] + vx * t_new
+            obs_out[b, k, 1] = obs_in[b, k, O_ORIGIN + 1] + vy * t_new
+            obs_out[b, k, 2], obs_out[b, k, 3] = vx, vy
         else:
             p = path_eval(path_par[row], path_seg[row], path_nseg[row], t_new)
-            out[0], out[1], out[2], out[3] = p[0], p[1], p[2], p[3]
+            obs_out[b, k, 0], obs_out[b, k, 1], obs_out[b, k, 2], obs_out[b, k, 3] = \
+                p[0], p[1], p[2], p[3]
 
 
 # ----------------------------------------------------------------------------- phase 5
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def kinematics(par, robots_out, rf, b, i):
     """Centre velocity and measured acceleration (the applied input, the assumed vehicle) of
     robot i at the new state; its trig for later phases."""
     th, ph, u = robots_out[b, i, 2], robots_out[b, i, 3], robots_out[b, i, 4]
     ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
-    r = rf[b, i]
-    r[R_TRIG], r[R_TRIG + 1], r[R_TRIG + 2], r[R_TRIG + 3] = ct, st, cp, sp
-    r[R_VEL], r[R_VEL + 1] = center_velocity(ct, st, cp, sp, u)
-    r[R_ACC], r[R_ACC + 1] = world_acceleration(
-        ct, st, cp, sp, u, r[R_APPLIED], r[R_APPLIED + 1], par[P_C_MASS], par[P_C_INERTIA],
-        par[P_C_WHEELBASE], par[P_C_IL2])
+    rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3] = \
+        ct, st, cp, sp
+    rf[b, i, R_VEL], rf[b, i, R_VEL + 1] = center_velocity(ct, st, cp, sp, u)
+    rf[b, i, R_ACC], rf[b, i, R_ACC + 1] = world_acceleration(
+        ct, st, cp, sp, u, rf[b, i, R_APPLIED], rf[b, i, R_APPLIED + 1], par[P_C_MASS],
+        par[P_C_INERTIA], par[P_C_WHEELBASE], par[P_C_IL2])
 
 
 # ----------------------------------------------------------------------------- phase 6
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
     """The leader's path at t + dt, the blend rate at the new state and the blend progress."""
     e = env_out[b]
@@ -275,14 +279,14 @@ def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
     e[E_BLEND] = e[E_Q]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def cell_of(par, env_out, b, x, y):
     """The (column, row) of a point in environment b's grid, >= 1 (room for the -1 cells)."""
     h = par[P_CELL]
     return int((x - env_out[b, E_GRID]) / h) + 1, int((y - env_out[b, E_GRID + 1]) / h) + 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def build_cells(par, robots_out, env_out, keys, order, b):
     """Sorted cell lists of environment b: key column * rows + row of each robot, sorted in
     ``keys[b]``, ``order[b]`` the robots in that order."""
@@ -304,7 +308,7 @@ def build_cells(par, robots_out, env_out, keys, order, b):
         keys[b, r] = sorted_keys[r]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def cell_run(keys, b, key):
     """``[lo, hi)``: the positions of cell ``key`` among environment b's sorted robots."""
     lo, hi = 0, keys.shape[1]
@@ -321,35 +325,33 @@ def cell_run(keys, b, key):
 
 
 # ----------------------------------------------------------------------------- phase 7
-@njit(cache=True)
-def visit_pair(par, robots_out, rf, b, i, j, acc):
-    """Robot j's contribution to robot i: nearest distance, body overlap, eq (21) agent term.
-
-    ``acc`` (7,): [nearest, overlap, spring x, spring y, damping weight, damping x, y]."""
+@njit(cache=True, error_model="numpy", inline="always")
+def visit_pair(par, robots_out, rf, b, i, j, near, overlap, fx, fy, ws, fdx, fdy):
+    """Robot j's contribution to robot i's sums: nearest distance, body overlap, and eq (21)'s
+    agent term (spring sum, damping weight sum, weighted velocity sum). Returns the sums."""
     dx = robots_out[b, i, 0] - robots_out[b, j, 0]  # p_i - p_j
     dy = robots_out[b, i, 1] - robots_out[b, j, 1]
     R = math.sqrt(dx * dx + dy * dy)
-    if R < acc[0]:
-        acc[0] = R
-    if R <= par[P_DIAG] and acc[1] == 0.0:
-        ti, tj = rf[b, i], rf[b, j]
-        if bodies_overlap(dx, dy, ti[R_TRIG], ti[R_TRIG + 1], tj[R_TRIG], tj[R_TRIG + 1],
-                          par[P_HALF_LENGTH], par[P_HALF_WIDTH]):
-            acc[1] = 1.0
+    near = min(near, R)
+    if R <= par[P_DIAG] and not overlap:
+        overlap = bodies_overlap(dx, dy, rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1],
+                                 rf[b, j, R_TRIG], rf[b, j, R_TRIG + 1], par[P_HALF_LENGTH],
+                                 par[P_HALF_WIDTH])
     cutoff, R_R = par[P_ROBOT_CUTOFF], par[P_R_R]
     if R < cutoff:
         gap = R - R_R
-        fx, fy, _ = spring_force(dx, dy, R, gap, cutoff - R_R, par[P_K_P], par[P_DELTA])
-        acc[2] += fx
-        acc[3] += fy
+        sx, sy, _ = spring_force(dx, dy, R, gap, cutoff - R_R, par[P_K_P], par[P_DELTA])
+        fx += sx
+        fy += sy
         if par[P_K_D] > 0:
             w = par[P_K_D] * taper(max(gap, 0.0), cutoff - R_R)
-            acc[4] += w
-            acc[5] += w * rf[b, j, R_VEL]
-            acc[6] += w * rf[b, j, R_VEL + 1]
+            ws += w
+            fdx += w * rf[b, j, R_VEL]
+            fdy += w * rf[b, j, R_VEL + 1]
+    return near, overlap, fx, fy, ws, fdx, fdy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def nearer(robots_out, b, i, j, best):
     """min(best, |p_i - p_j|)."""
     dx = robots_out[b, i, 0] - robots_out[b, j, 0]
@@ -357,25 +359,25 @@ def nearer(robots_out, b, i, j, best):
     return min(best, math.sqrt(dx * dx + dy * dy))
 
 
-@njit(cache=True)
-def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i, acc):
-    """Every other robot (dense) or those of the 3 x 3 cells around robot i (sparse), then the
-    exact nearest robot by growing rings of cells (sparse)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i):
+    """Robot i's sums over every other robot (dense) or over those of the 3 x 3 cells around
+    it (sparse), then the exact nearest robot by growing rings of cells (sparse):
+    ``(nearest, overlap, spring x, spring y, damping weight, damping x, damping y)``."""
     n = robots_out.shape[1]
-    acc[0] = math.inf
-    for k in range(1, 7):
-        acc[k] = 0.0
+    near, overlap, fx, fy, ws, fdx, fdy = math.inf, False, 0.0, 0.0, 0.0, 0.0, 0.0
     if par[P_SPARSE] == 0:
         for j in range(n):
             if j != i:
-                visit_pair(par, robots_out, rf, b, i, j, acc)
-        return
+                near, overlap, fx, fy, ws, fdx, fdy = visit_pair(
+                    par, robots_out, rf, b, i, j, near, overlap, fx, fy, ws, fdx, fdy)
+        return near, overlap, fx, fy, ws, fdx, fdy
     h = par[P_CELL]
     rows = int(env_out[b, E_GRID + 2])
     cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
     for ring in range(NEAREST_RINGS + 1):
-        if ring >= 2 and acc[0] <= (ring - 1) * h:
-            return  # every robot beyond this ring is farther than the nearest found
+        if ring >= 2 and near <= (ring - 1) * h:
+            break  # every robot beyond this ring is farther than the nearest found
         for ox in range(-ring, ring + 1):
             for oy in range(-ring, ring + 1):
                 if max(abs(ox), abs(oy)) != ring or not 0 <= cy + oy < rows:
@@ -386,16 +388,18 @@ def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i, acc):
                     if j == i:
                         continue
                     if ring <= 1:
-                        visit_pair(par, robots_out, rf, b, i, j, acc)
+                        near, overlap, fx, fy, ws, fdx, fdy = visit_pair(
+                            par, robots_out, rf, b, i, j, near, overlap, fx, fy, ws, fdx, fdy)
                     else:
-                        acc[0] = nearer(robots_out, b, i, j, acc[0])
-    if acc[0] > NEAREST_RINGS * h:  # no robot within the rings: all of them
+                        near = nearer(robots_out, b, i, j, near)
+    if near > NEAREST_RINGS * h:  # no robot within the rings: all of them
         for j in range(n):
             if j != i:
-                acc[0] = nearer(robots_out, b, i, j, acc[0])
+                near = nearer(robots_out, b, i, j, near)
+    return near, overlap, fx, fy, ws, fdx, fdy
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
     """Eq (21)'s obstacle term on robot i (deviation 24: clearance from the surface), the
     nearest clearance and sum_k g (the robot's share of the switching signal)."""
@@ -426,72 +430,77 @@ def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
     return fx, fy, nearest, g_sum
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
-                              obs_out, env_out, keys, order, b, i, acc):
+                              obs_out, env_out, keys, order, b, i):
     """Robot i of environment b at the new state: reports, slot, field and command."""
-    r, e = rf[b, i], env_out[b]
     px, py = robots_out[b, i, 0], robots_out[b, i, 1]
-    vx, vy = r[R_VEL], r[R_VEL + 1]
+    vx, vy = rf[b, i, R_VEL], rf[b, i, R_VEL + 1]
     # robots: contacts, nearest distance, eq (21) agent term
-    robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i, acc)
-    frx, fry = acc[2], acc[3]
+    near, overlap, frx, fry, ws, fdx, fdy = robot_neighbours(par, robots_out, rf, env_out, keys,
+                                                             order, b, i)
     if par[P_K_D] > 0:
-        frx = frx + acc[5] - acc[4] * vx
-        fry = fry + acc[6] - acc[4] * vy
+        frx = frx + fdx - ws * vx
+        fry = fry + fdy - ws * vy
     fox, foy, clear, g_sum = obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy)
-    r[R_NEAR], r[R_CLEAR], r[R_OFORCE] = acc[0], clear, g_sum
-    f = rb[b, i]
-    f[F_OVERLAP] = acc[1] != 0.0
-    f[F_CLOSE] = acc[0] < par[P_R_R]
-    f[F_OBSTACLE] = clear < par[P_R_O]
-    f[F_COLLISION] = f[F_OVERLAP] or f[F_CLOSE] or f[F_OBSTACLE]
+    rf[b, i, R_NEAR], rf[b, i, R_CLEAR], rf[b, i, R_OFORCE] = near, clear, g_sum
+    close, hit = near < par[P_R_R], clear < par[P_R_O]
+    rb[b, i, F_OVERLAP], rb[b, i, F_CLOSE], rb[b, i, F_OBSTACLE] = overlap, close, hit
+    rb[b, i, F_COLLISION] = overlap or close or hit
     inv_m = 1.0 / par[P_C_MASS]  # the field's 1/M (erratum 21)
     fax, fay = frx * inv_m + fox * inv_m, fry * inv_m + foy * inv_m
-    r[R_FIELD], r[R_FIELD + 1] = fax, fay
+    rf[b, i, R_FIELD], rf[b, i, R_FIELD + 1] = fax, fay
     # the slot (eq 19-20, deviation 27) from the predecessor's measurement (errata 18, 20)
-    mode = int(e[E_MODE])
+    mode = int(env_out[b, E_MODE])
     j = max(pred[mode, i], 0)
-    rj = rf[b, j]
-    m = r[R_MEAS:R_MEAS + 7]
-    m[0], m[1], m[2] = robots_out[b, j, 0], robots_out[b, j, 1], robots_out[b, j, 2]
-    m[3], m[4], m[5], m[6] = rj[R_VEL], rj[R_VEL + 1], rj[R_ACC], rj[R_ACC + 1]
+    m0, m1, m2 = robots_out[b, j, 0], robots_out[b, j, 1], robots_out[b, j, 2]
+    m3, m4 = rf[b, j, R_VEL], rf[b, j, R_VEL + 1]
+    m5, m6 = rf[b, j, R_ACC], rf[b, j, R_ACC + 1]
     if noisy:  # what the follower measures of its predecessor (zero row for the leader)
-        for k in range(7):
-            m[k] += noise[b, i, k]
-        c, s = math.cos(m[2]), math.sin(m[2])
+        m0, m1, m2 = m0 + noise[b, i, 0], m1 + noise[b, i, 1], m2 + noise[b, i, 2]
+        m3, m4 = m3 + noise[b, i, 3], m4 + noise[b, i, 4]
+        m5, m6 = m5 + noise[b, i, 5], m6 + noise[b, i, 6]
+        c, s = math.cos(m2), math.sin(m2)
     else:
-        c, s = rj[R_TRIG], rj[R_TRIG + 1]
-    ofx, ofy = r[R_OFFSET], r[R_OFFSET + 1]
-    sx, sy, dx, dy = blended_slot(par, offs, mode, i, m[0], m[1], c, s, ofx, ofy, e[E_Q])
+        c, s = rf[b, j, R_TRIG], rf[b, j, R_TRIG + 1]
+    M = R_MEAS
+    rf[b, i, M], rf[b, i, M + 1], rf[b, i, M + 2], rf[b, i, M + 3] = m0, m1, m2, m3
+    rf[b, i, M + 4], rf[b, i, M + 5], rf[b, i, M + 6] = m4, m5, m6
+    ofx, ofy = rf[b, i, R_OFFSET], rf[b, i, R_OFFSET + 1]
+    q, dq, ddq = env_out[b, E_Q], env_out[b, E_DQ], env_out[b, E_DDQ]
+    sx, sy, dx, dy = blended_slot(par, offs, mode, i, m0, m1, c, s, ofx, ofy, q)
     bt = par[P_BLEND_TIME]
-    k_rate = e[E_RATE] / bt if bt > 0 else 0.0
-    vdx, vdy = m[3] + e[E_DQ] * k_rate * dx, m[4] + e[E_DQ] * k_rate * dy
-    adx, ady = m[5] + e[E_DDQ] * k_rate * k_rate * dx, m[6] + e[E_DDQ] * k_rate * k_rate * dy
+    k_rate = env_out[b, E_RATE] / bt if bt > 0 else 0.0
+    vdx, vdy = m3 + dq * k_rate * dx, m4 + dq * k_rate * dy
+    adx, ady = m5 + ddq * k_rate * k_rate * dx, m6 + ddq * k_rate * k_rate * dy
     if i == 0:  # the leader tracks its path
         L = E_LEADER
-        sx, sy, vdx, vdy, adx, ady = e[L], e[L + 1], e[L + 2], e[L + 3], e[L + 4], e[L + 5]
-    r[R_SLOT], r[R_SLOT + 1], r[R_VD], r[R_VD + 1] = sx, sy, vdx, vdy
-    r[R_AFF], r[R_AFF + 1] = adx, ady
+        sx, sy, vdx, vdy = env_out[b, L], env_out[b, L + 1], env_out[b, L + 2], \
+            env_out[b, L + 3]
+        adx, ady = env_out[b, L + 4], env_out[b, L + 5]
+    rf[b, i, R_SLOT], rf[b, i, R_SLOT + 1], rf[b, i, R_VD], rf[b, i, R_VD + 1] = \
+        sx, sy, vdx, vdy
+    rf[b, i, R_AFF], rf[b, i, R_AFF + 1] = adx, ady
     rx, ry = sx, sy  # the report's slot: the same without the noise
     if noisy and i > 0:
         rx, ry, _, _ = blended_slot(par, offs, mode, i, robots_out[b, j, 0],
-                                    robots_out[b, j, 1], rj[R_TRIG], rj[R_TRIG + 1], ofx, ofy,
-                                    e[E_Q])
-    r[R_RSLOT], r[R_RSLOT + 1] = rx, ry
-    r[R_FERR] = math.hypot(px - rx, py - ry)
+                                    robots_out[b, j, 1], rf[b, j, R_TRIG],
+                                    rf[b, j, R_TRIG + 1], ofx, ofy, q)
+    rf[b, i, R_RSLOT], rf[b, i, R_RSLOT + 1] = rx, ry
+    rf[b, i, R_FERR] = math.hypot(px - rx, py - ry)
     # eq (8)-(10) on the desired acceleration plus the field
     tx, ty = adx + fax, ady + fay
-    r[R_ADES], r[R_ADES + 1] = tx, ty
+    rf[b, i, R_ADES], rf[b, i, R_ADES + 1] = tx, ty
     Vx, Vy = outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, tx, ty, par[P_K1], par[P_K2],
                         par[P_K3], par[P_K4], par[P_BOUND])
-    r[R_V], r[R_V + 1] = Vx, Vy
-    r[R_BASE], r[R_BASE + 1] = linearizing_command(
-        r[R_TRIG], r[R_TRIG + 1], r[R_TRIG + 2], r[R_TRIG + 3], robots_out[b, i, 4], vx, vy, Vx,
-        Vy, par[P_C_MASS], par[P_C_CN], par[P_C_WHEELBASE], par[P_U_MIN])
+    rf[b, i, R_V], rf[b, i, R_V + 1] = Vx, Vy
+    rf[b, i, R_BASE], rf[b, i, R_BASE + 1] = linearizing_command(
+        rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3],
+        robots_out[b, i, 4], vx, vy, Vx, Vy, par[P_C_MASS], par[P_C_CN], par[P_C_WHEELBASE],
+        par[P_U_MIN])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", inline="always")
 def signal_sum(rf, env_out, b):
     """The switching signal of the new state: the robots' shares summed."""
     total = 0.0
@@ -501,7 +510,7 @@ def signal_sum(rf, env_out, b):
 
 
 # ----------------------------------------------------------------------------- drivers
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg,
              obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb, obs_out,
              env_out, keys, order, b):
@@ -518,10 +527,9 @@ def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_se
     env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, b)
-    acc = np.empty(7)
     for i in range(n):
         robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
-                                  obs_out, env_out, keys, order, b, i, acc)
+                                  obs_out, env_out, keys, order, b, i)
     signal_sum(rf, env_out, b)
 
 
@@ -529,7 +537,7 @@ ROBOTS_ARG = 10
 """Position of ``robots`` among the drivers' arguments (those of :func:`env_step` but b)."""
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step_serial(*args):
     """All environments, one after the other (small calls: no thread start-up); ``args``:
     those of :func:`env_step` without b."""
@@ -537,14 +545,14 @@ def step_serial(*args):
         env_step(*args, b)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def step_batch_parallel(*args):
     """Environments in parallel (``prange``), each stepped robot by robot."""
     for b in prange(args[ROBOTS_ARG].shape[0]):
         env_step(*args, b)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, error_model="numpy", parallel=True)
 def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
                       path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in,
                       robots_out, rf, rb, obs_out, env_out, keys, order, chunk):
@@ -565,14 +573,13 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, 0)
     for c in prange(n_chunks):
-        acc = np.empty(7)
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
             robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
-                                      obs_in, obs_out, env_out, keys, order, 0, i, acc)
+                                      obs_in, obs_out, env_out, keys, order, 0, i)
     signal_sum(rf, env_out, 0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def signals(par, robots, obs_pos, obs_radii, out):
     """The switching signal of every environment at ``robots`` (no ControlInfo at hand)."""
     for b in range(robots.shape[0]):
