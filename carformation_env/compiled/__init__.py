@@ -26,8 +26,9 @@ formations) and :mod:`.core` the packing of the scenario (:func:`prepare`) and o
 The results equal the numpy core's to about 1e-12 relative, not bit for bit (other summation
 orders, libm instead of numpy's vector sin/cos; ``tests/compiled``).
 
-**Warm-up.** The first call in a fresh environment compiles the kernels (about half a minute
-per driver: the serial one for small calls, the threaded ones for B x N >= ``PARALLEL_FROM``).
+**Warm-up.** The first call in a fresh environment compiles the kernels (one to two minutes
+per driver on the development machine: the serial one for small calls, the threaded ones for
+B x N >= ``PARALLEL_FROM``).
 The machine code is cached on disk (``cache=True``, in ``__pycache__`` next to the sources or
 in ``NUMBA_CACHE_DIR``), so later processes load it in about a second. Call :func:`warm_up` to
 pay that cost up front. ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (slow; for
@@ -86,6 +87,7 @@ def warm_up(parallel: bool = True) -> None:
     import numpy as np
 
     from carformation_env import batched, world
+    from carformation_env.compiled import core
     from carformation_env.scenario import Scenario
 
     sc = Scenario(n_robots=3)
@@ -93,9 +95,11 @@ def warm_up(parallel: bool = True) -> None:
     st = world.reset(sc, np.random.default_rng(0))
     step_and_command(st, np.zeros((3, 2)), prep)
     if parallel:
-        big = Scenario(n_robots=PARALLEL_FROM)
-        step_and_command(world.reset(big, np.random.default_rng(0)),
-                         np.zeros((PARALLEL_FROM, 2)), prepare(big))
-        b = PARALLEL_FROM // 3 + 1
-        bs = batched.reset(sc, [np.random.default_rng(i) for i in range(b)])
-        step_and_command(bs, np.zeros((b, 3, 2)), prep)
+        threshold = core.PARALLEL_FROM
+        core.PARALLEL_FROM = 1  # every call on threads
+        try:
+            step_and_command(st, np.zeros((3, 2)), prep)
+            bs = batched.reset(sc, [np.random.default_rng(i) for i in range(2)])
+            step_and_command(bs, np.zeros((2, 3, 2)), prep)
+        finally:
+            core.PARALLEL_FROM = threshold

@@ -28,9 +28,10 @@ from carformation_env.scenario import Scenario
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "PARALLEL_FROM", "CHUNK"]
 
-PARALLEL_FROM = 2048
+PARALLEL_FROM = 16384
 """Robots in a call (B x N) from which the step runs on numba's threads (below: one thread, no
-thread start-up)."""
+thread start-up). On the shared 2-core development machine the threads only paid off for the
+largest calls (benchmarks/bench_compiled.py); ``numba.set_num_threads`` sets how many."""
 CHUNK = 256
 """Robots per parallel work item in one large environment."""
 

@@ -189,7 +189,10 @@ def test_larger_formations(n):
     run_lockstep(sc, 200, seeds=(n,))
 
 
-def test_3000_robots_cell_lists():
+@pytest.mark.parametrize("threads", [False, True], ids=["serial", "robot_chunks"])
+def test_3000_robots_cell_lists(threads, monkeypatch):
+    if threads:  # the driver over robot chunks of one environment (prange)
+        monkeypatch.setattr(compiled.core, "PARALLEL_FROM", 1)
     sc = Scenario(n_robots=3000, formations=("arrowhead",), perturbation=_PERTURBED,
                   obstacles=(ObstacleSpec((3.0, 0.5), 0.4),))
     run_lockstep(sc, 4, seeds=(7,))
@@ -203,11 +206,11 @@ def test_batch_of_8_with_partial_resets():
     assert W.step_count.tolist() == [200, 140, 200, 70, 200, 200, 140, 200]
 
 
-def test_batch_noisy_over_the_thread_threshold():
+def test_batch_noisy_on_threads(monkeypatch):
+    monkeypatch.setattr(compiled.core, "PARALLEL_FROM", 1)  # prange over environments
     sc = _late_paper().replace(sensor_noise=SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05),
                                perturbation=_PERTURBED)
-    B = compiled.PARALLEL_FROM // 7 + 1  # the threaded driver over environments
-    run_lockstep(sc, 3, seeds=tuple(range(B)))
+    run_lockstep(sc, 60, seeds=tuple(range(16)))
 
 
 def test_same_seed_same_backend_is_bit_identical():
