@@ -104,3 +104,26 @@ def test_compiled_env_same_seed_is_bit_identical():
 def test_bad_backend_names_the_argument(make, bad):
     with pytest.raises(ValueError, match=r"backend must be one of \['numpy', 'compiled'\]"):
         make(bad)
+
+
+def test_whole_paper_run_switches_at_the_same_steps():
+    """The whole 70 s paper run (zero residual) on both backends: the same formation sequence,
+    switching at the same steps (the issue allows one step), and the same final errors."""
+    def run(backend):
+        env = carformation_env.parallel_env(backend=backend)
+        env.reset(seed=0)
+        zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+        modes, errors = [], []
+        while env.agents:
+            _, _, _, _, info = env.step(zeros)
+            modes.append(env.world_state.mode)
+            errors.append([i["formation_error"] for i in info.values()])
+        return np.array(modes), np.array(errors)
+
+    m_num, e_num = run("numpy")
+    m_com, e_com = run("compiled")
+    switches = np.flatnonzero(np.diff(m_num)) + 1
+    assert len(switches) == 4  # arrowhead -> double line -> convoy -> double line -> arrowhead
+    np.testing.assert_array_equal(np.flatnonzero(np.diff(m_com)) + 1, switches)
+    np.testing.assert_allclose(e_com, e_num, rtol=1e-6, atol=1e-9)
+    assert e_num[-1].max() < 0.05  # all formation errors below 5 cm at the end (spec 7)
