@@ -113,6 +113,18 @@ boolean actions raise `TypeError` naming the agent; `action_space`/`observation_
 unknown agent raise `UnknownAgentError` (a KeyError and ValueError) listing the possible ones.
 `env.observation_layout`: the entries as a read-only mapping name -> slice.
 
+## Backends (`backend`)
+
+`backend="compiled"` (the default) steps the world with
+`carformation_env.compiled.step_and_command`, the physics and the scripted controller as numba
+kernels; `backend="numpy"` with `world.step_and_command`, the readable reference. The compiled
+step (equal to the numpy core to about 1e-12
+relative, `tests/compiled`; its first call in a fresh install compiles, about a minute, then the
+machine code is cached on disk). Observations, rewards and infos are computed the same way for
+both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
+`BatchedCore(B, backend=...)` and the vector envs on it accept it; another value raises
+`ValueError`.
+
 ## Version history
 
 * v0: initial release.
@@ -149,7 +161,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from carformation_env import actuators, world
+from carformation_env import actuators, compiled, world
 from carformation_env.control import tracking
 from carformation_env.envs import checks, rewards
 from carformation_env.envs.config import EnvConfig
@@ -348,7 +360,8 @@ class CarFormationParallelEnv(ParallelEnv):
         "is_parallelizable": True,
     }
 
-    def __init__(self, render_mode: str | None = None, config: Any = None, **kwargs: Any):
+    def __init__(self, render_mode: str | None = None, config: Any = None,
+                 backend: str = compiled.DEFAULT_BACKEND, **kwargs: Any):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be None or one of {self.metadata['render_modes']}, "
@@ -359,12 +372,15 @@ class CarFormationParallelEnv(ParallelEnv):
 
             check_display()
         self.render_mode = render_mode
+        self.backend = compiled.check_backend(backend)
         self.config = make_config(config, **kwargs)
         cfg = self.config
         checks.check_config(cfg)
         sc = cfg.scenario
         self.scenario = sc
         self._constants = world.prepare(sc)  # the scenario's constant tables, built once
+        # the world step's backend: None for numpy, else the scenario's compiled tables
+        self._prep = compiled.prepare_backend(backend, sc)
         self.n_robots = sc.n_robots
         first = 0 if cfg.leader_is_agent else 1
         self._agent_rows = np.arange(first, sc.n_robots)
@@ -507,9 +523,10 @@ class CarFormationParallelEnv(ParallelEnv):
                                      cfg, self._limits, self._residual_scale,
                                      self.scenario.assumed_vehicle, self._u_min)
         self._history = push_history(self._history, self._world, self._limits)
-        # world.step, then world.scripted_command at the new state (shared work done once).
-        self._world, sinfo, self._base, self._ctl = world.step_and_command(
-            self._world, command, self.scenario, self._ctl, rng=self._rng,
+        # world.step, then world.scripted_command at the new state, by the numpy core or the
+        # compiled one (``backend``).
+        self._world, sinfo, self._base, self._ctl = compiled.step_world(
+            self._world, command, self.scenario, self._prep, self._ctl, rng=self._rng,
             constants=self._constants)
         terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
                                            self._limits)
@@ -658,5 +675,6 @@ class CarFormationParallelEnv(ParallelEnv):
 
 def parallel_env(render_mode: str | None = None, config: Any = None, **kwargs: Any
                  ) -> CarFormationParallelEnv:
-    """The PettingZoo ParallelEnv; see the module docstring for the manual."""
+    """The PettingZoo ParallelEnv; see the module docstring for the manual (``backend=``:
+    *Backends*)."""
     return CarFormationParallelEnv(render_mode=render_mode, config=config, **kwargs)

@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from carformation_env import batched, world
+from carformation_env import batched, compiled, world
 from carformation_env.envs import checks
 from carformation_env.envs.parallel import (
     INFO_KEYS,
@@ -90,7 +90,8 @@ class BatchedCore:
     Args:
         num_envs: B >= 1.
         config, **kwargs: as :func:`carformation_env.parallel_env` (an ``EnvConfig``, a mapping
-            or a file, and/or keyword arguments; unknown keys raise ``ValueError``).
+            or a file, and/or keyword arguments; unknown keys raise ``ValueError``), including
+            ``backend="numpy" | "compiled"`` (the world step's; see the ParallelEnv's manual).
     """
 
     def __init__(self, num_envs: int, config: Any = None, **kwargs: Any):
@@ -128,6 +129,8 @@ class BatchedCore:
         self.ctl: world.ControlInfo | None = None
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
         self._pairs_ok = t._pairs_ok
+        self.backend = t.backend
+        self._prep = t._prep
 
     # ------------------------------------------------------------------ reset
     def reset(self, seeds=None, indices=None, layouts=None) -> tuple[np.ndarray, np.ndarray]:
@@ -233,9 +236,11 @@ class BatchedCore:
                                      cfg, self._limits, self._residual_scale,
                                      sc.assumed_vehicle, self._u_min)
         self.history = push_history(self.history, self.world, self._limits)
-        # world.step, then world.scripted_command at the new state (shared work done once).
-        self.world, sinfo, self.base, self.ctl = world.step_and_command(
-            self.world, command, sc, self.ctl, rng=self.rngs, constants=self._constants)
+        # world.step, then world.scripted_command at the new state, by the backend of the
+        # template env (numpy or compiled).
+        self.world, sinfo, self.base, self.ctl = compiled.step_world(
+            self.world, command, sc, self._prep, self.ctl, rng=self.rngs,
+            constants=self._constants)
         terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
                                            self._limits)
         sinfo = merge_saturation(sinfo, self.pre_sat if cfg.residual_base != "raw" else None)

@@ -1,0 +1,322 @@
+"""The Python entry of the compiled step: the scenario's constants packed once, and one call that
+advances B environments x N robots as ``world.step_and_command`` does."""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from carformation_env import world
+from carformation_env.actuators import LagState as _LagState
+from carformation_env.compiled import kernel
+from carformation_env.compiled.equations import (
+    LAG_EXACT,
+    LAG_NONE,
+    LAG_PAPER,
+    PATH_CIRCLE,
+    PATH_LINE,
+    PATH_POLYLINE,
+    PATH_SINUSOID,
+)
+from carformation_env.control.formations import stack_tables
+from carformation_env.control.paths import PathSpec, _compile_polyline
+from carformation_env.dynamics import check_array
+from carformation_env.presets import get_preset
+from carformation_env.scenario import Scenario
+
+__all__ = ["CompiledScenario", "prepare", "step_and_command", "PARALLEL_FROM", "CHUNK"]
+
+PARALLEL_FROM = 16384
+"""Robots in a call (B x N) from which the step runs on numba's threads (below: one thread, no
+thread start-up). On the shared 2-core development machine the threads only paid off for the
+largest calls (benchmarks/bench_compiled.py); ``numba.set_num_threads`` sets how many."""
+CHUNK = 256
+"""Robots per parallel work item in one large environment."""
+
+_PATH_KINDS = {"line": PATH_LINE, "sinusoid": PATH_SINUSOID, "circle": PATH_CIRCLE,
+               "polyline": PATH_POLYLINE}
+_LAG_MODES = {"none": LAG_NONE, "exact": LAG_EXACT, "paper": LAG_PAPER}
+_PAR_COLS = 12
+
+
+class CompiledScenario(NamedTuple):
+    """A scenario's constant tables as plain arrays (:func:`prepare`)."""
+
+    scenario: Scenario
+    par: np.ndarray
+    """The scalars, at the indices ``kernel.P_*``."""
+    tables: tuple
+    """(pred (M, N) int64, offs (M, N, 2), thresholds, schedule times, schedule modes,
+    path rows (P, 12), polyline segments (P, S, 12), segment counts (P,), obstacle path rows
+    (K,)): the formations, the switching schedule and the paths (row 0: the leader's)."""
+    noise_std: np.ndarray | None
+    """``(7,)`` std of the measurement noise (columns of ``ControlInfo.measured_predecessor``),
+    None without noise."""
+    sparse: bool
+    """Neighbours from cell lists (N > ``world.SPARSE_ABOVE`` and a finite robot cut-off)."""
+
+
+def _path_row(spec: PathSpec) -> np.ndarray:
+    row = np.zeros(_PAR_COLS)
+    row[0] = _PATH_KINDS[spec.kind]
+    row[1:3] = spec.start
+    row[3] = math.cos(spec.heading)
+    row[4] = math.sin(spec.heading)
+    row[5] = spec.speed
+    row[6] = spec.amplitude
+    row[7] = 2 * math.pi / spec.period
+    row[8:10] = spec.center
+    row[10] = spec.radius
+    row[11] = spec.start_angle
+    return row
+
+
+def prepare(scenario: Scenario) -> CompiledScenario:
+    """Pack ``scenario``'s constants (formation tables, paths, parameters) for the kernel.
+
+    Every feature of the numpy world is supported: both presets, every formation (registered
+    ones too), path kinds line / sinusoid / circle / polyline for the leader and for obstacles,
+    constant-velocity and random obstacles, a formation schedule, every lag mode, RK4 or Euler
+    with substeps, ``controller_vehicle`` and ``sensor_noise``. Raises ``TypeError`` for a
+    ``scenario`` that is not a :class:`Scenario`.
+    """
+    if not isinstance(scenario, Scenario):
+        raise TypeError(f"scenario must be a Scenario, got {type(scenario).__name__}")
+    pre = get_preset(scenario.preset)
+    n = scenario.n_robots
+    tab = stack_tables(scenario.formations, n, pre.formation)
+    L = np.where(tab.predecessor < 0, 0.0, tab.distance)
+    offs = np.ascontiguousarray(np.stack((L * np.cos(tab.bearing), L * np.sin(tab.bearing)),
+                                         axis=-1))
+    specs = [scenario.leader_path] + [ob.path for ob in scenario.obstacles
+                                      if ob.path is not None]
+    segs = [_compile_polyline(s.waypoints, s.corner_radius) if s.kind == "polyline"
+            else np.zeros((1, 12)) for s in specs]
+    n_seg = max(len(s) for s in segs)
+    path_seg = np.zeros((len(specs), n_seg, 12))
+    for r, s in enumerate(segs):
+        path_seg[r, :len(s)] = s
+    obs_row, r = [], 1  # obstacle k's path row, or -1 (constant velocity, random ones too)
+    for ob in scenario.obstacles:
+        obs_row.append(r if ob.path is not None else -1)
+        r += ob.path is not None
+    if scenario.random_obstacles is not None:
+        obs_row += [-1] * scenario.random_obstacles.count
+    idx = {nm: i for i, nm in enumerate(scenario.formations)}
+    act, veh, cv = scenario.actuator, scenario.vehicle, scenario.assumed_vehicle
+    ctl, fp, sw = pre.controller, pre.field, pre.switching
+    tf = act.lag_time_constant
+    lag_mode = LAG_NONE if tf == 0.0 else _LAG_MODES[act.lag_mode]
+    diag = math.hypot(veh.length, veh.width)
+    sparse = n > world.SPARSE_ABOVE and math.isfinite(fp.robot_cutoff)
+    par = np.zeros(kernel.N_PAR)
+    K = kernel
+    for i, v in ((K.P_DT, scenario.dt), (K.P_LIM1, act.tau1_max), (K.P_LIM2, act.tau2_max),
+                 (K.P_PHI_MAX, act.phi_max), (K.P_LAG_MODE, lag_mode),
+                 (K.P_LAG_A, math.exp(-scenario.dt / tf) if tf > 0 else 0.0),
+                 (K.P_LAG_H, scenario.dt / (2.0 * tf) if tf > 0 else 0.0),
+                 (K.P_RK4, scenario.integrator == "rk4"), (K.P_SUBSTEPS, scenario.substeps),
+                 (K.P_MASS, veh.mass), (K.P_IL2, veh.inertia / veh.wheelbase ** 2),
+                 (K.P_WHEELBASE, veh.wheelbase), (K.P_HALF_LENGTH, 0.5 * veh.length),
+                 (K.P_HALF_WIDTH, 0.5 * veh.width), (K.P_DIAG, diag),
+                 (K.P_C_MASS, cv.mass), (K.P_C_INERTIA, cv.inertia),
+                 (K.P_C_WHEELBASE, cv.wheelbase), (K.P_C_IL2, cv.inertia / cv.wheelbase ** 2),
+                 (K.P_C_CN, cv.c_n), (K.P_K1, ctl.k1), (K.P_K2, ctl.k2), (K.P_K3, ctl.k3),
+                 (K.P_K4, ctl.k4), (K.P_U_MIN, ctl.u_min), (K.P_BOUND, ctl.position_error_bound),
+                 (K.P_K_P, fp.k_p), (K.P_K_D, fp.k_d), (K.P_R_R, fp.R_R),
+                 (K.P_ROBOT_CUTOFF, fp.robot_cutoff), (K.P_K_PO, fp.k_po), (K.P_K_DO, fp.k_do),
+                 (K.P_R_O, fp.R_o), (K.P_OBSTACLE_CUTOFF, fp.obstacle_cutoff),
+                 (K.P_DELTA, fp.delta), (K.P_N_MODES, len(scenario.formations)),
+                 (K.P_INIT_MODE, scenario.formations.index(scenario.initial_formation)),
+                 (K.P_HYSTERESIS, sw.hysteresis), (K.P_DWELL, sw.dwell_time),
+                 (K.P_BLEND_TIME, sw.blend_time),
+                 (K.P_LEADER_PROGRESS, sw.blend_clock == "leader_progress"),
+                 (K.P_MIN_RATE, sw.min_blend_rate), (K.P_SPARSE, sparse),
+                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0)):
+        par[i] = float(v)
+    tables = (
+        np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,
+        np.asarray(sw.thresholds, dtype=np.float64),
+        np.array([t for t, _ in scenario.schedule], dtype=np.float64),
+        np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.int64),
+        np.stack([_path_row(s) for s in specs]), path_seg,
+        np.array([len(s) for s in segs], dtype=np.int64), np.array(obs_row, dtype=np.int64),
+    )
+    std = None
+    if scenario.noisy:
+        sn = scenario.sensor_noise
+        std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
+                        sn.acceleration, sn.acceleration])
+    return CompiledScenario(scenario, par, tables, std, sparse)
+
+
+def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.ndarray:
+    """The measurement noise ``(B, N, 7)``, drawn as ``world.sensor_noise`` draws it: one
+    ``standard_normal((N, 7))`` per environment from its own generator; zero leader rows."""
+    if rng is None:
+        raise ValueError("scenario.sensor_noise is set: pass rng= (the environment's "
+                         "np.random.Generator; for a batch, a sequence of one per environment)")
+    if batched:
+        if isinstance(rng, np.random.Generator) or len(rng) != B:
+            raise ValueError(f"rng must be a sequence of {B} generators (one per environment "
+                             f"of the batch), got {rng!r}")
+        gens = list(rng)
+    else:
+        gens = [rng]
+    for g in gens:
+        if not isinstance(g, np.random.Generator):
+            raise TypeError(f"rng must be a numpy.random.Generator, got {type(g).__name__}")
+    z = np.stack([g.standard_normal((n, 7)) for g in gens]) * prep.noise_std
+    z[:, 0] = 0.0
+    return z
+
+
+def _check_state(W: world.WorldState, prep: CompiledScenario) -> bool:
+    """True for a batched state; raises naming ``state`` for one that does not fit ``prep``."""
+    if not isinstance(W, world.WorldState):
+        raise TypeError(f"state must be a WorldState, got {type(W).__name__}")
+    r = np.asarray(W.robots)
+    n = prep.scenario.n_robots
+    if r.ndim not in (2, 3) or r.shape[-2:] != (n, 5):
+        raise ValueError(f"state.robots must have shape (N, 5) or (B, N, 5) with N = {n} (the "
+                         f"scenario's n_robots), got {r.shape}")
+    k = prep.tables[-1].shape[0]
+    if np.shape(W.obstacle_radii)[-1] != k:
+        raise ValueError(f"state has {np.shape(W.obstacle_radii)[-1]} obstacles, the scenario "
+                         f"{k}: was the state reset with another scenario?")
+    return r.ndim == 3
+
+
+def _check_command(command, shape) -> np.ndarray:
+    """``command`` as a float array of ``shape``; ``ValueError`` naming it otherwise."""
+    cmd = check_array(command, "command", 2)
+    if cmd.shape != shape:
+        raise ValueError(f"command must have shape {shape}, got {cmd.shape}")
+    return cmd
+
+
+_NO_NOISE = np.zeros((1, 1, 7))
+
+
+def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
+                     control_info: world.ControlInfo | None = None, rng=None
+                     ) -> tuple[world.WorldState, world.StepInfo, np.ndarray, world.ControlInfo]:
+    """``world.step_and_command`` by the compiled kernel: ``(new_state, sinfo, base, cinfo)``.
+
+    Args:
+        state: a single (``robots (N, 5)``) or batched (``(B, N, 5)``) :class:`WorldState`.
+        command: ``(..., N, 2)`` [N, rad/s] before the actuators.
+        prep: :func:`prepare` of the scenario ``state`` was reset with.
+        control_info: the :class:`ControlInfo` at ``state``, if at hand (its switching signal is
+            used; without it the signal is computed from ``state``).
+        rng: the environment's generator (a sequence of B for a batch), from which the sensor
+            noise is drawn (``scenario.sensor_noise`` only), in ``world.sensor_noise``'s order.
+
+    The arrays returned are views into a few per-call buffers (rows of named columns).
+    ``StepInfo.neighbors`` is None (the kernel's cell lists stay inside it).
+    """
+    if not isinstance(prep, CompiledScenario):
+        raise TypeError(f"prep must be a CompiledScenario (compiled.prepare(scenario)), got "
+                        f"{type(prep).__name__}")
+    batched = _check_state(state, prep)
+    K = kernel
+    robots = np.ascontiguousarray(state.robots, dtype=np.float64)
+    if not batched:
+        robots = robots[None]
+    B, n = robots.shape[:2]
+    cmd = _check_command(command, (B, n, 2) if batched else (n, 2))
+    radii = np.asarray(state.obstacle_radii, dtype=np.float64)
+    k = radii.shape[-1]
+    lag = state.lag
+    rin = np.concatenate((lag.output, lag.previous_input, cmd, state.blend_offset), axis=-1)
+    obs_in = np.concatenate((state.obstacle_origin, state.obstacle_velocities,
+                             np.asarray(state.obstacle_radii)[..., None]), axis=-1)
+    if batched:
+        env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
+                           state.blend_elapsed, state.switch_signal), axis=-1).astype(np.float64,
+                                                                    copy=False)
+    else:
+        rin, obs_in = rin[None], obs_in[None]
+        env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
+                            state.blend_elapsed, 0.0]])
+    if control_info is not None:
+        env_in[:, K.V_SIGNAL] = control_info.obstacle_force_sum
+    else:
+        signal = np.empty(B)
+        K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
+                  radii.reshape(B, k), signal)
+        env_in[:, K.V_SIGNAL] = signal
+    noisy = prep.noise_std is not None
+    noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
+    robots_out = np.empty((B, n, 5))
+    rf = np.empty((B, n, K.N_RF))
+    rb = np.empty((B, n, K.N_RB), dtype=np.bool_)
+    obs_out = np.empty((B, k, 4))
+    env_out = np.empty((B, K.N_ENV))
+    cells = n if prep.sparse else 1
+    keys = np.empty((B, cells), dtype=np.int64)
+    order = np.empty((B, cells), dtype=np.int64)
+    args = (prep.par, *prep.tables, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
+            rb, obs_out, env_out, keys, order)
+    if B * n < PARALLEL_FROM:
+        K.step_serial(*args)
+    elif B == 1:
+        K.step_env_parallel(*args, CHUNK)
+    else:
+        K.step_batch_parallel(*args)
+    return _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched)
+
+
+def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bool):
+    """The kernel's outputs as ``world``'s NamedTuples (single environments unbatched)."""
+    K = kernel
+    e = env_out.T  # (N_ENV, B): one row per output
+    if batched:
+        mode = e[K.E_MODE].astype(np.intp)
+        step = state.step_count + 1
+        t, mode_time, elapsed, signal = step * prep.scenario.dt, e[K.E_MODE_TIME], \
+            e[K.E_ELAPSED], e[K.E_SIGNAL]
+        switched, fsum, blend = e[K.E_SWITCHED] != 0, e[K.E_FSUM], e[K.E_BLEND]
+        f = rf.transpose(2, 0, 1)  # (N_RF, B, N): rows of the named columns
+        g = rb.transpose(2, 0, 1)
+        ob = obs_out
+    else:
+        mode = int(e[K.E_MODE, 0])
+        step = int(state.step_count) + 1
+        t = step * prep.scenario.dt
+        mode_time, elapsed, signal = (float(e[K.E_MODE_TIME, 0]), float(e[K.E_ELAPSED, 0]),
+                                      float(e[K.E_SIGNAL, 0]))
+        switched, fsum, blend = (bool(e[K.E_SWITCHED, 0]), float(e[K.E_FSUM, 0]),
+                                 float(e[K.E_BLEND, 0]))
+        rf, robots_out, ob = rf[0], robots_out[0], obs_out[0]
+        f = rf.T  # (N_RF, N)
+        g = rb[0].T
+
+    def pair(c):  # the (..., N, 2) view of columns c, c + 1
+        return rf[..., c:c + 2]
+
+    applied = pair(K.R_APPLIED)
+    new_state = world.WorldState(
+        t=t, step_count=step, robots=robots_out,
+        lag=_LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
+        applied=applied, obstacle_positions=ob[..., 0:2], obstacle_velocities=ob[..., 2:4],
+        obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
+        obstacle_path=state.obstacle_path, mode=mode, mode_time=mode_time,
+        blend_offset=pair(K.R_OFFSET), blend_elapsed=elapsed, switch_signal=signal)
+    sinfo = world.StepInfo(
+        command=cmd, applied=applied, saturated=g[K.F_SAT], lagged=g[K.F_LAGGED],
+        steering_limited=g[K.F_LIMITED], body_overlap=g[K.F_OVERLAP], too_close=g[K.F_CLOSE],
+        obstacle_collision=g[K.F_OBSTACLE], collision=g[K.F_COLLISION],
+        nearest_robot_distance=f[K.R_NEAR], nearest_obstacle_clearance=f[K.R_CLEAR],
+        formation_error=f[K.R_FERR], slot=pair(K.R_RSLOT), mode=mode, switched=switched,
+        switch_signal=signal, neighbors=None)
+    base = pair(K.R_BASE)
+    cinfo = world.ControlInfo(
+        slot=pair(K.R_SLOT), desired_vel=pair(K.R_VD), feedforward_acc=pair(K.R_AFF),
+        field_acc=pair(K.R_FIELD), desired_acc=pair(K.R_ADES), V=pair(K.R_V),
+        predecessor=prep.tables[0][mode], obstacle_force=f[K.R_OFORCE],
+        obstacle_force_sum=fsum, velocity=pair(K.R_VEL), acceleration=pair(K.R_ACC),
+        blend=blend, command=base, measured_predecessor=rf[..., K.R_MEAS:K.R_MEAS + 7])
+    return new_state, sinfo, base, cinfo

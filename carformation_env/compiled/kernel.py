@@ -1,0 +1,586 @@
+"""The world step of B environments x N robots, as numba loops over the scalar equations.
+
+One step is the phases of ``world.step_and_command``, in its order:
+
+1. per robot: actuator chain (eq 13, eq 14-15, erratum 16), integration (RK4 or Euler,
+   substeps), phi clamp;
+2. per environment: formation switching on the pre-step signal (section 7, hysteresis, dwell,
+   or the scenario's schedule) with the leader-progress blend clock;
+3. per robot: re-anchoring of the slots on the new predecessors where the formation changed;
+4. per environment: obstacle motion (constant velocity or a path) to t + dt;
+5. per robot: centre velocity and measured acceleration at the new state;
+6. per environment: the leader's path at t + dt, the blend rate and progress q; and, for large
+   formations, the sorted cell lists of the robots;
+7. per robot: contact reports (body overlap, nearest robot, obstacle clearance), the slot and
+   formation error, the potential field (eq 21, corrected) and the tracking command (eq 8-10);
+8. per environment: the switching signal of the new state.
+
+Small formations (N <= ``world.SPARSE_ABOVE``, or an unlimited robot cut-off) visit every other
+robot of the environment in increasing index, as the numpy reference's dense tables do; larger
+ones visit the 3 x 3 neighbouring cells of a grid of side ``max(robot_cutoff, body diagonal)``
+(the robots sorted by cell key, a cell found by binary search: O(N log N) per environment, with
+the numpy core's range cut-offs), and find the exact nearest robot by growing rings of cells
+(all robots of the environment beyond ``NEAREST_RINGS`` rings, as the numpy core's fallback).
+
+The per-robot functions are inlined into the drivers (``inline="always"``: a call passing a
+dozen arrays costs more than the arithmetic it does). Data are plain arrays, indexed in full
+(numba passes arrays without reference counting, but counts a reference for every member
+access of a tuple and for every view, and threads sharing one buffer then contend for its
+count): the scenario's scalars in ``par`` (indices ``P_*``), its tables (formations,
+switching schedule, paths), and per robot / per environment rows of named columns (``R_*``,
+``F_*``, ``E_*``, ``I_*``, ``O_*``). The drivers: :func:`step_serial` (loop over
+environments), :func:`step_batch_parallel` (``prange`` over environments) and
+:func:`step_env_parallel` (one environment, ``prange`` over robot chunks in every per-robot
+phase). Nothing is allocated per robot.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from carformation_env.compiled.equations import (
+    blend_rate,
+    bodies_overlap,
+    center_velocity,
+    euler_step,
+    lag_component,
+    limit_steering,
+    linearizing_command,
+    outer_loop,
+    path_eval,
+    repulsion_profile,
+    rk4_step,
+    rotate,
+    saturate,
+    smooth_step,
+    spring_force,
+    taper,
+    world_acceleration,
+)
+
+# ----------------------------------------------------------------------------- layouts
+# par: the scenario's scalars (core.prepare)
+(P_DT, P_LIM1, P_LIM2, P_PHI_MAX, P_LAG_MODE, P_LAG_A, P_LAG_H, P_RK4, P_SUBSTEPS,
+ P_MASS, P_IL2, P_WHEELBASE, P_HALF_LENGTH, P_HALF_WIDTH, P_DIAG,
+ P_C_MASS, P_C_INERTIA, P_C_WHEELBASE, P_C_IL2, P_C_CN,
+ P_K1, P_K2, P_K3, P_K4, P_U_MIN, P_BOUND,
+ P_K_P, P_K_D, P_R_R, P_ROBOT_CUTOFF, P_K_PO, P_K_DO, P_R_O, P_OBSTACLE_CUTOFF, P_DELTA,
+ P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
+ P_MIN_RATE, P_SPARSE, P_CELL, N_PAR) = range(45)
+# rin (B, N, 8): per robot inputs
+I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
+# env_in (B, 6): per environment inputs
+(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, N_ENV_IN) = range(7)
+# obs_in (B, K, 5): origin (x, y), velocity (x, y), radius; obs_out (B, K, 4): centre, velocity
+O_ORIGIN, O_VEL, O_RADIUS, N_OBS_IN = 0, 2, 4, 5
+# rf (B, N, N_RF): per robot float outputs (pairs: x, y)
+(R_LAG_OUT, R_LAG_IN, R_APPLIED, R_OFFSET, R_NEAR, R_CLEAR, R_FERR, R_RSLOT, R_SLOT, R_VD,
+ R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, N_RF) = (
+    0, 2, 4, 6, 8, 9, 10, 11, 13, 15, 17, 19, 21, 23, 25, 26, 28, 30, 32, 39, 43)
+# rb (B, N, N_RB): per robot flags
+(F_SAT, F_LAGGED, F_LIMITED, F_OVERLAP, F_CLOSE, F_OBSTACLE, F_COLLISION, N_RB) = range(8)
+# env_out (B, N_ENV): per environment outputs and scratch
+(E_MODE, E_MODE_TIME, E_ELAPSED, E_SIGNAL, E_SWITCHED, E_FSUM, E_BLEND, E_RATE_PRE, E_EL_PRE,
+ E_LEADER, E_RATE, E_Q, E_DQ, E_DDQ, E_GRID, N_ENV) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 18, 19, 22)
+
+NEAREST_RINGS = 6
+"""Rings of cells searched for the nearest robot before falling back to all robots."""
+
+
+# ----------------------------------------------------------------------------- phase 1
+@njit(cache=True, error_model="numpy", inline="always")
+def actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i):
+    """Actuator chain, then the plant over dt, for robot i of environment b."""
+    lim1, lim2 = par[P_LIM1], par[P_LIM2]
+    mode, a, h = int(par[P_LAG_MODE]), par[P_LAG_A], par[P_LAG_H]
+    s1, s2, sat = saturate(rin[b, i, I_COMMAND], rin[b, i, I_COMMAND + 1], lim1, lim2)
+    o1 = lag_component(mode, a, h, rin[b, i, I_LAG_OUT], rin[b, i, I_LAG_IN], s1, lim1)
+    o2 = lag_component(mode, a, h, rin[b, i, I_LAG_OUT + 1], rin[b, i, I_LAG_IN + 1], s2, lim2)
+    x, y, th, ph, u = robots[b, i, 0], robots[b, i, 1], robots[b, i, 2], robots[b, i, 3], \
+        robots[b, i, 4]
+    tau2, limited = limit_steering(o2, ph, par[P_DT], par[P_PHI_MAX])
+    n_sub = int(par[P_SUBSTEPS])
+    hs = par[P_DT] / n_sub
+    M, il2, l = par[P_MASS], par[P_IL2], par[P_WHEELBASE]
+    for _ in range(n_sub):
+        if par[P_RK4] != 0:
+            x, y, th, ph, u = rk4_step(x, y, th, ph, u, o1, tau2, hs, M, il2, l)
+        else:
+            x, y, th, ph, u = euler_step(x, y, th, ph, u, o1, tau2, hs, M, il2, l)
+    robots_out[b, i, 0] = x
+    robots_out[b, i, 1] = y
+    robots_out[b, i, 2] = th
+    robots_out[b, i, 3] = min(max(ph, -par[P_PHI_MAX]), par[P_PHI_MAX])  # clamp_steering
+    robots_out[b, i, 4] = u
+    # (rows indexed in full, no views: a view counts a reference on the shared buffer)
+    rf[b, i, R_LAG_OUT], rf[b, i, R_LAG_OUT + 1] = o1, o2  # the lag's own output (erratum 16)
+    rf[b, i, R_LAG_IN], rf[b, i, R_LAG_IN + 1] = s1, s2
+    rf[b, i, R_APPLIED], rf[b, i, R_APPLIED + 1] = o1, tau2
+    rb[b, i, F_SAT] = sat
+    rb[b, i, F_LAGGED] = abs(o1 - s1) > 1e-9 * lim1 or abs(o2 - s2) > 1e-9 * lim2
+    rb[b, i, F_LIMITED] = limited
+
+
+# ----------------------------------------------------------------------------- phase 2
+@njit(cache=True, error_model="numpy", inline="always")
+def obstacle_signal(par, robots, obs_pos, obs_radii, b):
+    """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
+    cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
+    total = 0.0
+    for i in range(robots.shape[1]):
+        per = 0.0
+        for k in range(obs_pos.shape[1]):
+            dx = robots[b, i, 0] - obs_pos[b, k, 0]
+            dy = robots[b, i, 1] - obs_pos[b, k, 1]
+            clear = math.sqrt(dx * dx + dy * dy) - obs_radii[b, k]
+            if clear < cut:
+                per += repulsion_profile(clear - R_o, cut - R_o, par[P_DELTA])
+        total += per
+    return total
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def next_mode(par, thresholds, mode, mode_time, signal):
+    """Tighten at once to the highest level whose threshold the signal exceeds; loosen one
+    level below ``hysteresis`` x the threshold after ``dwell_time`` (deviation 26)."""
+    n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
+    if n_th == 0:
+        return mode
+    level = 0
+    for k in range(n_th):
+        if signal > thresholds[k]:
+            level += 1
+    lower = thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]
+    if level > mode:
+        return level
+    if mode > 0 and signal < lower and mode_time >= par[P_DWELL]:
+        return mode - 1
+    return mode
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
+               env_in, env_out, b):
+    """The formation at t + dt (section 7, or the schedule) and the advanced timers."""
+    e, dt = env_out[b], par[P_DT]
+    signal = env_in[b, V_SIGNAL]
+    t_new = (env_in[b, V_STEP] + 1) * dt
+    th, ph = robots[b, 0, 2], robots[b, 0, 3]
+    lvx, lvy = center_velocity(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
+                               robots[b, 0, 4])
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], env_in[b, V_T])
+    rate = blend_rate(lvx, lvy, p[2], p[3], par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
+    mode_time = env_in[b, V_MODE_TIME] + dt
+    elapsed = env_in[b, V_ELAPSED] + dt * rate
+    mode = int(env_in[b, V_MODE])
+    if sched_t.shape[0] > 0:  # a schedule replaces the automatic switching
+        n_le = 0
+        while n_le < sched_t.shape[0] and sched_t[n_le] <= t_new + 1e-9:
+            n_le += 1
+        new = sched_mode[n_le - 1] if n_le > 0 else int(par[P_INIT_MODE])
+    else:
+        new = next_mode(par, thresholds, mode, mode_time, signal)
+    changed = new != mode
+    e[E_MODE] = new
+    e[E_SWITCHED] = 1.0 if changed else 0.0
+    e[E_MODE_TIME] = 0.0 if changed else mode_time
+    e[E_ELAPSED] = 0.0 if changed else elapsed
+    e[E_SIGNAL] = signal
+    e[E_RATE_PRE] = rate
+    e[E_EL_PRE] = elapsed
+
+
+# ----------------------------------------------------------------------------- phase 3
+@njit(cache=True, error_model="numpy", inline="always")
+def blended_slot(par, offs, mode, i, ppx, ppy, c, s, ofx, ofy, q):
+    """Slot of robot i: p_p + d_from + q (R(theta_p) mu_to - d_from) (deviation 27); the
+    formation's p_p + R(theta_p) mu without a blend. Also R(theta_p) mu_to - d_from."""
+    tx, ty = rotate(c, s, offs[mode, i, 0], offs[mode, i, 1])
+    if par[P_BLEND_TIME] <= 0:
+        return ppx + tx, ppy + ty, 0.0, 0.0
+    dx, dy = tx - ofx, ty - ofy
+    return ppx + ofx + q * dx, ppy + ofy + q * dy, dx, dy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i):
+    """Where the formation changed: d_from = the slot at t + dt under the old formation minus the
+    new predecessor's position, so the slot is continuous across the switch (deviation 27)."""
+    switched = env_out[b, E_SWITCHED] != 0
+    if not switched or i == 0:
+        rf[b, i, R_OFFSET] = 0.0 if switched else rin[b, i, I_OFFSET]
+        rf[b, i, R_OFFSET + 1] = 0.0 if switched else rin[b, i, I_OFFSET + 1]
+        return
+    old = int(env_in[b, V_MODE])
+    j = max(pred[old, i], 0)
+    th = robots_out[b, j, 2]
+    bt = par[P_BLEND_TIME]
+    q = smooth_step(env_out[b, E_EL_PRE] / bt)[0] if bt > 0 else 1.0
+    sx, sy, _, _ = blended_slot(par, offs, old, i, robots_out[b, j, 0], robots_out[b, j, 1],
+                                math.cos(th), math.sin(th), rin[b, i, I_OFFSET],
+                                rin[b, i, I_OFFSET + 1], q)
+    k = max(pred[int(env_out[b, E_MODE]), i], 0)
+    rf[b, i, R_OFFSET] = sx - robots_out[b, k, 0]
+    rf[b, i, R_OFFSET + 1] = sy - robots_out[b, k, 1]
+
+
+# ----------------------------------------------------------------------------- phase 4
+@njit(cache=True, error_model="numpy", inline="always")
+def move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b):
+    """Obstacle centres and velocities at t + dt: origin + v t, or their path."""
+    t_new = (env_in[b, V_STEP] + 1) * par[P_DT]
+    for k in range(obs_in.shape[1]):
+        row = obs_row[k]
+        if row < 0:
+            vx, vy = obs_in[b, k, O_VEL], obs_in[b, k, O_VEL + 1]
+            obs_out[b, k, 0] = obs_in[b, k, O_ORIGIN] + vx * t_new
+            obs_out[b, k, 1] = obs_in[b, k, O_ORIGIN + 1] + vy * t_new
+            obs_out[b, k, 2], obs_out[b, k, 3] = vx, vy
+        else:
+            p = path_eval(path_par[row], path_seg[row], path_nseg[row], t_new)
+            obs_out[b, k, 0], obs_out[b, k, 1], obs_out[b, k, 2], obs_out[b, k, 3] = \
+                p[0], p[1], p[2], p[3]
+
+
+# ----------------------------------------------------------------------------- phase 5
+@njit(cache=True, error_model="numpy", inline="always")
+def kinematics(par, robots_out, rf, b, i):
+    """Centre velocity and measured acceleration (the applied input, the assumed vehicle) of
+    robot i at the new state; its trig for later phases."""
+    th, ph, u = robots_out[b, i, 2], robots_out[b, i, 3], robots_out[b, i, 4]
+    ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
+    rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3] = \
+        ct, st, cp, sp
+    rf[b, i, R_VEL], rf[b, i, R_VEL + 1] = center_velocity(ct, st, cp, sp, u)
+    rf[b, i, R_ACC], rf[b, i, R_ACC + 1] = world_acceleration(
+        ct, st, cp, sp, u, rf[b, i, R_APPLIED], rf[b, i, R_APPLIED + 1], par[P_C_MASS],
+        par[P_C_INERTIA], par[P_C_WHEELBASE], par[P_C_IL2])
+
+
+# ----------------------------------------------------------------------------- phase 6
+@njit(cache=True, error_model="numpy", inline="always")
+def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
+    """The leader's path at t + dt, the blend rate at the new state and the blend progress."""
+    e = env_out[b]
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], (env_in[b, V_STEP] + 1) * par[P_DT])
+    for k in range(6):
+        e[E_LEADER + k] = p[k]
+    e[E_RATE] = blend_rate(rf[b, 0, R_VEL], rf[b, 0, R_VEL + 1], p[2], p[3],
+                           par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
+    bt = par[P_BLEND_TIME]
+    if bt > 0:
+        e[E_Q], e[E_DQ], e[E_DDQ] = smooth_step(e[E_ELAPSED] / bt)
+    else:
+        e[E_Q], e[E_DQ], e[E_DDQ] = 1.0, 0.0, 0.0
+    e[E_BLEND] = e[E_Q]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def cell_of(par, env_out, b, x, y):
+    """The (column, row) of a point in environment b's grid, >= 1 (room for the -1 cells)."""
+    h = par[P_CELL]
+    return int((x - env_out[b, E_GRID]) / h) + 1, int((y - env_out[b, E_GRID + 1]) / h) + 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def build_cells(par, robots_out, env_out, keys, order, b):
+    """Sorted cell lists of environment b: key column * rows + row of each robot, sorted in
+    ``keys[b]``, ``order[b]`` the robots in that order."""
+    n = robots_out.shape[1]
+    x0, y0, y1 = robots_out[b, 0, 0], robots_out[b, 0, 1], robots_out[b, 0, 1]
+    for i in range(n):
+        x0 = min(x0, robots_out[b, i, 0])
+        y0 = min(y0, robots_out[b, i, 1])
+        y1 = max(y1, robots_out[b, i, 1])
+    rows = int((y1 - y0) / par[P_CELL]) + 3
+    env_out[b, E_GRID], env_out[b, E_GRID + 1], env_out[b, E_GRID + 2] = x0, y0, rows
+    for i in range(n):
+        cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+        keys[b, i] = cx * rows + cy
+    srt = np.argsort(keys[b], kind="mergesort")
+    sorted_keys = keys[b][srt]
+    for r in range(n):
+        order[b, r] = srt[r]
+        keys[b, r] = sorted_keys[r]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def cell_run(keys, b, key):
+    """``[lo, hi)``: the positions of cell ``key`` among environment b's sorted robots."""
+    lo, hi = 0, keys.shape[1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if keys[b, mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    end = lo
+    while end < keys.shape[1] and keys[b, end] == key:
+        end += 1
+    return lo, end
+
+
+# ----------------------------------------------------------------------------- phase 7
+@njit(cache=True, error_model="numpy", inline="always")
+def visit_pair(par, robots_out, rf, b, i, j, near, overlap, fx, fy, ws, fdx, fdy):
+    """Robot j's contribution to robot i's sums: nearest distance, body overlap, and eq (21)'s
+    agent term (spring sum, damping weight sum, weighted velocity sum). Returns the sums."""
+    dx = robots_out[b, i, 0] - robots_out[b, j, 0]  # p_i - p_j
+    dy = robots_out[b, i, 1] - robots_out[b, j, 1]
+    R = math.sqrt(dx * dx + dy * dy)
+    near = min(near, R)
+    if R <= par[P_DIAG] and not overlap:
+        overlap = bodies_overlap(dx, dy, rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1],
+                                 rf[b, j, R_TRIG], rf[b, j, R_TRIG + 1], par[P_HALF_LENGTH],
+                                 par[P_HALF_WIDTH])
+    cutoff, R_R = par[P_ROBOT_CUTOFF], par[P_R_R]
+    if R < cutoff:
+        gap = R - R_R
+        sx, sy, _ = spring_force(dx, dy, R, gap, cutoff - R_R, par[P_K_P], par[P_DELTA])
+        fx += sx
+        fy += sy
+        if par[P_K_D] > 0:
+            w = par[P_K_D] * taper(max(gap, 0.0), cutoff - R_R)
+            ws += w
+            fdx += w * rf[b, j, R_VEL]
+            fdy += w * rf[b, j, R_VEL + 1]
+    return near, overlap, fx, fy, ws, fdx, fdy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def nearer(robots_out, b, i, j, best):
+    """min(best, |p_i - p_j|)."""
+    dx = robots_out[b, i, 0] - robots_out[b, j, 0]
+    dy = robots_out[b, i, 1] - robots_out[b, j, 1]
+    return min(best, math.sqrt(dx * dx + dy * dy))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i):
+    """Robot i's sums over every other robot (dense) or over those of the 3 x 3 cells around
+    it (sparse), then the exact nearest robot by growing rings of cells (sparse):
+    ``(nearest, overlap, spring x, spring y, damping weight, damping x, damping y)``."""
+    n = robots_out.shape[1]
+    near, overlap, fx, fy, ws, fdx, fdy = math.inf, False, 0.0, 0.0, 0.0, 0.0, 0.0
+    if par[P_SPARSE] == 0:
+        for j in range(n):
+            if j != i:
+                near, overlap, fx, fy, ws, fdx, fdy = visit_pair(
+                    par, robots_out, rf, b, i, j, near, overlap, fx, fy, ws, fdx, fdy)
+        return near, overlap, fx, fy, ws, fdx, fdy
+    h = par[P_CELL]
+    rows = int(env_out[b, E_GRID + 2])
+    cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+    for ring in range(NEAREST_RINGS + 1):
+        if ring >= 2 and near <= (ring - 1) * h:
+            break  # every robot beyond this ring is farther than the nearest found
+        for ox in range(-ring, ring + 1):
+            for oy in range(-ring, ring + 1):
+                if max(abs(ox), abs(oy)) != ring or not 0 <= cy + oy < rows:
+                    continue
+                lo, hi = cell_run(keys, b, (cx + ox) * rows + cy + oy)
+                for r in range(lo, hi):
+                    j = order[b, r]
+                    if j == i:
+                        continue
+                    if ring <= 1:
+                        near, overlap, fx, fy, ws, fdx, fdy = visit_pair(
+                            par, robots_out, rf, b, i, j, near, overlap, fx, fy, ws, fdx, fdy)
+                    else:
+                        near = nearer(robots_out, b, i, j, near)
+    if near > NEAREST_RINGS * h:  # no robot within the rings: all of them
+        for j in range(n):
+            if j != i:
+                near = nearer(robots_out, b, i, j, near)
+    return near, overlap, fx, fy, ws, fdx, fdy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
+    """Eq (21)'s obstacle term on robot i (deviation 24: clearance from the surface), the
+    nearest clearance and sum_k g (the robot's share of the switching signal)."""
+    nearest = math.inf
+    fx = fy = ws = fdx = fdy = g_sum = 0.0
+    cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
+    k_do = par[P_K_DO]
+    for k in range(obs_out.shape[1]):
+        dx = px - obs_out[b, k, 0]
+        dy = py - obs_out[b, k, 1]
+        D = math.sqrt(dx * dx + dy * dy)
+        clear = D - obs_in[b, k, O_RADIUS]
+        nearest = min(nearest, clear)
+        if clear < cut:
+            gap = clear - R_o
+            sx, sy, g = spring_force(dx, dy, D, gap, cut - R_o, par[P_K_PO], par[P_DELTA])
+            fx += sx
+            fy += sy
+            g_sum += g
+            if k_do > 0:
+                w = k_do * taper(max(gap, 0.0), cut - R_o)
+                ws += w
+                fdx += w * obs_out[b, k, 2]
+                fdy += w * obs_out[b, k, 3]
+    if k_do > 0:
+        fx = fx + fdx - ws * vx
+        fy = fy + fdy - ws * vy
+    return fx, fy, nearest, g_sum
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
+                              obs_out, env_out, keys, order, b, i):
+    """Robot i of environment b at the new state: reports, slot, field and command."""
+    px, py = robots_out[b, i, 0], robots_out[b, i, 1]
+    vx, vy = rf[b, i, R_VEL], rf[b, i, R_VEL + 1]
+    # robots: contacts, nearest distance, eq (21) agent term
+    near, overlap, frx, fry, ws, fdx, fdy = robot_neighbours(par, robots_out, rf, env_out, keys,
+                                                             order, b, i)
+    if par[P_K_D] > 0:
+        frx = frx + fdx - ws * vx
+        fry = fry + fdy - ws * vy
+    fox, foy, clear, g_sum = obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy)
+    rf[b, i, R_NEAR], rf[b, i, R_CLEAR], rf[b, i, R_OFORCE] = near, clear, g_sum
+    close, hit = near < par[P_R_R], clear < par[P_R_O]
+    rb[b, i, F_OVERLAP], rb[b, i, F_CLOSE], rb[b, i, F_OBSTACLE] = overlap, close, hit
+    rb[b, i, F_COLLISION] = overlap or close or hit
+    inv_m = 1.0 / par[P_C_MASS]  # the field's 1/M (erratum 21)
+    fax, fay = frx * inv_m + fox * inv_m, fry * inv_m + foy * inv_m
+    rf[b, i, R_FIELD], rf[b, i, R_FIELD + 1] = fax, fay
+    # the slot (eq 19-20, deviation 27) from the predecessor's measurement (errata 18, 20)
+    mode = int(env_out[b, E_MODE])
+    j = max(pred[mode, i], 0)
+    m0, m1, m2 = robots_out[b, j, 0], robots_out[b, j, 1], robots_out[b, j, 2]
+    m3, m4 = rf[b, j, R_VEL], rf[b, j, R_VEL + 1]
+    m5, m6 = rf[b, j, R_ACC], rf[b, j, R_ACC + 1]
+    if noisy:  # what the follower measures of its predecessor (zero row for the leader)
+        m0, m1, m2 = m0 + noise[b, i, 0], m1 + noise[b, i, 1], m2 + noise[b, i, 2]
+        m3, m4 = m3 + noise[b, i, 3], m4 + noise[b, i, 4]
+        m5, m6 = m5 + noise[b, i, 5], m6 + noise[b, i, 6]
+        c, s = math.cos(m2), math.sin(m2)
+    else:
+        c, s = rf[b, j, R_TRIG], rf[b, j, R_TRIG + 1]
+    M = R_MEAS
+    rf[b, i, M], rf[b, i, M + 1], rf[b, i, M + 2], rf[b, i, M + 3] = m0, m1, m2, m3
+    rf[b, i, M + 4], rf[b, i, M + 5], rf[b, i, M + 6] = m4, m5, m6
+    ofx, ofy = rf[b, i, R_OFFSET], rf[b, i, R_OFFSET + 1]
+    q, dq, ddq = env_out[b, E_Q], env_out[b, E_DQ], env_out[b, E_DDQ]
+    sx, sy, dx, dy = blended_slot(par, offs, mode, i, m0, m1, c, s, ofx, ofy, q)
+    bt = par[P_BLEND_TIME]
+    k_rate = env_out[b, E_RATE] / bt if bt > 0 else 0.0
+    vdx, vdy = m3 + dq * k_rate * dx, m4 + dq * k_rate * dy
+    adx, ady = m5 + ddq * k_rate * k_rate * dx, m6 + ddq * k_rate * k_rate * dy
+    if i == 0:  # the leader tracks its path
+        L = E_LEADER
+        sx, sy, vdx, vdy = env_out[b, L], env_out[b, L + 1], env_out[b, L + 2], \
+            env_out[b, L + 3]
+        adx, ady = env_out[b, L + 4], env_out[b, L + 5]
+    rf[b, i, R_SLOT], rf[b, i, R_SLOT + 1], rf[b, i, R_VD], rf[b, i, R_VD + 1] = \
+        sx, sy, vdx, vdy
+    rf[b, i, R_AFF], rf[b, i, R_AFF + 1] = adx, ady
+    rx, ry = sx, sy  # the report's slot: the same without the noise
+    if noisy and i > 0:
+        rx, ry, _, _ = blended_slot(par, offs, mode, i, robots_out[b, j, 0],
+                                    robots_out[b, j, 1], rf[b, j, R_TRIG],
+                                    rf[b, j, R_TRIG + 1], ofx, ofy, q)
+    rf[b, i, R_RSLOT], rf[b, i, R_RSLOT + 1] = rx, ry
+    rf[b, i, R_FERR] = math.hypot(px - rx, py - ry)
+    # eq (8)-(10) on the desired acceleration plus the field
+    tx, ty = adx + fax, ady + fay
+    rf[b, i, R_ADES], rf[b, i, R_ADES + 1] = tx, ty
+    Vx, Vy = outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, tx, ty, par[P_K1], par[P_K2],
+                        par[P_K3], par[P_K4], par[P_BOUND])
+    rf[b, i, R_V], rf[b, i, R_V + 1] = Vx, Vy
+    rf[b, i, R_BASE], rf[b, i, R_BASE + 1] = linearizing_command(
+        rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3],
+        robots_out[b, i, 4], vx, vy, Vx, Vy, par[P_C_MASS], par[P_C_CN], par[P_C_WHEELBASE],
+        par[P_U_MIN])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def signal_sum(rf, env_out, b):
+    """The switching signal of the new state: the robots' shares summed."""
+    total = 0.0
+    for i in range(rf.shape[1]):
+        total += rf[b, i, R_OFORCE]
+    env_out[b, E_FSUM] = total
+
+
+# ----------------------------------------------------------------------------- drivers
+@njit(cache=True, error_model="numpy")
+def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg,
+             obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb, obs_out,
+             env_out, keys, order, b):
+    """Every phase of environment b, robot by robot."""
+    n = robots.shape[1]
+    for i in range(n):
+        actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i)
+    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
+               env_in, env_out, b)
+    for i in range(n):
+        reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i)
+        kinematics(par, robots_out, rf, b, i)
+    move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
+    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
+    if par[P_SPARSE] != 0:
+        build_cells(par, robots_out, env_out, keys, order, b)
+    for i in range(n):
+        robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
+                                  obs_out, env_out, keys, order, b, i)
+    signal_sum(rf, env_out, b)
+
+
+ROBOTS_ARG = 10
+"""Position of ``robots`` among the drivers' arguments (those of :func:`env_step` but b)."""
+
+
+@njit(cache=True, error_model="numpy")
+def step_serial(*args):
+    """All environments, one after the other (small calls: no thread start-up); ``args``:
+    those of :func:`env_step` without b."""
+    for b in range(args[ROBOTS_ARG].shape[0]):
+        env_step(*args, b)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def step_batch_parallel(*args):
+    """Environments in parallel (``prange``), each stepped robot by robot."""
+    for b in prange(args[ROBOTS_ARG].shape[0]):
+        env_step(*args, b)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                      path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in,
+                      robots_out, rf, rb, obs_out, env_out, keys, order, chunk):
+    """One large environment (b = 0): every per-robot phase in parallel over robot chunks."""
+    n = robots.shape[1]
+    n_chunks = (n + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            actuate_and_integrate(par, robots, rin, robots_out, rf, rb, 0, i)
+    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
+               env_in, env_out, 0)
+    for c in prange(n_chunks):
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, i)
+            kinematics(par, robots_out, rf, 0, i)
+    move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, 0)
+    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, 0)
+    if par[P_SPARSE] != 0:
+        build_cells(par, robots_out, env_out, keys, order, 0)
+    for c in prange(n_chunks):
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
+                                      obs_in, obs_out, env_out, keys, order, 0, i)
+    signal_sum(rf, env_out, 0)
+
+
+@njit(cache=True, error_model="numpy")
+def signals(par, robots, obs_pos, obs_radii, out):
+    """The switching signal of every environment at ``robots`` (no ControlInfo at hand)."""
+    for b in range(robots.shape[0]):
+        out[b] = obstacle_signal(par, robots, obs_pos, obs_radii, b)
