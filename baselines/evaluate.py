@@ -185,11 +185,13 @@ def _wrap(a: np.ndarray) -> np.ndarray:
 
 def run_batch(policy: Any, env_kwargs: dict[str, Any], seeds: Sequence[int],
               mode: str = "residual", max_steps: int | None = None,
-              layouts: Sequence[Any] | None = None) -> list[dict[str, float]]:
+              layouts: Sequence[Any] | None = None,
+              backend: str | None = None) -> list[dict[str, float]]:
     """Episodes of ``policy`` in ``BatchedCore(len(seeds), action_mode=mode, **env_kwargs)``,
     environment b reset with ``seeds[b]`` (and obstacle list ``layouts[b]``, if given: see
-    ``BatchedCore.reset``), all stepped together (``policy.act_batch``); returns each
-    episode's metrics (the module docstring's table), in ``seeds`` order."""
+    ``BatchedCore.reset``), all stepped together (``policy.act_batch``) on the world
+    ``backend`` (None: the default, ``"compiled"``); returns each episode's metrics (the module
+    docstring's table), in ``seeds`` order."""
     from carformation_env import world
     from carformation_env.control.paths import path_eval
     from carformation_env.envs.vector import BatchedCore
@@ -197,6 +199,8 @@ def run_batch(policy: Any, env_kwargs: dict[str, Any], seeds: Sequence[int],
     kw = dict(env_kwargs)
     if max_steps is not None:
         kw["max_episode_steps"] = int(max_steps)
+    if backend is not None:
+        kw["backend"] = backend
     core = BatchedCore(len(seeds), action_mode=mode, **kw)
     obs, _ = core.reset([int(s) for s in seeds], layouts=layouts)
     policy.reset_batch(core, seeds)
@@ -267,7 +271,7 @@ def summarize(episodes: list[dict[str, Any]]) -> dict[str, dict[str, dict[str, f
 def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
              seeds: Sequence[int] = range(10), mode: str | None = None,
              max_steps: int | None = None, progress: bool = False,
-             split: str = "test") -> dict[str, Any]:
+             split: str = "test", backend: str | None = None) -> dict[str, Any]:
     """Run ``policy`` over every scenario of ``suite`` x ``seeds``; see the module docstring.
 
     ``split`` is ``"test"`` (seed s runs as ``EVAL_SEED_BASE + s``) or ``"validation"``
@@ -293,7 +297,7 @@ def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
         if layouts is not None:
             kw["obstacles"] = layouts[0]
         ms = run_batch(policy, kw, [base + s for s in seeds], mode=mode, max_steps=max_steps,
-                       layouts=layouts)
+                       layouts=layouts, backend=backend)
         for s, m in zip(seeds, ms, strict=True):
             episodes.append({"scenario": entry["name"], "seed": s, "metrics": m})
             if progress:
@@ -305,6 +309,7 @@ def evaluate(policy: Any, suite: list[dict[str, Any]] | str = "default",
         "suite": suite_name,
         "seeds": seeds,
         "split": split,
+        "backend": backend or "default",
         "eval_seed_base": base,
         "max_steps": max_steps,
         "interval": "95% Student t over episodes (seeds): mean +- t(0.975, n-1) s / sqrt(n)",
@@ -474,6 +479,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--split", default="test", choices=sorted(SPLITS),
                     help="test (default; seed s runs as 10^9 + s) or validation (2 x 10^9 + s: "
                          "for choosing checkpoints)")
+    ap.add_argument("--backend", choices=("compiled", "numpy"),
+                    help="the world step's backend (default: the env's, compiled)")
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--mode", choices=("residual", "torque", "acceleration"),
                     help="action mode (default: the policy's, else residual)")
@@ -510,7 +517,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"--mode {args.mode} conflicts with the policy's {policy.action_mode}")
     entries = select_entries(args.suite, args.scenarios)
     results = evaluate(policy, entries, args.seeds, mode=args.mode, max_steps=args.max_steps,
-                       progress=True, split=args.split)
+                       progress=True, split=args.split, backend=args.backend)
     results["suite"] = args.suite if not args.scenarios else f"{args.suite}:{args.scenarios}"
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps(results, indent=2))

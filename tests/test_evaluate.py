@@ -318,3 +318,13 @@ def test_layouts_are_checked():
         core.reset([0, 1], layouts=[[]])
     with pytest.raises(ValueError, match="3 obstacles"):
         core.reset([0, 1], layouts=[[], []])
+
+
+def test_the_backend_can_be_chosen_and_the_two_agree_over_a_short_run():
+    kw = {"n_robots": 3, "perturbation": {"position": 0.3}}
+    a = ev.run_batch(ZeroResidual(), kw, [3], max_steps=40, backend="numpy")[0]
+    b = ev.run_batch(ZeroResidual(), kw, [3], max_steps=40, backend="compiled")[0]
+    for k, v in a.items():
+        assert b[k] == pytest.approx(v, rel=1e-6, abs=1e-9), k
+    with pytest.raises(ValueError, match="backend"):
+        ev.run_batch(ZeroResidual(), kw, [3], max_steps=2, backend="jax")
