@@ -21,7 +21,9 @@ cached there: a rerun evaluates only new checkpoints), and ``DIR/learning_curve.
 2. the held-out RMS formation error and collision steps of the checkpoints against agent-steps,
    with the scripted controller's as a dashed line and band.
 
-Step 0 is the zero-initialised policy (zero residual), i.e. the scripted controller itself.
+Step 0 is the zero-initialised policy (zero residual) on the run's residual base, evaluated
+once as ``base``: the scripted controller itself, or for ``residual_base: lagcomp`` the lead
+compensation; the figure draws it as a dotted line beside the scripted controller's.
 """
 
 from __future__ import annotations
@@ -96,7 +98,17 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
                        split=split)
         data["scripted"] = _summary(res)
         cache_path.write_text(json.dumps(data, indent=2))
-    for steps, path in checkpoints(run, stride):
+    found = checkpoints(run, stride)
+    if data.get("base") is None and found:
+        # the zero residual through the run's interface: its residual base (for
+        # residual_base: lagcomp the lead compensation, else the scripted controller)
+        zero = make_policy("zero")
+        zero.env_overrides = SB3Policy(found[0][1]).env_overrides
+        data["base"] = _summary(evaluate(zero, entries, seeds, max_steps=max_steps,
+                                         split=split))
+        data["base_interface"] = zero.env_overrides
+        cache_path.write_text(json.dumps(data, indent=2))
+    for steps, path in found:
         if str(steps) in data["points"]:
             continue
         res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps, split=split)
@@ -133,13 +145,17 @@ def plot(data: dict[str, Any], path: Path) -> Path:
               "collision_steps": f"{split} collision agent-steps / episode"}
     for ax, m in zip(axes[1:], CURVE_METRICS, strict=True):
         ref = data["scripted"][m]
-        cells = [ref] + [v[m] for _, v in pts]  # step 0: the zero residual = scripted
+        base = data.get("base") or {m: ref}  # step 0: the zero residual on the run's base
+        cells = [base[m]] + [v[m] for _, v in pts]
         mean = np.array([c["mean"] for c in cells])
         lo = np.array([c["low"] for c in cells])
         hi = np.array([c["high"] for c in cells])
         ax.fill_between(steps, lo, hi, color="tab:orange", alpha=0.25, lw=0)
         ax.plot(steps, mean, "o-", color="tab:orange", ms=3, label="residual PPO")
         ax.axhline(ref["mean"], color="k", ls="--", lw=1, label="scripted (paper)")
+        if data.get("base") is not None:
+            ax.axhline(base[m]["mean"], color="tab:green", ls=":", lw=1.2,
+                       label="zero residual on the run's base")
         ax.axhspan(ref["low"], ref["high"], color="k", alpha=0.08, lw=0)
         ax.set_title(titles[m], fontsize=10)
         ax.set_xlabel("agent-steps [M]")

@@ -55,7 +55,7 @@ def test_curve_evaluates_each_checkpoint_once_and_matches_evaluate(tmp_path, mon
     again = lc.curve(run, out, [0, 1], ENTRIES, max_steps=30, progress=False)
     assert calls == [] and again["points"] == data["points"]  # all cached
     lc.curve(run, out, [0], ENTRIES, max_steps=30, progress=False)
-    assert len(calls) == 3  # other seeds: the cache is stale, scripted + 2 checkpoints again
+    assert len(calls) == 4  # other seeds: the cache is stale: scripted, base, 2 checkpoints
 
     png = lc.plot(data, out / "lc.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
