@@ -64,15 +64,16 @@ def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
     sc, cfg = core.scenario, core.config
     const = world.prepare(sc)  # the scenario's constant tables, as the envs pass them
     W, ctl = core.world, core.ctl
-    command, _ = actions_to_command(core.base, W.robots, core.rows, a, cfg, core._limits,
-                                    core._residual_scale, sc.assumed_vehicle, core._u_min)
+    command = actions_to_command(core.base, core.base_used, W.robots, core.rows, a, cfg,
+                                 core._limits, core._residual_scale, sc.assumed_vehicle,
+                                 core._u_min)
     W1, sinfo = world.step(W, command, sc, ctl)
     _, ctl1 = world.scripted_command(W1, sc, sinfo.neighbors, rng=core.rngs)
     pairs = core._pairs_ok(sinfo.neighbors)
 
     def obs():
-        return observe_world(core._layout, W1, ctl1, core.base, core._limits, cfg,
-                             core._body_radius, pairs)
+        return observe_world(core._layout, W1, ctl1, core.base_used, core._limits, cfg,
+                             core._body_radius, pairs, history=core.history)
 
     state = np.array(W.robots)
     u = np.full(state.shape[:-1] + (2,), 0.1)
