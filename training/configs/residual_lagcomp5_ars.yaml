@@ -1,0 +1,35 @@
+# Issue 16, tried: ARS (sb3-contrib's augmented random search) on a linear residual on the k = 5
+# lead-compensation base: the lead compensation is itself linear in the observation. One
+# environment per variant (30 slots); each candidate is scored over 30 episodes (one per slot).
+algo: ars
+mode: residual
+seed: 0
+timesteps: 2000000
+backend: batched
+n_envs: 1
+torch_threads: 1
+zero_init: true
+stagger_resets: true
+checkpoint_freq: 500000
+vec_normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+env:
+  n_robots: 7
+  residual_base: lagcomp
+  lagcomp_gain: 5.0
+  residual_scale: [1.0, 1.0]
+  observe_plant: true
+  perturbation: {position: 0.1, heading: 0.05}
+  random_obstacles: {count: 2, region: [6.0, 25.0, -3.0, 3.0], radius_range: [0.2, 0.4],
+                     speed_range: [0.0, 0.5], min_start_clearance: 2.0}
+env_variants:
+  - {}
+  - {actuator: {lag_time_constant: 0.2}}
+  - {actuator: {lag_time_constant: 0.3}}
+  - {vehicle: {mass: 7.8, inertia: 0.0845}, controller_vehicle: {mass: 6.0, inertia: 0.065}}
+  - {sensor_noise: {position: 0.02, velocity: 0.02, heading: 0.0174533, acceleration: 0.05}}
+ars:
+  n_delta: 4
+  n_top: 2
+  learning_rate: 0.01
+  delta_std: 0.02
+  n_eval_episodes: 30
