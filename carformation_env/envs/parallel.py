@@ -74,11 +74,12 @@ Per agent i and step, the sum of five terms (`carformation_env.envs.rewards`; ea
 5-17 m) does not outweigh every nominal step, and a collision step costs more than the worst
 formation step. The saturation of the scripted command itself costs nothing (no action can avoid
 it); `info["residual_saturated"]` flags what the residual caused. Per agent-step under the scripted
-controller the formation term is about -0.08 on the paper run and -0.4 to -1.1 in the suite's harder
-scenarios (lag, mismatch, noise, placements), collisions add 0 to -0.33 (`docs/training.md`, *The
-reward*, has the table from `python -m baselines.reward_ranking`); episode returns rank fixed
-policies (scripted, lead compensation with k = 1 ... 5, a low-pass residual) as the evaluation's
-mean RMS error does (`tests/envs/test_reward_ranking.py`).
+controller the formation term is about -0.08 on the paper run and -0.33 to -1.46 in the suite's
+harder scenarios (lag, mismatch, noise, placements), collisions and overlaps add 0 to -0.43
+(`docs/training.md`, *The reward*, has the table from `python -m baselines.reward_ranking`); episode
+returns rank fixed policies (scripted, lead compensation with k = 1 ... 5, a low-pass residual) as
+the evaluation's mean RMS error does, in 89 of 90 resolvable pairs
+(`tests/envs/test_reward_ranking.py`).
 
 ## Episode end
 
