@@ -306,20 +306,15 @@ def make_policy(spec: str, seed: int = 0) -> Policy:
         return ZeroResidual()
     if spec == "random":
         return RandomPolicy(seed)
-    if spec.startswith("lagcomp:"):
-        try:
-            k = float(spec.split(":", 1)[1])
-        except ValueError:
-            raise ValueError(f"policy lagcomp:K needs a number K, got {spec!r}") from None
-        return LagCompensation(k)
-    if spec.startswith("lowpass:"):
-        try:
-            alpha = float(spec.split(":", 1)[1])
-        except ValueError:
-            raise ValueError(f"policy lowpass:ALPHA needs a number, got {spec!r}") from None
-        return LowPass(alpha)
+    for prefix, cls, what in (("lagcomp", LagCompensation, "K"), ("lowpass", LowPass, "ALPHA")):
+        if spec.startswith(prefix + ":"):
+            try:
+                value = float(spec.split(":", 1)[1])
+            except ValueError:
+                raise ValueError(f"policy {prefix}:{what} needs a number {what}, "
+                                 f"got {spec!r}") from None
+            return cls(value)
     if Path(spec).exists():
         return SB3Policy(spec)
     raise ValueError(f"policy must be scripted, zero, random, lagcomp:K, lowpass:ALPHA or a "
-                     f"model path; "
-                     f"got {spec!r}")
+                     f"model path; got {spec!r}")
