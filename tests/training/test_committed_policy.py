@@ -1,4 +1,4 @@
-"""The committed residual PPO policy (training/models/residual_lagcomp5_ppo, issue 16): loadable,
+"""The committed residual SAC policy (training/models/residual_lagcomp5_sac, issue 16): loadable,
 in budget, evaluated with its training interface (the lead-compensation base), and not the zero
 residual."""
 
@@ -17,7 +17,7 @@ import carformation_env  # noqa: E402
 from baselines import evaluate as ev  # noqa: E402
 from baselines.policies import SB3Policy, make_policy  # noqa: E402
 
-MODEL = Path(__file__).resolve().parents[2] / "training" / "models" / "residual_lagcomp5_ppo"
+MODEL = Path(__file__).resolve().parents[2] / "training" / "models" / "residual_lagcomp5_sac"
 
 
 def test_the_files_are_there_and_the_run_kept_the_budget():

@@ -1,17 +1,17 @@
-algo: ppo
+algo: sac
 mode: residual
 seed: 0
-timesteps: 5000000
-n_envs: 4
+timesteps: 1000000
+n_envs: 1
 backend: batched
 torch_threads: 1
 zero_init: true
 progress_bar: false
 verbose: 0
-checkpoint_freq: 1000000
+checkpoint_freq: 250000
 policy: null
 stagger_resets: true
-critic_warmup_updates: 5
+critic_warmup_updates: 0
 vec_normalize:
   norm_obs: true
   norm_reward: true
@@ -58,21 +58,20 @@ env_variants:
     velocity: 0.02
     heading: 0.0174533
     acceleration: 0.05
-ppo:
+ppo: {}
+sac:
   learning_rate: 0.0003
-  n_steps: 256
-  batch_size: 2048
-  n_epochs: 5
+  buffer_size: 1000000
+  learning_starts: 20000
+  batch_size: 256
+  train_freq: 1
+  gradient_steps: 1
   gamma: 0.99
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
   policy_kwargs:
     net_arch:
     - 64
     - 64
-    log_std_init: -2.0
-sac: {}
+    log_std_init: -3.0
 td3: {}
 ars: {}
 recurrentppo: {}
