@@ -168,8 +168,6 @@ class BatchedCore:
                                            rng=[self.rngs[b] for b in idx.tolist()],
                                            constants=self._constants)
         base_used, pre_sat = residual_base(base, sub.applied, self.config, self._limits)
-        if pre_sat is None:
-            pre_sat = np.zeros(base.shape[:-1], dtype=bool)
         H = self.config.history_length
         history = np.zeros(base.shape[:-1] + (H, 4)) if H else None
         obs, n_clipped = observe_world(self._layout, sub, ctl, base_used, self._limits,
@@ -179,13 +177,14 @@ class BatchedCore:
             self.world = batched.take(sub, order) if not np.array_equal(
                 order, np.arange(idx.size)) else sub
             self.base, self.ctl = base[order], _take_rows(ctl, order)
-            self.base_used, self.pre_sat = base_used[order], pre_sat[order]
+            self.base_used = base_used[order]
+            self.pre_sat = None if pre_sat is None else pre_sat[order]
             self.history = None if history is None else history[order]
         else:
             self.world = batched.set_envs(self.world, idx, sub)
-            self.base, self.base_used, self.pre_sat = (
-                _set(self.base, idx, base), _set(self.base_used, idx, base_used),
-                _set(self.pre_sat, idx, pre_sat))
+            self.base, self.base_used = _set(self.base, idx, base), _set(self.base_used, idx,
+                                                                          base_used)
+            self.pre_sat = None if pre_sat is None else _set(self.pre_sat, idx, pre_sat)
             self.history = None if history is None else _set(self.history, idx, history)
             self.ctl = _set_rows(self.ctl, idx, ctl)
         self.steps[idx] = 0
@@ -243,11 +242,9 @@ class BatchedCore:
             constants=self._constants)
         terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
                                            self._limits)
-        sinfo = merge_saturation(sinfo, self.pre_sat if cfg.residual_base != "raw" else None)
-        self.base_used, pre_sat = residual_base(self.base, self.world.applied, cfg,
-                                                self._limits)
-        self.pre_sat = np.zeros(self.base.shape[:-1], dtype=bool) if pre_sat is None \
-            else pre_sat
+        sinfo = merge_saturation(sinfo, self.pre_sat)
+        self.base_used, self.pre_sat = residual_base(self.base, self.world.applied, cfg,
+                                                     self._limits)
         self.steps += 1
         obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base_used,
                                        self._limits, cfg, self._body_radius,
@@ -295,12 +292,7 @@ def _take_rows(nt, idx):
 
 
 def _set_rows(nt, idx, sub):
-    out = []
-    for v, s in zip(nt, sub, strict=True):
-        a = np.array(v, copy=True)
-        a[idx] = s
-        out.append(a)
-    return type(nt)(*out)
+    return type(nt)(*(_set(v, idx, s) for v, s in zip(nt, sub, strict=True)))
 
 
 # ---------------------------------------------------------------------- Gymnasium VectorEnv
