@@ -63,6 +63,7 @@ __all__ = [
     "reduced_derivative_unchecked",
     "yaw_rate_unchecked",
     "body_accelerations_unchecked",
+    "kinematic_inverse_unchecked",
 ]
 
 REDUCED_DIM = 5
@@ -173,6 +174,34 @@ def yaw_rate_unchecked(state: np.ndarray, params: VehicleParams,
     :func:`trig`, if at hand)."""
     sp = np.sin(state[..., PHI]) if tr is None else tr.sin_phi
     return state[..., U] * sp / params.wheelbase
+
+
+def kinematic_inverse_unchecked(state: np.ndarray, V: np.ndarray, params: VehicleParams,
+                                u_min: float, tr: Trig | None = None, vel=None):
+    """The part of eq (10)'s inverse that follows from the kinematics alone (spec section 3).
+
+    For the desired centre accelerations ``V (..., 2)`` (world frame) of float reduced states,
+    returns ``(w_t, w_n, tau2)``, each ``(...)``: the body-frame acceleration demand without
+    the drift, w = R(theta)^T (V - theta_dot J v_c) with J a quarter turn, i.e.
+    w_t = cos th (Vx + yd thd) + sin th (Vy - xd thd), w_n = -sin th (...) + cos th (...), and
+    the steering rate tau2 = (2 cos phi w_n - sin phi w_t) / u_reg, u_reg = sgn(u) max(|u|,
+    u_min), sgn(0) = +1 (erratum 12). Every vehicle model with this no-slip kinematics (the
+    centre midway between the axles, u the front wheel's speed, phi_dot = tau2) shares them;
+    the models differ in the tau1 that gives w (:mod:`carformation_env.vehicles`). ``tr``,
+    ``vel``: :func:`trig` and :func:`center_velocity_unchecked` of ``state``, if at hand.
+    """
+    tr = trig(state) if tr is None else tr
+    vel = center_velocity_unchecked(state, tr) if vel is None else vel
+    ct, st, cp, sp = tr
+    xd, yd = vel[..., 0], vel[..., 1]
+    u = state[..., U]
+    thd = yaw_rate_unchecked(state, params, tr)
+    ax = V[..., 0] + yd * thd
+    ay = V[..., 1] - xd * thd
+    w_t = ct * ax + st * ay
+    w_n = -st * ax + ct * ay
+    u_reg = np.where(u >= 0.0, np.maximum(u, u_min), np.minimum(u, -u_min))
+    return w_t, w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
 
 
 def reduced_derivative_unchecked(state: np.ndarray, control: np.ndarray,

@@ -22,9 +22,9 @@ from carformation_env.dynamics import (
     CONTROL_DIM,
     REDUCED_DIM,
     check_array,
-    reduced_derivative_unchecked,
 )
 from carformation_env.params import VehicleParams, check_positive
+from carformation_env.vehicles import get_model
 
 __all__ = ["rk4", "euler", "integrate", "step", "Method", "METHODS"]
 
@@ -86,13 +86,14 @@ def step(
         state: ``(..., 5)`` reduced states ``[x, y, theta, phi, u]``.
         control: ``(..., 2)`` inputs ``[tau1 (N), tau2 (rad/s)]``, held over the step.
         dt: step length [s], > 0.
-        params: vehicle parameters (default: Table 1).
+        params: vehicle parameters (default: Table 1); ``params.model`` selects the vehicle
+            model's derivative (:mod:`carformation_env.vehicles`).
         method: ``"rk4"`` (default) or ``"euler"``.
         substeps: number of equal sub-steps (>= 1), the control held over all of them.
 
     Raises:
         ValueError: naming the argument, for wrong shapes, non-finite values, ``dt <= 0``,
-            an unknown ``method`` or ``substeps < 1``.
+            an unknown ``method``, ``substeps < 1`` or an unknown ``params.model``.
     """
     params = params or VehicleParams()
     state = check_array(state, "state", REDUCED_DIM)
@@ -110,5 +111,5 @@ def step(
             f"state batch shape {state.shape[:-1]} and control batch shape "
             f"{control.shape[:-1]} do not broadcast"
         ) from None
-    return integrate(reduced_derivative_unchecked, state, control, dt, params, method=method,
-                     substeps=int(substeps))
+    return integrate(get_model(params.model).derivative, state, control, dt, params,
+                     method=method, substeps=int(substeps))

@@ -74,10 +74,19 @@ class VehicleParams:
     """d [m], body length (Table 1); used for drawing and body-overlap checks."""
     width: float = 0.2
     """w [m], body width (Table 1); used for drawing and body-overlap checks."""
+    model: str = "dynamic_car"
+    """The vehicle model (:mod:`carformation_env.vehicles`): its reduced dynamics, the
+    controller's linearization and the measured acceleration. ``"dynamic_car"`` (default): the
+    paper's rigid body (docs/model.md); ``"kinematic_bicycle"``: no inertia, tau1 / M is the
+    centre's longitudinal acceleration (docs/model.md, "The kinematic bicycle"). The name is
+    checked against the registry by :class:`carformation_env.scenario.Scenario`."""
 
     def __post_init__(self) -> None:
         for name in ("mass", "inertia", "wheelbase", "length", "width"):
             check_positive("VehicleParams", name, getattr(self, name))
+        if not isinstance(self.model, str):
+            raise ValueError(f"VehicleParams.model must be a vehicle model name (a string), "
+                             f"got {self.model!r}")
 
     @property
     def c_n(self) -> float:

@@ -26,6 +26,7 @@ from carformation_env.control.paths import PathSpec
 from carformation_env.integrators import METHODS
 from carformation_env.params import ActuatorParams, VehicleParams
 from carformation_env.presets import PRESET_NAMES, get_preset
+from carformation_env.vehicles import get_model
 
 __all__ = [
     "ObstacleSpec",
@@ -332,6 +333,13 @@ class Scenario:
                                                                   VehicleParams):
             raise ValueError(f"{o}.controller_vehicle must be a VehicleParams or None, got "
                              f"{self.controller_vehicle!r}")
+        for nm in ("vehicle", "controller_vehicle"):
+            veh = getattr(self, nm)
+            if veh is not None:
+                try:
+                    get_model(veh.model)
+                except ValueError as exc:
+                    raise ValueError(f"{o}.{nm}.model: {exc}") from None
         if self.sensor_noise is not None and not isinstance(self.sensor_noise, SensorNoiseSpec):
             raise ValueError(f"{o}.sensor_noise must be a SensorNoiseSpec or None, got "
                              f"{self.sensor_noise!r}")

@@ -92,6 +92,7 @@ from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
 from carformation_env.presets import Preset, get_preset
 from carformation_env.scenario import Scenario
+from carformation_env.vehicles import get_model
 
 __all__ = [
     "WorldState",
@@ -433,12 +434,10 @@ def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
 
 def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle, tr=None
                            ) -> np.ndarray:
-    """[x_ddot, y_ddot] = R(theta) [a_t, a_n] (spec section 2) on the world's own float arrays
-    (``tr``: ``dynamics.trig(robots)``, if at hand)."""
-    tr = dynamics.trig(robots) if tr is None else tr
-    a_t, a_n, _ = dynamics.body_accelerations_unchecked(robots, applied, vehicle, tr)
-    ct, st = tr.cos_theta, tr.sin_theta
-    return np.stack((ct * a_t - st * a_n, st * a_t + ct * a_n), axis=-1)
+    """[x_ddot, y_ddot] of the vehicle model ``vehicle.model`` (for the dynamic car
+    R(theta) [a_t, a_n], spec section 2) on the world's own float arrays (``tr``:
+    ``dynamics.trig(robots)``, if at hand)."""
+    return get_model(vehicle.model).acceleration(robots, applied, vehicle, tr)
 
 
 def _switch_state(state: WorldState) -> SwitchState:
@@ -650,9 +649,9 @@ def step(state: WorldState, command, scenario: Scenario,
     # Actuate and integrate: ``cmd`` is checked, the rest is the world's own (finite) state.
     applied, lag, rep = actuators.actuate_unchecked(cmd, state.lag, robots[..., 3], dt,
                                                     scenario.actuator)
-    new_robots = integrators.integrate(dynamics.reduced_derivative_unchecked, robots, applied,
-                                       dt, scenario.vehicle, method=scenario.integrator,
-                                       substeps=scenario.substeps)
+    new_robots = integrators.integrate(get_model(scenario.vehicle.model).derivative, robots,
+                                       applied, dt, scenario.vehicle,
+                                       method=scenario.integrator, substeps=scenario.substeps)
     new_robots = actuators.clamp_steering_unchecked(new_robots, scenario.actuator.phi_max)
     t_new = (state.step_count + 1) * dt
     # Switching: decided on the signal at the pre-step state.

@@ -19,6 +19,7 @@ from carformation_env.compiled.equations import (
     PATH_LINE,
     PATH_POLYLINE,
     PATH_SINUSOID,
+    VEHICLE_KINDS,
 )
 from carformation_env.control.formations import stack_tables
 from carformation_env.control.paths import PathSpec, _compile_polyline
@@ -73,6 +74,14 @@ def _path_row(spec: PathSpec) -> np.ndarray:
     return row
 
 
+def _vehicle_kind(vehicle, name: str) -> int:
+    """The kernel's kind code of ``vehicle.model``, or ``ValueError`` naming the model."""
+    if vehicle.model not in VEHICLE_KINDS:
+        raise ValueError(f"scenario.{name}.model {vehicle.model!r}: the compiled backend runs "
+                         f"the vehicle models {list(VEHICLE_KINDS)}; pass backend='numpy'")
+    return VEHICLE_KINDS[vehicle.model]
+
+
 def prepare(scenario: Scenario) -> CompiledScenario:
     """Pack ``scenario``'s constants (formation tables, paths, parameters) for the kernel.
 
@@ -106,6 +115,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
         obs_row += [-1] * scenario.random_obstacles.count
     idx = {nm: i for i, nm in enumerate(scenario.formations)}
     act, veh, cv = scenario.actuator, scenario.vehicle, scenario.assumed_vehicle
+    kinds = [_vehicle_kind(v, nm) for v, nm in ((veh, "vehicle"),
+                                                 (cv, "assumed_vehicle"))]
     ctl, fp, sw = pre.controller, pre.field, pre.switching
     tf = act.lag_time_constant
     lag_mode = LAG_NONE if tf == 0.0 else _LAG_MODES[act.lag_mode]
@@ -134,7 +145,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_BLEND_TIME, sw.blend_time),
                  (K.P_LEADER_PROGRESS, sw.blend_clock == "leader_progress"),
                  (K.P_MIN_RATE, sw.min_blend_rate), (K.P_SPARSE, sparse),
-                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0)):
+                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0),
+                 (K.P_KIND, kinds[0]), (K.P_C_KIND, kinds[1])):
         par[i] = float(v)
     tables = (
         np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,

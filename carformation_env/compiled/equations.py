@@ -22,6 +22,11 @@ PATH_LINE, PATH_SINUSOID, PATH_CIRCLE, PATH_POLYLINE = 0, 1, 2, 3
 LAG_NONE, LAG_EXACT, LAG_PAPER = 0, 1, 2
 LAG_TOL = 1e-9
 """Relative tolerance below which the lag did not act (``actuators._LAG_TOL``)."""
+# Vehicle models (``VehicleParams.model``, carformation_env.vehicles) the kernel runs, by the
+# kind code the dispatchers below branch on (``vehicle_derivative_trig``, ``vehicle_command``,
+# ``vehicle_acceleration``).
+VEHICLE_DYNAMIC_CAR = 0
+VEHICLE_KINDS = {"dynamic_car": VEHICLE_DYNAMIC_CAR}
 
 
 # ----------------------------------------------------------------------------- actuators
@@ -102,23 +107,36 @@ def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
+def vehicle_derivative_trig(kind, ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase):
+    """The reduced derivative of the vehicle model ``kind`` (``VEHICLE_KINDS``)."""
+    return reduced_derivative_trig(ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase)
+
+
+@njit(cache=True, error_model="numpy")
+def vehicle_derivative(kind, th, ph, u, tau1, tau2, mass, il2, wheelbase):
+    """:func:`vehicle_derivative_trig` at the angles theta, phi."""
+    return vehicle_derivative_trig(kind, math.cos(th), math.sin(th), math.cos(ph),
+                                   math.sin(ph), u, tau1, tau2, mass, il2, wheelbase)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_step(kind, x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One classical RK4 step of the reduced form with the input held over ``h``
     (``integrators.rk4``; docs/model.md deviation 4: RK4, not the paper's Euler). Since
     phi_dot = tau2 in every stage, stages 2 and 3 have the same phi: its cos and sin are taken
-    once (as the numpy integrator does)."""
-    a1, b1, c1, d1, e1 = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
+    once (as the numpy integrator does). ``kind``: the vehicle model (``VEHICLE_KINDS``)."""
+    a1, b1, c1, d1, e1 = vehicle_derivative(kind, th, ph, u, tau1, tau2, mass, il2, wheelbase)
     hh = 0.5 * h
     ph2 = ph + d1 * hh
     cp2, sp2 = math.cos(ph2), math.sin(ph2)
     th2 = th + c1 * hh
-    a2, b2, c2, d2, e2 = reduced_derivative_trig(math.cos(th2), math.sin(th2), cp2, sp2,
+    a2, b2, c2, d2, e2 = vehicle_derivative_trig(kind, math.cos(th2), math.sin(th2), cp2, sp2,
                                                  u + e1 * hh, tau1, tau2, mass, il2, wheelbase)
     th3 = th + c2 * hh
-    a3, b3, c3, d3, e3 = reduced_derivative_trig(math.cos(th3), math.sin(th3), cp2, sp2,
+    a3, b3, c3, d3, e3 = vehicle_derivative_trig(kind, math.cos(th3), math.sin(th3), cp2, sp2,
                                                  u + e2 * hh, tau1, tau2, mass, il2, wheelbase)
-    a4, b4, c4, d4, e4 = reduced_derivative(th + c3 * h, ph + d3 * h, u + e3 * h, tau1, tau2,
-                                            mass, il2, wheelbase)
+    a4, b4, c4, d4, e4 = vehicle_derivative(kind, th + c3 * h, ph + d3 * h, u + e3 * h, tau1,
+                                            tau2, mass, il2, wheelbase)
     k = h / 6.0
     return (x + k * ((a1 + 2.0 * (a2 + a3)) + a4), y + k * ((b1 + 2.0 * (b2 + b3)) + b4),
             th + k * ((c1 + 2.0 * (c2 + c3)) + c4), ph + k * ((d1 + 2.0 * (d2 + d3)) + d4),
@@ -126,9 +144,9 @@ def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
 
 
 @njit(cache=True, error_model="numpy")
-def euler_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
+def euler_step(kind, x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One explicit Euler step of the reduced form (the paper's scheme, ``integrators.euler``)."""
-    a, b, c, d, e = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
+    a, b, c, d, e = vehicle_derivative(kind, th, ph, u, tau1, tau2, mass, il2, wheelbase)
     return x + h * a, y + h * b, th + h * c, ph + h * d, u + h * e
 
 
@@ -147,6 +165,13 @@ def world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, 
     a_n = u * u * sp * cp / l + (0.5 * l * l * sp * tau1 + 0.5 * mass * l * l * u * cp
                                  * tau2) / D
     return ct * a_t - st * a_n, st * a_t + ct * a_n
+
+
+@njit(cache=True, error_model="numpy")
+def vehicle_acceleration(kind, ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2):
+    """The centre's world-frame acceleration of the vehicle model ``kind``
+    (``world.measured_acceleration``)."""
+    return world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2)
 
 
 # ----------------------------------------------------------------------------- tracking
@@ -174,6 +199,12 @@ def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase,
     w_n = -st * ax + ct * ay
     u_reg = max(u, u_min) if u >= 0.0 else min(u, -u_min)
     return mass * cp * w_t + 2.0 * c_n * sp * w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
+
+
+@njit(cache=True, error_model="numpy")
+def vehicle_command(kind, ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
+    """Eq (10) for the vehicle model ``kind`` (``tracking.linearizing_command``)."""
+    return linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min)
 
 
 # ----------------------------------------------------------------------------- field, eq (21)

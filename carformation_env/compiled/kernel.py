@@ -48,7 +48,6 @@ from carformation_env.compiled.equations import (
     euler_step,
     lag_component,
     limit_steering,
-    linearizing_command,
     outer_loop,
     path_eval,
     repulsion_profile,
@@ -58,7 +57,8 @@ from carformation_env.compiled.equations import (
     smooth_step,
     spring_force,
     taper,
-    world_acceleration,
+    vehicle_acceleration,
+    vehicle_command,
 )
 
 # ----------------------------------------------------------------------------- layouts
@@ -69,7 +69,7 @@ from carformation_env.compiled.equations import (
  P_K1, P_K2, P_K3, P_K4, P_U_MIN, P_BOUND,
  P_K_P, P_K_D, P_R_R, P_ROBOT_CUTOFF, P_K_PO, P_K_DO, P_R_O, P_OBSTACLE_CUTOFF, P_DELTA,
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
- P_MIN_RATE, P_SPARSE, P_CELL, N_PAR) = range(45)
+ P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND, N_PAR) = range(47)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
@@ -105,12 +105,12 @@ def actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i):
     tau2, limited = limit_steering(o2, ph, par[P_DT], par[P_PHI_MAX])
     n_sub = int(par[P_SUBSTEPS])
     hs = par[P_DT] / n_sub
-    M, il2, l = par[P_MASS], par[P_IL2], par[P_WHEELBASE]
+    M, il2, l, kind = par[P_MASS], par[P_IL2], par[P_WHEELBASE], int(par[P_KIND])
     for _ in range(n_sub):
         if par[P_RK4] != 0:
-            x, y, th, ph, u = rk4_step(x, y, th, ph, u, o1, tau2, hs, M, il2, l)
+            x, y, th, ph, u = rk4_step(kind, x, y, th, ph, u, o1, tau2, hs, M, il2, l)
         else:
-            x, y, th, ph, u = euler_step(x, y, th, ph, u, o1, tau2, hs, M, il2, l)
+            x, y, th, ph, u = euler_step(kind, x, y, th, ph, u, o1, tau2, hs, M, il2, l)
     robots_out[b, i, 0] = x
     robots_out[b, i, 1] = y
     robots_out[b, i, 2] = th
@@ -256,9 +256,9 @@ def kinematics(par, robots_out, rf, b, i):
     rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3] = \
         ct, st, cp, sp
     rf[b, i, R_VEL], rf[b, i, R_VEL + 1] = center_velocity(ct, st, cp, sp, u)
-    rf[b, i, R_ACC], rf[b, i, R_ACC + 1] = world_acceleration(
-        ct, st, cp, sp, u, rf[b, i, R_APPLIED], rf[b, i, R_APPLIED + 1], par[P_C_MASS],
-        par[P_C_INERTIA], par[P_C_WHEELBASE], par[P_C_IL2])
+    rf[b, i, R_ACC], rf[b, i, R_ACC + 1] = vehicle_acceleration(
+        int(par[P_C_KIND]), ct, st, cp, sp, u, rf[b, i, R_APPLIED], rf[b, i, R_APPLIED + 1],
+        par[P_C_MASS], par[P_C_INERTIA], par[P_C_WHEELBASE], par[P_C_IL2])
 
 
 # ----------------------------------------------------------------------------- phase 6
@@ -494,10 +494,10 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     Vx, Vy = outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, tx, ty, par[P_K1], par[P_K2],
                         par[P_K3], par[P_K4], par[P_BOUND])
     rf[b, i, R_V], rf[b, i, R_V + 1] = Vx, Vy
-    rf[b, i, R_BASE], rf[b, i, R_BASE + 1] = linearizing_command(
-        rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3],
-        robots_out[b, i, 4], vx, vy, Vx, Vy, par[P_C_MASS], par[P_C_CN], par[P_C_WHEELBASE],
-        par[P_U_MIN])
+    rf[b, i, R_BASE], rf[b, i, R_BASE + 1] = vehicle_command(
+        int(par[P_C_KIND]), rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2],
+        rf[b, i, R_TRIG + 3], robots_out[b, i, 4], vx, vy, Vx, Vy, par[P_C_MASS], par[P_C_CN],
+        par[P_C_WHEELBASE], par[P_U_MIN])
 
 
 @njit(cache=True, error_model="numpy", inline="always")

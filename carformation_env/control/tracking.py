@@ -14,7 +14,9 @@ eq (7) in closed form::
     tau1 = M cos(phi) w_t + 2 c_n sin(phi) w_n
     tau2 = (2 cos(phi) w_n - sin(phi) w_t) / u_reg,   u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1
 
-so that, before the actuators, xdd = Vx and ydd = Vy exactly (eq 11). The wheel speed is
+so that, before the actuators, xdd = Vx and ydd = Vy exactly (eq 11). That is the dynamic car's
+inverse; the vehicle model ``vehicle.model`` gives it (:mod:`carformation_env.vehicles`: w_t,
+w_n and tau2 are kinematic and shared, tau1 is the model's). The wheel speed is
 regularised inside the controller only (erratum 12); the physical state is never changed.
 
 All functions are pure and work on arrays with any leading batch axes ``(..., 5)``.
@@ -27,6 +29,7 @@ import numpy as np
 from carformation_env import dynamics
 from carformation_env.params import VehicleParams
 from carformation_env.presets import ControllerParams
+from carformation_env.vehicles import get_model
 
 __all__ = ["outer_loop", "linearizing_command", "tracking_command"]
 
@@ -48,31 +51,20 @@ def outer_loop(pos, vel, pos_d, vel_d, acc_d, gains: ControllerParams) -> np.nda
 
 def linearizing_command(state, V, vehicle: VehicleParams, u_min: float, tr=None,
                         vel=None) -> np.ndarray:
-    """Eq (10) in closed form: the command ``(..., 2)`` [tau1 N, tau2 rad/s] making xdd = V.
+    """Eq (10): the command ``(..., 2)`` [tau1 N, tau2 rad/s] making xdd = V, for the vehicle
+    model ``vehicle.model`` (:mod:`carformation_env.vehicles`; the dynamic car's closed form
+    is in the module docstring).
 
     Args:
         state: ``(..., 5)`` reduced states.
         V: ``(..., 2)`` desired centre accelerations in the world frame [m/s^2].
-        vehicle: vehicle parameters (M, I, wheelbase).
+        vehicle: vehicle parameters (the model, M, I, wheelbase).
         u_min: speed regularisation [m/s] (erratum 12).
         tr, vel: ``dynamics.trig(state)`` and the centre velocities ``(..., 2)``, if at hand
             (computed when not given).
     """
     state = np.asarray(state, dtype=np.float64)
-    tr = dynamics.trig(state) if tr is None else tr
-    vel = dynamics.center_velocity_unchecked(state, tr) if vel is None else vel
-    ct, st, cp, sp = tr
-    xd, yd = vel[..., 0], vel[..., 1]
-    u = state[..., 4]
-    thd = dynamics.yaw_rate_unchecked(state, vehicle, tr)
-    ax = V[..., 0] + yd * thd
-    ay = V[..., 1] - xd * thd
-    w_t = ct * ax + st * ay
-    w_n = -st * ax + ct * ay
-    u_reg = np.where(u >= 0.0, np.maximum(u, u_min), np.minimum(u, -u_min))
-    tau1 = vehicle.mass * cp * w_t + 2.0 * vehicle.c_n * sp * w_n
-    tau2 = (2.0 * cp * w_n - sp * w_t) / u_reg
-    return np.stack(np.broadcast_arrays(tau1, tau2), axis=-1)
+    return get_model(vehicle.model).linearizing_command(state, V, vehicle, u_min, tr, vel)
 
 
 def tracking_command(
