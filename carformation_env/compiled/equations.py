@@ -25,8 +25,9 @@ LAG_TOL = 1e-9
 # Vehicle models (``VehicleParams.model``, carformation_env.vehicles) the kernel runs, by the
 # kind code the dispatchers below branch on (``vehicle_derivative_trig``, ``vehicle_command``,
 # ``vehicle_acceleration``).
-VEHICLE_DYNAMIC_CAR = 0
-VEHICLE_KINDS = {"dynamic_car": VEHICLE_DYNAMIC_CAR}
+VEHICLE_DYNAMIC_CAR, VEHICLE_KINEMATIC_BICYCLE = 0, 1
+VEHICLE_KINDS = {"dynamic_car": VEHICLE_DYNAMIC_CAR,
+                 "kinematic_bicycle": VEHICLE_KINEMATIC_BICYCLE}
 
 
 # ----------------------------------------------------------------------------- actuators
@@ -107,8 +108,20 @@ def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
 
 
 @njit(cache=True, error_model="numpy")
+def bicycle_u_dot(u, tau1, tau2, cp, sp, mass):
+    """The kinematic bicycle's speed equation (``vehicles.kinematic_bicycle``):
+    u_dot = a / k + 3/4 sin phi cos phi u tau2 / k^2, a = tau1 / M,
+    k = sqrt(1 - 3/4 sin^2 phi)."""
+    k = math.sqrt(1.0 - 0.75 * sp * sp)
+    return tau1 / (mass * k) + 0.75 * sp * cp * u * tau2 / (k * k)
+
+
+@njit(cache=True, error_model="numpy")
 def vehicle_derivative_trig(kind, ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase):
     """The reduced derivative of the vehicle model ``kind`` (``VEHICLE_KINDS``)."""
+    if kind == VEHICLE_KINEMATIC_BICYCLE:
+        xd, yd = center_velocity(ct, st, cp, sp, u)
+        return xd, yd, u * sp / wheelbase, tau2, bicycle_u_dot(u, tau1, tau2, cp, sp, mass)
     return reduced_derivative_trig(ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase)
 
 
@@ -171,6 +184,11 @@ def world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, 
 def vehicle_acceleration(kind, ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2):
     """The centre's world-frame acceleration of the vehicle model ``kind``
     (``world.measured_acceleration``)."""
+    if kind == VEHICLE_KINEMATIC_BICYCLE:
+        ud = bicycle_u_dot(u, tau1, tau2, cp, sp, mass)
+        a_t = ud * cp - u * tau2 * sp - u * u * sp * sp / (2.0 * wheelbase)
+        a_n = 0.5 * (ud * sp + u * tau2 * cp) + u * u * sp * cp / wheelbase
+        return ct * a_t - st * a_n, st * a_t + ct * a_n
     return world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2)
 
 
@@ -187,23 +205,35 @@ def outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, adx, ady, k1, k2, k3, k4, bound
 
 
 @njit(cache=True, error_model="numpy")
-def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
-    """Eq (10) in the closed form of spec section 3 (deviation 11):
+def kinematic_inverse(ct, st, cp, sp, u, xd, yd, Vx, Vy, wheelbase, u_min):
+    """The kinematic part of eq (10)'s inverse (``dynamics.kinematic_inverse_unchecked``):
     w_t = cos th (Vx + yd thd) + sin th (Vy - xd thd), w_n = -sin th (...) + cos th (...),
-    tau1 = M cos phi w_t + 2 c_n sin phi w_n, tau2 = (2 cos phi w_n - sin phi w_t) / u_reg,
-    u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1 (erratum 12)."""
+    tau2 = (2 cos phi w_n - sin phi w_t) / u_reg, u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1
+    (erratum 12). Returns ``(w_t, w_n, tau2)``."""
     thd = u * sp / wheelbase
     ax = Vx + yd * thd
     ay = Vy - xd * thd
     w_t = ct * ax + st * ay
     w_n = -st * ax + ct * ay
     u_reg = max(u, u_min) if u >= 0.0 else min(u, -u_min)
-    return mass * cp * w_t + 2.0 * c_n * sp * w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
+    return w_t, w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
+
+
+@njit(cache=True, error_model="numpy")
+def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
+    """Eq (10) for the dynamic car in the closed form of spec section 3 (deviation 11):
+    tau1 = M cos phi w_t + 2 c_n sin phi w_n and the kinematic tau2 (:func:`kinematic_inverse`).
+    """
+    w_t, w_n, tau2 = kinematic_inverse(ct, st, cp, sp, u, xd, yd, Vx, Vy, wheelbase, u_min)
+    return mass * cp * w_t + 2.0 * c_n * sp * w_n, tau2
 
 
 @njit(cache=True, error_model="numpy")
 def vehicle_command(kind, ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
     """Eq (10) for the vehicle model ``kind`` (``tracking.linearizing_command``)."""
+    if kind == VEHICLE_KINEMATIC_BICYCLE:  # tau1 = M (cos phi w_t + 1/2 sin phi w_n) / k
+        w_t, w_n, tau2 = kinematic_inverse(ct, st, cp, sp, u, xd, yd, Vx, Vy, wheelbase, u_min)
+        return mass * (cp * w_t + 0.5 * sp * w_n) / math.sqrt(1.0 - 0.75 * sp * sp), tau2
     return linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min)
 
 

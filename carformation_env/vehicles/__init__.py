@@ -18,12 +18,13 @@ models listed in ``carformation_env.compiled.equations.VEHICLE_KINDS``.
 
 from __future__ import annotations
 
-from carformation_env.vehicles import dynamic_car
+from carformation_env.vehicles import dynamic_car, kinematic_bicycle
 from carformation_env.vehicles.base import VehicleModel
 
 __all__ = ["VehicleModel", "MODELS", "VEHICLE_MODELS", "get_model"]
 
-MODELS: dict[str, VehicleModel] = {m.name: m for m in (dynamic_car.MODEL,)}
+MODELS: dict[str, VehicleModel] = {
+    m.name: m for m in (dynamic_car.MODEL, kinematic_bicycle.MODEL)}
 """The registry: name -> model."""
 VEHICLE_MODELS: tuple[str, ...] = tuple(MODELS)
 """The allowed values of ``VehicleParams.model``; the first is the default."""
