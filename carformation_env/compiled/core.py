@@ -85,7 +85,9 @@ def _vehicle_kind(vehicle, name: str) -> int:
 def prepare(scenario: Scenario) -> CompiledScenario:
     """Pack ``scenario``'s constants (formation tables, paths, parameters) for the kernel.
 
-    Every feature of the numpy world is supported: both presets, every formation (registered
+    Every feature of the numpy world is supported: the vehicle models of
+    ``equations.VEHICLE_KINDS`` (another ``VehicleParams.model`` is a ``ValueError`` saying to
+    pass backend="numpy"), both presets, every formation (registered
     ones too), path kinds line / sinusoid / circle / polyline for the leader and for obstacles,
     constant-velocity and random obstacles, a formation schedule, every lag mode, RK4 or Euler
     with substeps, ``controller_vehicle`` and ``sensor_noise``. Raises ``TypeError`` for a

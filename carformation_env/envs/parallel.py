@@ -16,7 +16,8 @@ actuator chain (saturation eq (13), first-order lag eq (15), steering limit; see
 ``docs/model.md``), in the potential field of the other robots and the obstacles (eq (21),
 corrected). Formation switching (arrowhead / double line / convoy) follows the summed obstacle
 repulsion as in the paper's section 7, and the slots (desired positions) of the formation are the
-ones the scripted controller tracks.
+ones the scripted controller tracks. (With `vehicle={"model": "kinematic_bicycle"}` the robots
+run the kinematic bicycle instead; see *Arguments*.)
 
 ## Action modes (`action_mode`)
 
@@ -105,6 +106,10 @@ YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `resid
 `leader_is_agent`, `rewards`, `terminate_on_collision`,
 `max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
+`vehicle={"model": "kinematic_bicycle"}` swaps the paper's rigid-body car (`"dynamic_car"`,
+the default) for the kinematic bicycle of highway-env and VMAS, a cheap ablation with the same
+state, command [tau1 N, tau2 rad/s] (tau1 / M is its acceleration), actuators and scripted
+controller (its own eq (10)); both backends run it (``docs/model.md`` section 10).
 Unknown keys raise `ValueError` naming the key. Checked at construction: every formation builder
 runs; a fixed obstacle overlapping a robot's body at its (unperturbed) start is a `ValueError`
 naming both; `dt > duration` is an error, `dt` above 5 actuator-lag time constants a warning;
