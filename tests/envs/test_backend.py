@@ -37,9 +37,10 @@ def _sync(dst, src, names):
         setattr(dst, name, copy.deepcopy(getattr(src, name)))
 
 
+@pytest.mark.parametrize("vehicle", ["dynamic_car", "kinematic_bicycle"])
 @pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
-def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
-    kw = dict(_KW, action_mode=mode)
+def test_parallel_env_compiled_equals_numpy_step_by_step(mode, vehicle):
+    kw = dict(_KW, action_mode=mode, vehicle={"model": vehicle})
     ref = carformation_env.parallel_env(backend="numpy", **kw)
     env = carformation_env.parallel_env(backend="compiled", **kw)
     assert (ref.backend, env.backend) == ("numpy", "compiled")

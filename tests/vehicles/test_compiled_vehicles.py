@@ -1,24 +1,20 @@
 """The vehicle models on the compiled backend: numpy-vs-compiled equivalence for the kinematic
-bicycle (and a bicycle controller on the car), the Gymnasium checker, and a clear error for a
-model the kernel does not run."""
+bicycle (and a bicycle controller on the car; the env's, step by step, is
+``tests/envs/test_backend.py``, parametrized by the model), the Gymnasium checker, and a clear
+error for a model the kernel does not run."""
 
 from __future__ import annotations
 
-import copy
-
 import gymnasium as gym
-import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
 import carformation_env
 from carformation_env import compiled, vehicles
 from carformation_env.control.paths import PathSpec
-from carformation_env.envs.vector import INFO_KEYS
 from carformation_env.params import VehicleParams
 from carformation_env.scenario import paper_scenario
 from tests.compiled.test_equivalence import run_lockstep
-from tests.envs.test_backend import _close
 
 BIKE = VehicleParams(model="kinematic_bicycle")
 _LATE = PathSpec("line", start=(5.0, 0.0), speed=0.5)  # obstacles within 200 steps
@@ -35,28 +31,6 @@ def test_bicycle_controller_on_the_car_compiled_equals_numpy():
     assert (sc.vehicle.model, sc.assumed_vehicle.model) == ("dynamic_car", "kinematic_bicycle")
     _, seen = run_lockstep(sc, 120, seeds=(0, 1))
     assert seen["saturated"] > 0
-
-
-@pytest.mark.parametrize("mode", ["residual", "acceleration"])
-def test_bicycle_env_compiled_equals_numpy(mode):
-    kw = dict(action_mode=mode, vehicle={"model": "kinematic_bicycle"})
-    ref = carformation_env.parallel_env(backend="numpy", **kw)
-    env = carformation_env.parallel_env(backend="compiled", **kw)
-    ref.reset(seed=2)
-    env.reset(seed=2)
-    rng = np.random.default_rng(0)
-    for k in range(100):
-        for name in ("_world", "_ctl", "_base", "_base_used", "_pre_sat", "_history", "_rng",
-                     "_steps"):
-            setattr(env, name, copy.deepcopy(getattr(ref, name)))
-        acts = {a: rng.uniform(-1.0, 1.0, 2) * 0.3 for a in ref.agents}
-        o1, r1, _, _, i1 = ref.step(acts)
-        o2, r2, _, _, i2 = env.step(acts)
-        for a in ref.agents:
-            _close(o2[a], o1[a], f"step {k} obs {a}")
-            _close(r2[a], r1[a], f"step {k} reward {a}")
-            for key in INFO_KEYS:
-                _close(i2[a][key], i1[a][key], f"step {k} info {a} {key}")
 
 
 @pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
