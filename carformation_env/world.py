@@ -36,8 +36,16 @@ findings; every deviation is listed in docs/paper-reproduction.md):
 - eq (8)-(10) in closed form give the command (before the actuators), with the assumed vehicle
   parameters (as is the field's 1/M).
 
-``step`` then applies the actuator chain, integrates, moves the obstacles and decides the
-formation for the next step from the switching signal (section 7).
+``step`` is five named phases, each a function of its own (``step_and_command`` runs the same
+ones, then the controller at the new state)::
+
+    act = actuate(state, command, scenario)               # command checked; eq 13-16
+    robots = integrate(state.robots, act.applied, scenario)  # RK4 (default), phi clamped
+    obs_pos, obs_vel = move_obstacles(state, t + dt, scenario)
+    decision = switch(state, robots, scenario, cinfo)     # section 7: the formation at t + dt
+    # advance(...) runs these four into a Transition (before, after, the phases' values, the
+    # neighbour pairs of the new state), which report() and the next command share:
+    sinfo = report(transition, scenario)                   # contacts, slots, errors, flags
 
 **Batches.** Every function also takes a state of B environments of the same scenario: arrays
 with one leading batch axis (``robots (B, N, 5)``, ``obstacle_positions (B, K, 2)``...) and
@@ -98,11 +106,20 @@ __all__ = [
     "ControlInfo",
     "StepInfo",
     "ScenarioConstants",
+    "Actuation",
+    "SwitchDecision",
+    "Transition",
     "prepare",
     "reset",
     "scripted_command",
     "step",
     "step_and_command",
+    "actuate",
+    "integrate",
+    "move_obstacles",
+    "switch",
+    "advance",
+    "report",
     "formation_slots",
     "relative_errors",
     "measured_acceleration",
@@ -623,39 +640,95 @@ def _check_command(command, shape: tuple) -> np.ndarray:
     return cmd
 
 
-def step(state: WorldState, command, scenario: Scenario,
-         control_info: ControlInfo | None = None, *,
-         constants: ScenarioConstants | None = None) -> tuple[WorldState, StepInfo]:
-    """Advance one ``scenario.dt``: actuators, integration, obstacles, formation switching.
+class Actuation(NamedTuple):
+    """The actuate phase of a step: the checked command and the input held over the step."""
 
-    Args:
-        state: the current state.
-        command: ``(N, 2)`` [tau1 N, tau2 rad/s] before the actuators (any policy's).
-        scenario: the scenario ``state`` was reset with.
-        control_info: the :class:`ControlInfo` of ``scripted_command`` at ``state``, if at hand;
-            its switching signal is reused (the same expression on the same values as
-            ``field.obstacle_signal``, so the result is bit-identical either way).
-        constants: :func:`prepare` of ``scenario``, if at hand.
+    command: np.ndarray
+    """``(..., N, 2)`` [N, rad/s], the command passed in (checked), before the actuators."""
+    applied: np.ndarray
+    """``(..., N, 2)``, the input held over the step, after saturation, lag and steering limit."""
+    lag: actuators.LagState
+    """The lag state after the step."""
+    report: actuators.ActuatorReport
+    """Which actuator stage acted, per robot."""
 
-    The actuator chain (eq 13 saturation, eq 15 lag, exact steering limit) is applied, the input
-    held over dt with ``scenario.integrator`` (RK4 default), and phi clamped to +-phi_max
-    (``actuators.clamp_steering``, removing integrator rounding). The switching signal at ``state``
-    decides the formation at t + dt (or ``scenario.schedule`` does, when given).
-    """
+
+class SwitchDecision(NamedTuple):
+    """The switch phase of a step: the formation at t + dt and its blend."""
+
+    mode: int
+    """Formation index after the step (``(B,)`` for a batch)."""
+    mode_time: float
+    """[s], time since the last switch, after the step."""
+    blend_offset: np.ndarray
+    """``(..., N, 2)`` [m], the slots' offsets from their (new) predecessors (``WorldState``)."""
+    blend_elapsed: float
+    """[s], the blend clock after the step."""
+    signal: float
+    """[1/m], the switching signal at the pre-step state that the decision used."""
+    switched: bool
+    """The formation changed in this step (``(B,)`` for a batch)."""
+
+
+class Transition(NamedTuple):
+    """One step from ``before`` to ``after``, with the intermediate values its phases computed
+    that the report and the controller at the new state share (:func:`advance`)."""
+
+    before: WorldState
+    """The state the step started from."""
+    after: WorldState
+    """The state at t + dt."""
+    actuation: Actuation
+    """The actuate phase."""
+    decision: SwitchDecision
+    """The switch phase."""
+    neighbors: tuple | None
+    """Robot pairs within :func:`pair_radius` at ``after`` (None below :data:`SPARSE_ABOVE`
+    robots), shared by the contact reports and the field of the next command."""
+
+
+def actuate(state: WorldState, command, scenario: Scenario) -> Actuation:
+    """Phase 1 of :func:`step`: ``command`` checked (shape ``(..., N, 2)``, finite), then the
+    actuator chain (eq 13 saturation, eq 15 lag, exact steering limit, erratum 16) over
+    ``scenario.dt`` from ``state``'s lag and steering angles."""
+    robots = state.robots
+    cmd = _check_command(command, robots.shape[:-1] + (2,))
+    # ``cmd`` is checked, the rest is the world's own (finite) state.
+    applied, lag, rep = actuators.actuate_unchecked(cmd, state.lag, robots[..., 3], scenario.dt,
+                                                    scenario.actuator)
+    return Actuation(cmd, applied, lag, rep)
+
+
+def integrate(robots: np.ndarray, applied: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Phase 2 of :func:`step`: the world's ``robots (..., N, 5)`` after ``scenario.dt`` with
+    ``applied`` held (``scenario.integrator``, RK4 default, ``scenario.substeps``), phi clamped
+    to +-phi_max (``actuators.clamp_steering``, removing integrator rounding)."""
+    new_robots = integrators.integrate(dynamics.reduced_derivative_unchecked, robots, applied,
+                                       scenario.dt, scenario.vehicle,
+                                       method=scenario.integrator, substeps=scenario.substeps)
+    return actuators.clamp_steering_unchecked(new_robots, scenario.actuator.phi_max)
+
+
+def move_obstacles(state: WorldState, t, scenario: Scenario, *,
+                   constants: ScenarioConstants | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Phase 3 of :func:`step`: obstacle centres and velocities ``(..., K, 2)`` at time ``t``
+    (constant-velocity ones at origin + v t, path ones on their path)."""
+    return _obstacles_at(_constants(scenario, constants), state, t)
+
+
+def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
+           control_info: ControlInfo | None = None, *,
+           constants: ScenarioConstants | None = None) -> SwitchDecision:
+    """Phase 4 of :func:`step`: the formation at t + dt (section 7), decided on the switching
+    signal at ``state`` (``control_info``'s if given: the same expression on the same values as
+    ``field.obstacle_signal``), or by ``scenario.schedule`` when given; where the formation
+    changes, the slots (as they are at t + dt under the old formation, on ``new_robots``) are
+    re-anchored on the new predecessors so that they are continuous across the switch."""
     c = _constants(scenario, constants)
     robots = state.robots
     batched = robots.ndim == 3
-    cmd = _check_command(command, robots.shape[:-1] + (2,))
     dt = scenario.dt
-    # Actuate and integrate: ``cmd`` is checked, the rest is the world's own (finite) state.
-    applied, lag, rep = actuators.actuate_unchecked(cmd, state.lag, robots[..., 3], dt,
-                                                    scenario.actuator)
-    new_robots = integrators.integrate(dynamics.reduced_derivative_unchecked, robots, applied,
-                                       dt, scenario.vehicle, method=scenario.integrator,
-                                       substeps=scenario.substeps)
-    new_robots = actuators.clamp_steering_unchecked(new_robots, scenario.actuator.phi_max)
     t_new = (state.step_count + 1) * dt
-    # Switching: decided on the signal at the pre-step state.
     if control_info is not None:
         signal = _scalar(control_info.obstacle_force_sum, batched)
     else:
@@ -673,8 +746,6 @@ def step(state: WorldState, command, scenario: Scenario,
     new_mode = sw.mode if batched else int(sw.mode)
     blend_offset = state.blend_offset
     if np.any(changed):
-        # Re-anchor the slots (as they are at t + dt under the old formation) on the new
-        # predecessors, so that the slots are continuous across the switch.
         old_slot = _slot_targets(c, new_robots, state.mode, state.blend_offset,
                                  state.blend_elapsed + dt * rate)[0]
         pi = np.maximum(c.tables.predecessor[new_mode], 0)
@@ -682,49 +753,101 @@ def step(state: WorldState, command, scenario: Scenario,
         blend_offset[..., 0, :] = 0.0
         if batched:
             blend_offset = np.where(changed[:, None, None], blend_offset, state.blend_offset)
-    obs_pos, obs_vel = _obstacles_at(c, state, t_new)
-    new_state = WorldState(
-        t=t_new, step_count=state.step_count + 1, robots=new_robots, lag=lag,
-        command=cmd.copy(), applied=applied,
+    switched = new_mode != state.mode
+    return SwitchDecision(new_mode, _scalar(sw.mode_time, batched), blend_offset,
+                          _scalar(sw.blend_elapsed, batched), signal,
+                          switched if batched else bool(switched))
+
+
+def advance(state: WorldState, command, scenario: Scenario,
+            control_info: ControlInfo | None = None, *,
+            constants: ScenarioConstants | None = None) -> Transition:
+    """Phases 1-4 of :func:`step` (actuate, integrate, move obstacles, switch) and the
+    neighbour pairs of the new state, as a :class:`Transition`; :func:`report` is phase 5."""
+    c = _constants(scenario, constants)
+    act = actuate(state, command, scenario)
+    new_robots = integrate(state.robots, act.applied, scenario)
+    t_new = (state.step_count + 1) * scenario.dt
+    obs_pos, obs_vel = move_obstacles(state, t_new, scenario, constants=c)
+    dec = switch(state, new_robots, scenario, control_info, constants=c)
+    after = WorldState(
+        t=t_new, step_count=state.step_count + 1, robots=new_robots, lag=act.lag,
+        command=act.command.copy(), applied=act.applied,
         obstacle_positions=obs_pos, obstacle_velocities=obs_vel,
         obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
         obstacle_path=state.obstacle_path,
-        mode=new_mode, mode_time=_scalar(sw.mode_time, batched), blend_offset=blend_offset,
-        blend_elapsed=_scalar(sw.blend_elapsed, batched), switch_signal=signal,
+        mode=dec.mode, mode_time=dec.mode_time, blend_offset=dec.blend_offset,
+        blend_elapsed=dec.blend_elapsed, switch_signal=dec.signal,
     )
-    # Reports at the new state.
-    pos = new_robots[..., :2]
+    return Transition(state, after, act, dec, _pairs_for(c, new_robots, None))
+
+
+def report(transition: Transition, scenario: Scenario, *,
+           constants: ScenarioConstants | None = None) -> StepInfo:
+    """Phase 5 of :func:`step`: the :class:`StepInfo` of ``transition``, evaluated at the new
+    state (contacts, obstacle clearance, slots and formation error; the actuator flags and
+    the switch decision of the earlier phases)."""
+    c = _constants(scenario, constants)
+    new_state, act, dec = transition.after, transition.actuation, transition.decision
+    pos = new_state.robots[..., :2]
     veh = scenario.vehicle
     fp = c.preset.field
-    pairs = _pairs_for(c, new_robots, None)
-    overlap, near = geometry.robot_contacts(pos, new_robots[..., 2], veh.length, veh.width,
-                                            pairs)
-    clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
+    pairs = transition.neighbors
+    overlap, near = geometry.robot_contacts(pos, new_state.robots[..., 2], veh.length,
+                                            veh.width, pairs)
+    clear = geometry.nearest_obstacle_clearance(pos, new_state.obstacle_positions,
+                                                new_state.obstacle_radii)
     too_close = near < fp.R_R
     obs_hit = clear < fp.R_o
     slot = formation_slots(new_state, scenario, constants=c)
     ferr = np.hypot(pos[..., 0] - slot[..., 0], pos[..., 1] - slot[..., 1])
-    switched = new_mode != state.mode
-    info = StepInfo(
-        command=cmd, applied=applied, saturated=rep.saturated, lagged=rep.lagged,
+    rep = act.report
+    return StepInfo(
+        command=act.command, applied=act.applied, saturated=rep.saturated, lagged=rep.lagged,
         steering_limited=rep.steering_limited, body_overlap=overlap, too_close=too_close,
         obstacle_collision=obs_hit, collision=overlap | too_close | obs_hit,
         nearest_robot_distance=near, nearest_obstacle_clearance=clear, formation_error=ferr,
-        slot=slot, mode=new_mode, switched=switched if batched else bool(switched),
-        switch_signal=signal, neighbors=pairs,
+        slot=slot, mode=dec.mode, switched=dec.switched, switch_signal=dec.signal,
+        neighbors=pairs,
     )
-    return new_state, info
+
+
+def step(state: WorldState, command, scenario: Scenario,
+         control_info: ControlInfo | None = None, *,
+         constants: ScenarioConstants | None = None) -> tuple[WorldState, StepInfo]:
+    """Advance one ``scenario.dt``: the phases :func:`actuate`, :func:`integrate`,
+    :func:`move_obstacles`, :func:`switch` (together :func:`advance`) and :func:`report`.
+
+    Args:
+        state: the current state.
+        command: ``(N, 2)`` [tau1 N, tau2 rad/s] before the actuators (any policy's).
+        scenario: the scenario ``state`` was reset with.
+        control_info: the :class:`ControlInfo` of ``scripted_command`` at ``state``, if at hand;
+            its switching signal is reused (the same expression on the same values as
+            ``field.obstacle_signal``, so the result is bit-identical either way).
+        constants: :func:`prepare` of ``scenario``, if at hand.
+
+    The actuator chain (eq 13 saturation, eq 15 lag, exact steering limit) is applied, the input
+    held over dt with ``scenario.integrator`` (RK4 default), and phi clamped to +-phi_max
+    (``actuators.clamp_steering``, removing integrator rounding). The switching signal at ``state``
+    decides the formation at t + dt (or ``scenario.schedule`` does, when given).
+    """
+    c = _constants(scenario, constants)
+    tr = advance(state, command, scenario, control_info, constants=c)
+    return tr.after, report(tr, scenario, constants=c)
 
 
 def step_and_command(state: WorldState, command, scenario: Scenario,
                      control_info: ControlInfo | None = None, rng=None, *,
                      constants: ScenarioConstants | None = None
                      ) -> tuple[WorldState, StepInfo, np.ndarray, ControlInfo]:
-    """``step`` and then ``scripted_command`` at the new state (with the step's neighbour
-    pairs), in one call: ``new_state, sinfo = step(state, command, scenario, control_info)``
-    and ``base, cinfo = scripted_command(new_state, scenario, sinfo.neighbors, rng=rng)``.
-    Returns ``(new_state, sinfo, base, cinfo)``."""
+    """``step`` and then ``scripted_command`` at the new state, in one call: the
+    :class:`Transition` of :func:`advance` gives the :func:`report` and the controller the same
+    neighbour pairs of the new state (``new_state, sinfo = step(state, command, scenario,
+    control_info)`` and ``base, cinfo = scripted_command(new_state, scenario, sinfo.neighbors,
+    rng=rng)``, bit for bit). Returns ``(new_state, sinfo, base, cinfo)``."""
     c = _constants(scenario, constants)
-    new_state, sinfo = step(state, command, scenario, control_info, constants=c)
-    base, cinfo = scripted_command(new_state, scenario, sinfo.neighbors, rng, constants=c)
-    return new_state, sinfo, base, cinfo
+    tr = advance(state, command, scenario, control_info, constants=c)
+    sinfo = report(tr, scenario, constants=c)
+    base, cinfo = scripted_command(tr.after, scenario, tr.neighbors, rng, constants=c)
+    return tr.after, sinfo, base, cinfo

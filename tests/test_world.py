@@ -170,6 +170,58 @@ def test_step_and_command_equals_step_then_scripted_command(batch, noise):
         cmd = cmd_a
 
 
+@pytest.mark.parametrize("batch", [False, True])
+def test_step_is_its_five_phases_composed(batch):
+    """actuate -> integrate -> move_obstacles -> switch (one WorldState) -> report gives what
+    step gives, bit for bit, over a run that saturates the actuators and switches formation."""
+    from carformation_env import batched
+
+    sc = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1), duration=16.0)
+    if batch:
+        st = batched.stack([world.reset(sc, np.random.default_rng(s)) for s in (1, 2)])
+    else:
+        st = world.reset(sc, np.random.default_rng(1))
+    drive = np.random.default_rng(0)
+    saturated = switched = False
+    for k in range(int(sc.duration / sc.dt)):
+        cmd, ci = world.scripted_command(st, sc)
+        if k % 5 == 0:  # now and then beyond the actuator limits
+            cmd = cmd * (1.0 + drive.uniform(0.0, 3.0, cmd.shape))
+        ci = ci if k % 2 else None  # the switch phase with and without the controller's signal
+        new, si = world.step(st, cmd, sc, ci)
+        act = world.actuate(st, cmd, sc)
+        robots = world.integrate(st.robots, act.applied, sc)
+        t = (st.step_count + 1) * sc.dt
+        pos, vel = world.move_obstacles(st, t, sc)
+        dec = world.switch(st, robots, sc, ci)
+        after = world.WorldState(
+            t=t, step_count=st.step_count + 1, robots=robots, lag=act.lag,
+            command=act.command, applied=act.applied, obstacle_positions=pos,
+            obstacle_velocities=vel, obstacle_radii=st.obstacle_radii,
+            obstacle_origin=st.obstacle_origin, obstacle_path=st.obstacle_path, mode=dec.mode,
+            mode_time=dec.mode_time, blend_offset=dec.blend_offset,
+            blend_elapsed=dec.blend_elapsed, switch_signal=dec.signal)
+        assert _same(tuple(after), tuple(new))
+        tr = world.Transition(st, after, act, dec, si.neighbors)
+        assert _same(tuple(world.report(tr, sc)), tuple(si))
+        assert _same(tuple(world.advance(st, cmd, sc, ci)), tuple(tr))
+        saturated |= bool(np.any(act.report.saturated))
+        switched |= bool(np.any(dec.switched))
+        st = new
+    assert saturated and switched
+
+
+def test_actuate_phase_checks_the_command():
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    with pytest.raises(ValueError, match="shape"):
+        world.actuate(st, np.zeros((6, 2)), sc)
+    bad = np.zeros((7, 2))
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match=r"finite.*\[3\]"):
+        world.actuate(st, bad, sc)
+
+
 def test_prepared_constants_give_the_same_run_and_belong_to_their_scenario():
     sc = paper_scenario(perturbation=PerturbationSpec(0.2, 0.1), duration=5.0)
     const = world.prepare(sc)
