@@ -165,7 +165,7 @@ class LowPass(Policy):
 
     def reset_batch(self, core: Any, seeds=None) -> None:
         super().reset_batch(core, seeds)
-        self._bind(core.template)
+        self._bind(core)
 
     def act_batch(self, obs, core):
         return self.act_array(obs)

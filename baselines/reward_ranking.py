@@ -60,7 +60,7 @@ def _rollout(kw: dict[str, Any], seeds: Sequence[int], policies: Sequence[str]):
     limits = list(core.scenario.actuator.limits)
     assert list(core.config.residual_scale) == limits
     obs, _ = core.reset([EVAL_SEED_BASE + int(s) for _ in policies for s in seeds])
-    sl = core.template._layout.slices()
+    sl = dict(core.observation_layout)
     err2 = np.zeros((P * S,))
     ret = np.zeros((P * S,))
     terms = np.zeros((len(REWARD_TERMS), P * S))

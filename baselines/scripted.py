@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from carformation_env import world
+from carformation_env import compiled, world
 from carformation_env.scenario import Scenario
 
 __all__ = ["ScriptedPolicy", "rollout"]
@@ -58,18 +58,23 @@ class ScriptedPolicy:
 
 
 def rollout(scenario: Scenario, seed: int = 0, policy=None,
-            max_steps: int | None = None) -> dict[str, Any]:
+            max_steps: int | None = None, backend: str = "numpy") -> dict[str, Any]:
     """Run ``scenario`` for ``scenario.n_steps`` steps (or ``max_steps``) and log it.
 
     ``policy(state, scenario) -> (N, 2)`` defaults to :class:`ScriptedPolicy`; the controller's
     info (slots, accelerations) is always the scripted one's. Row k of every per-step array is the
     state at t_k = k dt and what was computed from it; ``collision``-type arrays are the
-    :class:`~carformation_env.world.StepInfo` of the step t_k -> t_k+1.
+    :class:`~carformation_env.world.StepInfo` of the step t_k -> t_k+1. ``backend``: the world
+    step's, ``"numpy"`` (the reference, the default here) or ``"compiled"`` (the step and the
+    scripted command at the new state in one kernel call, ``compiled.step_and_command``, as the
+    environments' default backend runs them; the sensor noise drawn in the same order).
     """
+    prep = compiled.prepare_backend(backend, scenario)
     steps = scenario.n_steps if max_steps is None else int(max_steps)
     rng = np.random.default_rng(seed)  # the run's one generator: reset, then sensor noise
     const = world.prepare(scenario)  # the scenario's constant tables, built once
     st = world.reset(scenario, rng, const)
+    scripted = None  # the compiled step's scripted command at its new state
     n, k = scenario.n_robots, st.obstacle_radii.shape[0]
     log: dict[str, Any] = {
         "t": np.zeros(steps), "robots": np.zeros((steps, n, 5)), "slot": np.zeros((steps, n, 2)),
@@ -85,7 +90,10 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         "nearest_obstacle_clearance": np.zeros((steps, n)),
     }
     for i in range(steps):
-        cmd_s, ci = world.scripted_command(st, scenario, rng=rng, constants=const)
+        if scripted is None:
+            cmd_s, ci = world.scripted_command(st, scenario, rng=rng, constants=const)
+        else:
+            cmd_s, ci = scripted
         cmd = cmd_s if policy is None else np.asarray(policy(st, scenario), dtype=np.float64)
         de, ae = world.relative_errors(st, scenario, ci.slot, constants=const)
         log["t"][i] = st.t
@@ -101,7 +109,12 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         log["angle_error"][i] = ae
         log["formation_error"][i] = np.hypot(*(st.robots[:, :2] - ci.slot).T)
         log["switch_signal"][i] = ci.obstacle_force_sum
-        st, si = world.step(st, cmd, scenario, ci if policy is None else None, constants=const)
+        if prep is None:
+            st, si = world.step(st, cmd, scenario, ci if policy is None else None,
+                                constants=const)
+        else:
+            st, si, base, cinfo = compiled.step_and_command(st, cmd, prep, ci, rng=rng)
+            scripted = (base, cinfo)
         log["applied"][i] = si.applied
         log["saturated"][i] = si.saturated
         log["steering_limited"][i] = si.steering_limited

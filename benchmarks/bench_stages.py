@@ -53,10 +53,11 @@ def calls_per_step(fn, n: int = 20) -> float:
 def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
     """ms per call of each stage at ``batch`` environments (see the module docstring)."""
     from carformation_env import integrators, world
-    from carformation_env.envs.parallel import actions_to_command, observe_world
+    from carformation_env.envs.pipeline import actions_to_command, observe_world
     from carformation_env.envs.vector import BatchedCore
 
-    core = BatchedCore(batch, n_robots=7, max_episode_steps=10**9)
+    core = BatchedCore(batch, n_robots=7, max_episode_steps=10**9, backend="numpy")
+    spec = core.env_spec
     core.reset(list(range(batch)))
     a = np.zeros((batch, core.n_agents, 2))
     for _ in range(10):  # a few steps into the run, so that the states are not the reset ones
@@ -65,15 +66,14 @@ def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
     const = world.prepare(sc)  # the scenario's constant tables, as the envs pass them
     W, ctl = core.world, core.ctl
     command = actions_to_command(core.base, core.base_used, W.robots, core.rows, a, cfg,
-                                 core._limits, core._residual_scale, sc.assumed_vehicle,
-                                 core._u_min)
+                                 spec.limits, spec.residual_scale, sc.assumed_vehicle,
+                                 spec.u_min)
     W1, sinfo = world.step(W, command, sc, ctl)
     _, ctl1 = world.scripted_command(W1, sc, sinfo.neighbors, rng=core.rngs)
-    pairs = core._pairs_ok(sinfo.neighbors)
+    pairs = None if cfg.robot_sensing_range > world.pair_radius(sc) else sinfo.neighbors
 
     def obs():
-        return observe_world(core._layout, W1, ctl1, core.base_used, core._limits, cfg,
-                             core._body_radius, pairs, history=core.history)
+        return observe_world(spec, W1, ctl1, core.base_used, pairs, history=core.history)
 
     state = np.array(W.robots)
     u = np.full(state.shape[:-1] + (2,), 0.1)

@@ -121,7 +121,7 @@ def test_noise_reproducible_per_seed_differs_across_seeds_and_leaves_global_rng_
     assert not np.array_equal(a, q) and np.abs(a - q).max() < 0.5
     # the observation's pred_* entries carry the measurement noise at reset; own speed not
     env = carformation_env.parallel_env()
-    sl = env._layout.slices()
+    sl = env.env_spec.layout.slices()
     assert not np.array_equal(a_obs[0][:, sl["pred_position"]], q_obs[0][:, sl["pred_position"]])
     assert np.array_equal(a_obs[0][:, sl["speed"]], q_obs[0][:, sl["speed"]])
 

@@ -67,6 +67,7 @@ DEFAULTS: dict[str, Any] = {
     "timesteps": 100_000,
     "n_envs": 4,
     "backend": "python",
+    "env_backend": None,
     "torch_threads": 1,
     "zero_init": True,
     "progress_bar": True,
@@ -87,9 +88,11 @@ DEFAULTS: dict[str, Any] = {
 environment k of the whole seeded seed + k. ``policy`` is the SB3 policy class name (None: the
 algorithm's default in :data:`ALGOS`); ``stagger_resets`` cuts each environment's first episode
 at a random length so rollouts are not phase-locked (``training.vec_env``);
-``critic_warmup_updates`` = K > 0 freezes the actor (policy network, action head, log-std) for
-the first K updates of an on-policy algorithm, so the value function learns the base
-controller's returns before the policy moves."""
+``env_backend`` is the environments' ``backend=`` (``"compiled"`` or ``"numpy"``; null: the
+env's default, compiled), passed to every training environment (``backend`` names the VecEnv
+kind, ``training.vec_env.BACKENDS``); ``critic_warmup_updates`` = K > 0 freezes the actor
+(policy network, action head, log-std) for the first K updates of an on-policy algorithm, so
+the value function learns the base controller's returns before the policy moves."""
 
 
 def load_config(path: str | Path | None) -> dict[str, Any]:
@@ -118,6 +121,16 @@ def _check(cfg: dict[str, Any]) -> None:
     if k and cfg["algo"] not in ON_POLICY:
         raise ValueError(f"critic_warmup_updates needs an on-policy algorithm {ON_POLICY}, "
                          f"got algo {cfg['algo']!r}")
+    if cfg["env_backend"] is not None:
+        from carformation_env import compiled
+
+        try:
+            compiled.check_backend(cfg["env_backend"])
+        except ValueError as e:
+            raise ValueError(f"env_backend: {e} (or null)") from None
+    if "backend" in (cfg["env"] or {}):
+        raise ValueError("set the environments' backend with the top-level 'env_backend' key, "
+                         "not env.backend")
     if cfg["mode"] not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {cfg['mode']!r}")
     if "action_mode" in (cfg["env"] or {}):
@@ -158,8 +171,12 @@ def _check_seed(seed: Any, n_envs: int) -> None:
 
 
 def env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Keyword arguments of ``carformation_env.parallel_env`` for this config."""
-    return {**(cfg["env"] or {}), "action_mode": cfg["mode"]}
+    """Keyword arguments of ``carformation_env.parallel_env`` for this config (with
+    ``backend=`` when ``env_backend`` is set)."""
+    kw = {**(cfg["env"] or {}), "action_mode": cfg["mode"]}
+    if cfg.get("env_backend") is not None:
+        kw["backend"] = cfg["env_backend"]
+    return kw
 
 
 def make_env(cfg: dict[str, Any], seed: int | None = None):

@@ -486,17 +486,17 @@ class BatchedVecEnv(VecEnv):
 
     # -------------------------------------------------------------- attributes / methods
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        """``getattr`` on the (shared) template ParallelEnv, once per slot asked for."""
-        value = getattr(self.core.template, attr_name)
+        """``getattr`` on the (shared) ``BatchedCore``, once per slot asked for."""
+        value = getattr(self.core, attr_name)
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        """Set an attribute on the template ParallelEnv (shared by every environment)."""
-        setattr(self.core.template, attr_name, value)
+        """Set an attribute on the ``BatchedCore`` (shared by every environment)."""
+        setattr(self.core, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        """Call a method of the template ParallelEnv once; its result for each slot."""
-        result = getattr(self.core.template, method_name)(*method_args, **method_kwargs)
+        """Call a method of the ``BatchedCore`` once; its result for each slot."""
+        result = getattr(self.core, method_name)(*method_args, **method_kwargs)
         return [result for _ in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:

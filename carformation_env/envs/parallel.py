@@ -153,202 +153,37 @@ both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=..
 from __future__ import annotations
 
 import copy
-import math
 from collections.abc import Mapping
-from types import MappingProxyType
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from carformation_env import actuators, compiled, world
-from carformation_env.control import tracking
-from carformation_env.envs import checks, rewards
-from carformation_env.envs.config import EnvConfig
-from carformation_env.envs.observations import make_layout, observe
-from carformation_env.presets import get_preset
+from carformation_env import compiled, world
+from carformation_env.envs import checks, pipeline
+from carformation_env.envs.pipeline import (
+    INFO_KEYS,
+    actions_to_command,
+    info_arrays,
+    merge_saturation,
+    observe_world,
+    push_history,
+    residual_base,
+    step_reward_terms,
+)
+from carformation_env.envs.spec import STATE_BOUND, EnvSpec, build_spec, lag_pole, make_config
 
 __all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "residual_base",
            "actions_to_command", "merge_saturation", "step_reward_terms", "lag_pole",
-           "push_history", "observe_world", "INFO_KEYS"]
+           "push_history", "observe_world", "info_arrays", "INFO_KEYS"]
 
 _TRAIL = 200
-_STATE_BOUND = 100.0
-
-INFO_KEYS: tuple[str, ...] = (
-    "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance", "collision",
-    "body_overlap", "too_close", "obstacle_collision", "base_command", "applied_command",
-    "saturated", "residual_saturated", "lagged", "steering_limited", "action_clipped",
-    "obs_clipped", "formation_mode", "time",
-    *(f"reward_{t}" for t in rewards.REWARD_TERMS))
-"""The per-agent info keys of ``step()``, in order (see *Info*)."""
 
 
 def _obstacle_array(W: world.WorldState) -> np.ndarray:
     """``(K, 3)`` [x, y, radius] of the obstacles at the state's time."""
     return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
-
-
-def residual_base(base, applied, cfg: EnvConfig, limits) -> tuple[np.ndarray, np.ndarray | None]:
-    """The command ``(..., N, 2)`` the residual is added to (``cfg.residual_base``), from the
-    scripted ``base`` and the input ``applied`` over the last step (both ``(..., N, 2)``).
-
-    Returns ``(base_used, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
-    scripted command ("saturated" and "lagcomp" bases), else None.
-
-    * "raw": the scripted command itself.
-    * "saturated": ``sat(tau_s)``, eq (13).
-    * "lagcomp": ``sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits, limits)``, the lead
-      compensation of the actuator lag with k = ``cfg.lagcomp_gain`` (``EnvConfig``).
-    """
-    kind = cfg.residual_base
-    if kind == "raw":
-        return base, None
-    lim = np.asarray(limits, dtype=np.float64)
-    sat, saturated = actuators.saturate(base, lim)
-    if kind == "saturated":
-        return sat, saturated
-    comp = np.minimum(np.maximum(cfg.lagcomp_gain * (sat - applied), -lim), lim)
-    return sat + comp, saturated
-
-
-def actions_to_command(base, base_used, robots, rows, clipped_a, cfg: EnvConfig, limits,
-                       residual_scale, vehicle, u_min: float) -> np.ndarray:
-    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
-    ``(..., A, 2)`` (rows ``rows`` of the robots) and the action mode (see *Action modes*).
-
-    In residual mode the agents' rows are ``base_used + a * residual_scale`` (``base_used`` from
-    :func:`residual_base`); every other robot (the leader, unless it is an agent) keeps the
-    scripted command ``base``."""
-    command = base.copy()
-    mode = cfg.action_mode
-    if mode == "residual":
-        command[..., rows, :] = base_used[..., rows, :] + clipped_a * residual_scale
-    elif mode == "torque":
-        command[..., rows, :] = clipped_a * limits
-    else:  # "acceleration"
-        V = clipped_a * cfg.acceleration_scale
-        command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
-                                                             u_min)
-    return command
-
-
-def merge_saturation(sinfo: world.StepInfo, saturated: np.ndarray | None) -> world.StepInfo:
-    """``sinfo`` with ``saturated`` (from :func:`residual_base`) or-ed into its flag."""
-    if saturated is None:
-        return sinfo
-    return sinfo._replace(saturated=sinfo.saturated | saturated)
-
-
-def step_reward_terms(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a, base_used,
-                      limits) -> tuple[rewards.RewardTerms, np.ndarray]:
-    """Every robot's reward terms ``(..., N)`` of one step (see *Rewards*) and the residual-caused
-    saturation flags ``(..., N)``; ``sinfo`` as the world returned it (its ``saturated`` the
-    chain's own eq (13) flag, before :func:`merge_saturation`). In torque and acceleration
-    modes the whole command is the agent's, so every saturation counts as its doing."""
-    if cfg.action_mode == "residual":
-        res_sat = rewards.residual_saturated(sinfo.saturated, base_used, limits)
-    else:
-        res_sat = sinfo.saturated
-    terms = rewards.reward_terms(cfg.rewards, sinfo.formation_error, sinfo.collision,
-                                 sinfo.body_overlap, rows, clipped_a, res_sat)
-    return terms, res_sat
-
-
-def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat,
-                terms: rewards.RewardTerms, n_clipped, mode, t) -> dict[str, np.ndarray]:
-    """Every :data:`INFO_KEYS` entry as an array over all robots, ``(..., N)`` or ``(..., N, 2)``
-    (``sinfo`` after :func:`merge_saturation`; ``n_clipped``, ``mode`` and ``t`` per
-    environment, broadcast to its robots; ``formation_mode`` the mode index). The ParallelEnv
-    and ``BatchedCore`` pick the agents' rows of the same arrays."""
-    shape = sinfo.formation_error.shape
-    per_env = {k: np.broadcast_to(np.asarray(v)[..., None], shape)
-               for k, v in (("obs_clipped", n_clipped), ("formation_mode", mode), ("time", t))}
-    out = {
-        "formation_error": sinfo.formation_error,
-        "nearest_robot_distance": sinfo.nearest_robot_distance,
-        "nearest_obstacle_clearance": sinfo.nearest_obstacle_clearance,
-        "collision": sinfo.collision,
-        "body_overlap": sinfo.body_overlap,
-        "too_close": sinfo.too_close,
-        "obstacle_collision": sinfo.obstacle_collision,
-        "base_command": base_cmd,
-        "applied_command": sinfo.applied,
-        "saturated": sinfo.saturated,
-        "residual_saturated": res_sat,
-        "lagged": sinfo.lagged,
-        "steering_limited": sinfo.steering_limited,
-        "action_clipped": action_clipped,
-        **per_env,
-    }
-    for name, v in zip(rewards.REWARD_TERMS, terms, strict=True):
-        out[f"reward_{name}"] = v
-    return out
-
-
-def lag_pole(sc) -> float:
-    """a = exp(-dt / tau_f) of the scenario's actuator lag (0 without lag): the ``plant``
-    observation entry."""
-    act = sc.actuator
-    if act.lag_mode == "none" or act.lag_time_constant == 0.0:
-        return 0.0
-    return math.exp(-sc.dt / act.lag_time_constant)
-
-
-def push_history(history: np.ndarray | None, W: world.WorldState, limits) -> np.ndarray | None:
-    """The ``history`` entry's buffer ``(..., N, H, 4)`` after a step from ``W``: the lag input
-    and applied input over the step before (divided by the limits) in front, the oldest out."""
-    if history is None:
-        return None
-    new = np.empty_like(history)
-    new[..., 1:, :] = history[..., :-1, :]
-    new[..., 0, :2] = W.lag.previous_input / limits
-    new[..., 0, 2:] = W.applied / limits
-    return new
-
-
-def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base_used, limits,
-                  cfg: EnvConfig, body_radius: float, pairs=None, history=None):
-    """Every robot's observation ``(..., N, D)`` float32 and the clipped-entry count.
-
-    ``base_used`` is :func:`residual_base`'s command (observed in residual mode, divided by the
-    limits); ``history`` the buffer of :func:`push_history` (with ``history_length`` > 0).
-    With sensor noise the ``pred_*`` entries are the controller's noisy measurement of the
-    predecessor (``ctl.measured_predecessor``); otherwise they come from the exact state."""
-    base_norm = base_used / limits if layout.base_command else None
-    # Without noise the measurement is the exact predecessor state (the same gathers the
-    # observation would make), so it is passed either way.
-    meas = ctl.measured_predecessor
-    obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
-    return observe(
-        layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
-        obstacles, W.obstacle_velocities, W.mode, body_radius=body_radius,
-        wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
-        robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
-        velocity=ctl.velocity, measured_predecessor=meas,
-        lag_input_norm=W.lag.previous_input / limits, acceleration=ctl.acceleration,
-        plant=lag_pole(cfg.scenario), history=history)
-
-
-def make_config(config: Any = None, **kwargs: Any) -> EnvConfig:
-    """An :class:`EnvConfig` from an EnvConfig, mapping or file path, updated by ``kwargs``."""
-    if config is None:
-        return EnvConfig.from_kwargs(**kwargs)
-    if isinstance(config, EnvConfig):
-        if not kwargs:
-            return config
-        return EnvConfig.from_dict({**config.to_dict(), **kwargs})
-    if isinstance(config, (str, bytes)) or hasattr(config, "__fspath__"):
-        from carformation_env.envs.config import load_mapping
-
-        return EnvConfig.from_dict({**load_mapping(config), **kwargs})
-    if not isinstance(config, Mapping):
-        raise ValueError(
-            f"config must be None, an EnvConfig, a mapping or a file path (or a shipped "
-            f"scenario's name), got {type(config).__name__}"
-        )
-    return EnvConfig.from_dict({**dict(config), **kwargs})
 
 
 class CarFormationParallelEnv(ParallelEnv):
@@ -373,50 +208,27 @@ class CarFormationParallelEnv(ParallelEnv):
 
             check_display()
         self.render_mode = render_mode
-        self.backend = compiled.check_backend(backend)
-        self.config = make_config(config, **kwargs)
-        cfg = self.config
-        checks.check_config(cfg)
-        sc = cfg.scenario
-        self.scenario = sc
-        self._constants = world.prepare(sc)  # the scenario's constant tables, built once
-        # the world step's backend: None for numpy, else the scenario's compiled tables
-        self._prep = compiled.prepare_backend(backend, sc)
-        self.n_robots = sc.n_robots
-        first = 0 if cfg.leader_is_agent else 1
-        self._agent_rows = np.arange(first, sc.n_robots)
-        self.possible_agents = [f"robot_{i}" for i in self._agent_rows]
+        compiled.check_backend(backend)
+        spec = build_spec(make_config(config, **kwargs), backend)
+        self.env_spec: EnvSpec = spec
+        """The env's constants (agents, layout, limits, spaces, backend tables)."""
+        self.backend = spec.backend
+        self.config = spec.config
+        self.scenario = spec.scenario
+        self.n_robots = spec.n_robots
+        self.possible_agents = list(spec.agent_names)
         self.agent_name_mapping = {a: int(i) for a, i in zip(self.possible_agents,
-                                                             self._agent_rows, strict=True)}
+                                                             spec.agent_rows, strict=True)}
         self.agents: list[str] = []
-        self._mode_names = tuple(world.mode_names(sc))
-        self._layout = make_layout(cfg.n_obstacles_observed, cfg.n_robots_observed,
-                                   len(self._mode_names), cfg.action_mode == "residual",
-                                   plant=cfg.observe_plant, history=cfg.history_length)
-        self._limits = np.asarray(sc.actuator.limits, dtype=np.float64)
-        self._residual_scale = np.asarray(cfg.residual_scale, dtype=np.float64)
-        v = sc.vehicle
-        self._u_min = get_preset(sc.preset).controller.u_min
-        self._body_radius = 0.5 * float(np.hypot(v.length, v.width))
+        # one Box per agent, built once (the same object on every call)
         self._observation_spaces = {
-            a: spaces.Box(self._layout.low, self._layout.high, dtype=np.float32)
-            for a in self.possible_agents
-        }
-        self._action_spaces = {
-            a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32) for a in self.possible_agents
-        }
-        self._n_obstacles = len(sc.obstacles) + (
-            sc.random_obstacles.count if sc.random_obstacles is not None else 0)
-        state_dim = sc.n_robots * 7 + self._n_obstacles * 5 + len(self._mode_names) + 1
-        self.state_space = spaces.Box(-_STATE_BOUND, _STATE_BOUND, shape=(state_dim,),
-                                      dtype=np.float32)
+            a: spaces.Box(spec.layout.low, spec.layout.high, dtype=np.float32)
+            for a in self.possible_agents}
+        self._action_spaces = {a: spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+                               for a in self.possible_agents}
+        self.state_space = spec.state_space
         self._rng: np.random.Generator | None = None
-        self._world: world.WorldState | None = None
-        self._base: np.ndarray | None = None
-        self._base_used: np.ndarray | None = None
-        self._pre_sat: np.ndarray | None = None
-        self._history: np.ndarray | None = None
-        self._ctl: Any = None
+        self._state: pipeline.StepState | None = None
         self._steps = 0
         self._trail: np.ndarray | None = None
         self._collided: np.ndarray | None = None
@@ -443,7 +255,7 @@ class CarFormationParallelEnv(ParallelEnv):
     def observation_layout(self) -> Mapping[str, slice]:
         """The observation's entries as named slices, read-only: ``obs[layout["speed"]]``
         (names and widths from ``envs/observations.py``'s layout, in order)."""
-        return MappingProxyType(self._layout.slices())
+        return self.env_spec.observation_layout
 
     @property
     def np_random(self) -> np.random.Generator:
@@ -457,21 +269,16 @@ class CarFormationParallelEnv(ParallelEnv):
         seed = checks.validate_seed(seed)
         if seed is not None or self._rng is None:
             self._rng = np.random.default_rng(seed)
-        self._world = world.reset(self.scenario, self._rng, self._constants)
+        spec = self.env_spec
+        W = world.reset(self.scenario, self._rng, spec.constants)
+        self._state, obs, n_clipped = pipeline.reset(spec, W, self._rng)
         self._steps = 0
         self._collided = np.zeros(self.n_robots, dtype=bool)
         self.agents = list(self.possible_agents)
-        self._base, self._ctl = world.scripted_command(self._world, self.scenario,
-                                                       rng=self._rng, constants=self._constants)
-        self._base_used, self._pre_sat = residual_base(self._base, self._world.applied,
-                                                       self.config, self._limits)
-        H = self.config.history_length
-        self._history = np.zeros((self.n_robots, H, 4)) if H else None
         if self.render_mode is not None:
-            self._trail = np.repeat(self._world.robots[None, :, :2], 1, axis=0)
-        obs, n_clipped = self._observe()
-        infos = {a: {"formation_mode": self._mode_names[self._world.mode],
-                     "obs_clipped": n_clipped} for a in self.agents}
+            self._trail = W.robots[None, :, :2].copy()
+        mode = spec.mode_names[W.mode]
+        infos = {a: {"formation_mode": mode, "obs_clipped": n_clipped} for a in self.agents}
         return self._split(obs), infos
 
     def _check_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -480,84 +287,64 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"actions must be a dict mapping agent names to arrays of shape (2,), "
                 f"got {type(actions).__name__}"
             )
-        keys = set(actions)
-        live = set(self.agents)
-        if keys != live:
-            missing = sorted(live - keys)
-            unknown = sorted(keys - live)
+        live = self.agents
+        if len(actions) != len(live) or not all(k in actions for k in live):
+            keys = set(actions)
+            missing = sorted(set(live) - keys)
+            unknown = sorted(keys - set(live))
             raise ValueError(
                 f"actions must have exactly one entry per live agent; missing: {missing}, "
                 f"unknown or not live: {unknown}; live agents: {self.agents}"
             )
-        if self._rows_of is not self.agents or self._live_rows.size != len(self.agents):
-            self._rows_of = self.agents
-            self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in self.agents),
-                                          dtype=np.int64, count=len(self.agents))
-        rows = self._live_rows
-        checks.check_action_dtypes(self.agents, [actions[k] for k in self.agents])
+        if self._rows_of is not live or self._live_rows.size != len(live):
+            self._rows_of = live
+            self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in live),
+                                          dtype=np.int64, count=len(live))
+        values = [actions[k] for k in live]
+        checks.check_action_dtypes(live, values)
         try:
-            a = np.asarray([actions[k] for k in self.agents], dtype=np.float64)
+            a = np.asarray(values, dtype=np.float64)
         except (ValueError, TypeError):
             a = None
-        if a is None or a.shape != (len(self.agents), 2):
-            shapes = {k: np.shape(actions[k]) for k in self.agents}
+        if a is None or a.shape != (len(live), 2):
+            shapes = {k: np.shape(actions[k]) for k in live}
             bad = {k: v for k, v in shapes.items() if v != (2,)}
             raise ValueError(
                 f"each action must be a float array of shape (2,); wrong for {bad or shapes}"
             )
         if not np.isfinite(a).all():
-            bad = [k for k in self.agents if not np.isfinite(np.asarray(actions[k])).all()]
+            bad = [k for k in live if not np.isfinite(np.asarray(actions[k])).all()]
             raise ValueError(f"actions must be finite (no NaN or inf); non-finite for {bad}")
-        return rows, a
+        return self._live_rows, a
 
     def step(self, actions: dict[str, Any]):
-        if self._world is None:
+        if self._state is None:
             raise RuntimeError("call reset() before step()")
         if not self.agents:
             raise RuntimeError("the episode is over (no live agents): call reset()")
         rows, a = self._check_actions(actions)
-        clipped_a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip(a, -1, 1), unwrapped
-        action_clipped = np.any(clipped_a != a, axis=1)
         cfg = self.config
-        base_cmd, base_used, pre_sat = self._base, self._base_used, self._pre_sat
-        command = actions_to_command(base_cmd, base_used, self._world.robots, rows, clipped_a,
-                                     cfg, self._limits, self._residual_scale,
-                                     self.scenario.assumed_vehicle, self._u_min)
-        self._history = push_history(self._history, self._world, self._limits)
-        # world.step, then world.scripted_command at the new state, by the numpy core or the
-        # compiled one (``backend``).
-        self._world, sinfo, self._base, self._ctl = compiled.step_world(
-            self._world, command, self.scenario, self._prep, self._ctl, rng=self._rng,
-            constants=self._constants)
-        terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
-                                           self._limits)
-        sinfo = merge_saturation(sinfo, pre_sat)
-        self._base_used, self._pre_sat = residual_base(self._base, self._world.applied, cfg,
-                                                       self._limits)
+        # the whole step (actions, world, rewards, observations, infos) by the backend
+        self._state, out = pipeline.step(self.env_spec, self._state, a, rows, self._rng)
+        W = self._state.world
         self._steps += 1
-        self._collided = sinfo.collision
+        self._collided = out.collision
         if self._trail is not None:
-            self._trail = np.concatenate((self._trail[-(_TRAIL - 1):],
-                                          self._world.robots[None, :, :2]))
-        obs, n_clipped = self._observe(sinfo.neighbors)
-
-        reward_all = terms.total
+            self._trail = np.concatenate((self._trail[-(_TRAIL - 1):], W.robots[None, :, :2]))
         truncate = self._steps >= cfg.episode_steps
-        terminated_rows = sinfo.collision if cfg.terminate_on_collision else np.zeros(
-            self.n_robots, dtype=bool)
         live = self.agents
-        clipped_by_row = np.zeros(self.n_robots, dtype=bool)
-        clipped_by_row[rows] = action_clipped
-        arrays = info_arrays(sinfo, base_cmd, clipped_by_row, res_sat, terms, n_clipped,
-                             self._world.mode, self._world.t)
         # Per-agent dicts from whole-array conversions (tolist, one fancy index per key);
         # ``rows`` are the live agents' robot rows, in ``self.agents`` order.
-        cols = {k: (v[rows] if v.ndim == 2 else v[rows].tolist()) for k, v in arrays.items()}
-        cols["formation_mode"] = [self._mode_names[m] for m in cols["formation_mode"]]
+        cols = {k: (v[rows] if v.ndim == 2 else v[rows].tolist()) for k, v in out.infos.items()}
+        names = self.env_spec.mode_names
+        cols["formation_mode"] = [names[m] for m in cols["formation_mode"]]
         info_d = {agent: {k: cols[k][j] for k in INFO_KEYS} for j, agent in enumerate(live)}
-        obs_d = dict(zip(live, obs[rows], strict=True))
-        rew_d = dict(zip(live, reward_all[rows].tolist(), strict=True))
-        term_l = terminated_rows[rows].tolist()
+        obs_d = dict(zip(live, out.obs[rows], strict=True))
+        rew_d = dict(zip(live, out.reward[rows].tolist(), strict=True))
+        if cfg.terminate_on_collision:
+            term_l = out.collision[rows].tolist()
+        else:
+            term_l = [False] * len(live)
         term_d = dict(zip(live, term_l, strict=True))
         trunc_d = dict.fromkeys(live, bool(truncate))
         if truncate:
@@ -569,70 +356,77 @@ class CarFormationParallelEnv(ParallelEnv):
         return obs_d, rew_d, term_d, trunc_d, info_d
 
     # ---------------------------------------------------------------- observations / state
-    def _observe(self, pairs=None) -> tuple[np.ndarray, int]:
-        return observe_world(self._layout, self._world, self._ctl, self._base_used,
-                             self._limits, self.config, self._body_radius, self._pairs_ok(pairs),
-                             history=self._history)
-
-    def _pairs_ok(self, pairs):
-        """The world's neighbour pairs, if they cover the observations' robot sensing range."""
-        if pairs is None or self.config.robot_sensing_range > world.pair_radius(self.scenario):
-            return None
-        return pairs
-
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         return {a: obs[self.agent_name_mapping[a]] for a in self.agents}
+
+    @property
+    def _world(self) -> world.WorldState | None:
+        """The world of the step state (settable: tests and tools move robots)."""
+        return None if self._state is None else self._state.world
+
+    @_world.setter
+    def _world(self, W: world.WorldState) -> None:
+        self._state = self._state._replace(world=W)
+
+    @property
+    def _ctl(self) -> world.ControlInfo | None:
+        return None if self._state is None else self._state.ctl
+
+    @property
+    def _base(self) -> np.ndarray | None:
+        return None if self._state is None else self._state.base
 
     @property
     def world_state(self) -> world.WorldState:
         """The current :class:`~carformation_env.world.WorldState` (read it, do not modify it):
         every robot's reduced state, the leader included, obstacles and the formation mode; for
         scripted policies, evaluation and plots."""
-        if self._world is None:
+        if self._state is None:
             raise RuntimeError("call reset() before reading world_state")
-        return self._world
+        return self._state.world
 
     @property
     def base_command(self) -> np.ndarray:
         """The scripted controller's command ``(N, 2)`` [N, rad/s] at the current state, before
         the actuators: what a zero residual applies (a copy)."""
-        if self._base is None:
+        if self._state is None:
             raise RuntimeError("call reset() before reading base_command")
-        return self._base.copy()
+        return np.array(self._state.base)
 
     @property
     def control_info(self) -> world.ControlInfo:
         """The scripted controller's :class:`~carformation_env.world.ControlInfo` at the current
         state (slots, desired accelerations, the V of eq 8, ...); read it, do not modify it."""
-        if self._ctl is None:
+        if self._state is None:
             raise RuntimeError("call reset() before reading control_info")
-        return self._ctl
+        return self._state.ctl
 
     def state(self) -> np.ndarray:
         """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
         applied tau1/tau1max... see the manual; float32 in the state_space Box."""
-        if self._world is None:
+        if self._state is None:
             raise RuntimeError("call reset() before state()")
-        W = self._world
+        W = self._state.world
         r = W.robots
         origin = r[0, :2]
         rob = np.concatenate(
             (r[:, :2] - origin, np.cos(r[:, 2:3]), np.sin(r[:, 2:3]), r[:, 3:5],
-             W.applied[:, :1] / self._limits[0]), axis=1)
+             W.applied[:, :1] / self.env_spec.limits[0]), axis=1)
         obst = _obstacle_array(W)
         obs_part = np.concatenate((obst[:, :2] - origin, obst[:, 2:3], W.obstacle_velocities),
                                   axis=1)
-        onehot = np.zeros(len(self._mode_names))
+        onehot = np.zeros(len(self.env_spec.mode_names))
         onehot[int(W.mode)] = 1.0
         s = np.concatenate((rob.ravel(), obs_part.ravel(), onehot,
                             [float(W.t) / self.scenario.duration]))
-        return np.clip(np.nan_to_num(s), -_STATE_BOUND, _STATE_BOUND).astype(np.float32)
+        return np.clip(np.nan_to_num(s), -STATE_BOUND, STATE_BOUND).astype(np.float32)
 
     # ---------------------------------------------------------------- rendering
     def _frame(self):
         from carformation_env.render import world_frame
 
-        return world_frame(self._world, self._ctl.slot, self.scenario.vehicle, self._mode_names,
+        return world_frame(self._world, self._ctl.slot, self.scenario.vehicle,
+                           self.env_spec.mode_names,
                            trails=None if self._trail is None else np.swapaxes(self._trail, 0, 1),
                            collided=self._collided)
 
@@ -644,7 +438,7 @@ class CarFormationParallelEnv(ParallelEnv):
                 "render() called without a render_mode; set render_mode='rgb_array' or 'human'"
             )
             return None
-        if self._world is None:
+        if self._state is None:
             raise RuntimeError("call reset() before render()")
         from carformation_env.render import Renderer
 

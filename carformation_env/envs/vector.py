@@ -67,22 +67,14 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from carformation_env import batched, compiled, world
-from carformation_env.envs import checks
-from carformation_env.envs.parallel import (
-    INFO_KEYS,
-    CarFormationParallelEnv,
-    actions_to_command,
-    info_arrays,
-    merge_saturation,
-    observe_world,
-    push_history,
-    residual_base,
-    step_reward_terms,
-)
+from carformation_env import batched, world
+from carformation_env.envs import checks, pipeline
+from carformation_env.envs.pipeline import INFO_KEYS
+from carformation_env.envs.spec import EnvSpec, make_spec
 from carformation_env.scenario import ObstacleSpec
 
 __all__ = ["BatchedCore", "CarFormationVectorEnv", "INFO_KEYS"]
+
 
 class BatchedCore:
     """B environments of one config on ``(B, A, ...)`` arrays (see the module docstring).
@@ -91,46 +83,61 @@ class BatchedCore:
         num_envs: B >= 1.
         config, **kwargs: as :func:`carformation_env.parallel_env` (an ``EnvConfig``, a mapping
             or a file, and/or keyword arguments; unknown keys raise ``ValueError``), including
-            ``backend="numpy" | "compiled"`` (the world step's; see the ParallelEnv's manual).
+            ``backend="compiled" | "numpy"`` (see the ParallelEnv's manual, *Backends*).
     """
 
     def __init__(self, num_envs: int, config: Any = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        t = CarFormationParallelEnv(config=config, **kwargs)
-        self.template = t
-        self.config = t.config
-        self.scenario = t.scenario
-        self._constants = t._constants
+        spec = make_spec(config, **kwargs)
+        self.env_spec: EnvSpec = spec
+        """The environments' constants (agents, layout, limits, spaces, backend tables)."""
+        self.config = spec.config
+        self.scenario = spec.scenario
+        self.backend = spec.backend
         self.num_envs = int(num_envs)
-        self.possible_agents = list(t.possible_agents)
-        self.n_agents = len(self.possible_agents)
+        self.n_robots = spec.n_robots
+        self.possible_agents = list(spec.agent_names)
+        self.n_agents = spec.n_agents
         # The agents' robot rows are always the contiguous range first..N-1: as a slice, every
         # per-agent output below is a view (no copy; C-ordered rows, unlike a fancy index).
-        rows = t._agent_rows
-        self.rows = slice(int(rows[0]), int(rows[-1]) + 1)
-        assert np.array_equal(np.arange(t.n_robots)[self.rows], rows)
-        self.mode_names = t._mode_names
-        self.single_observation_space = t.observation_space(self.possible_agents[0])
-        self.single_action_space = t.action_space(self.possible_agents[0])
-        self._layout = t._layout
-        self._limits = t._limits
-        self._residual_scale = t._residual_scale
-        self._u_min = t._u_min
-        self._body_radius = t._body_radius
-        self._episode_steps = self.config.episode_steps
+        self.rows = spec.rows
+        self.mode_names = spec.mode_names
+        self.single_observation_space = spec.observation_space
+        self.single_action_space = spec.action_space
         self.rngs: list[np.random.Generator | None] = [None] * self.num_envs
-        self.world: world.WorldState | None = None
-        self.base: np.ndarray | None = None
-        self.base_used: np.ndarray | None = None
-        self.pre_sat: np.ndarray | None = None
-        self.history: np.ndarray | None = None
-        self.ctl: world.ControlInfo | None = None
+        self.state: pipeline.StepState | None = None
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._pairs_ok = t._pairs_ok
-        self.backend = t.backend
-        self._prep = t._prep
+
+    @property
+    def observation_layout(self):
+        """One agent's observation entries as named slices (read-only)."""
+        return self.env_spec.observation_layout
+
+    def observation_space(self, agent: str):
+        """The agent's observation Box (one object for every agent, as ``single_...``)."""
+        self._check_agent(agent)
+        return self.single_observation_space
+
+    def action_space(self, agent: str):
+        """The agent's action Box (one object for every agent)."""
+        self._check_agent(agent)
+        return self.single_action_space
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self.possible_agents:
+            raise checks.unknown_agent(agent, self.possible_agents)
+
+    def _part(self, name: str):
+        return None if self.state is None else getattr(self.state, name)
+
+    world = property(lambda self: self._part("world"), doc="The batched ``WorldState``.")
+    ctl = property(lambda self: self._part("ctl"), doc="The batched ``ControlInfo``.")
+    base = property(lambda self: self._part("base"), doc="``(B, N, 2)`` scripted commands.")
+    base_used = property(lambda self: self._part("base_used"), doc="``(B, N, 2)`` residual base.")
+    pre_sat = property(lambda self: self._part("pre_sat"), doc="``(B, N)`` or None.")
+    history = property(lambda self: self._part("history"), doc="``(B, N, H, 4)`` or None.")
 
     # ------------------------------------------------------------------ reset
     def reset(self, seeds=None, indices=None, layouts=None) -> tuple[np.ndarray, np.ndarray]:
@@ -147,7 +154,7 @@ class BatchedCore:
             idx = np.arange(self.num_envs)
         else:
             idx = np.asarray(indices, dtype=np.intp).reshape(-1)
-            if self.world is None and idx.size != self.num_envs:
+            if self.state is None and idx.size != self.num_envs:
                 raise RuntimeError("the first reset must reset every environment")
         if seeds is None:
             seeds = [None] * idx.size
@@ -159,34 +166,20 @@ class BatchedCore:
         for b, s in zip(idx.tolist(), seeds, strict=True):
             if s is not None or self.rngs[b] is None:
                 self.rngs[b] = np.random.default_rng(s)
+        spec = self.env_spec
         scenarios = [self.scenario] * idx.size if layouts is None else self._layout_scenarios(
             layouts, idx.size)
         # a layout's scenario has its own constants (the world checks they belong to it)
-        sub = batched.stack([world.reset(sc, self.rngs[b], None if layouts else self._constants)
+        sub = batched.stack([world.reset(sc, self.rngs[b], None if layouts else spec.constants)
                              for sc, b in zip(scenarios, idx.tolist(), strict=True)])
-        base, ctl = world.scripted_command(sub, self.scenario,
-                                           rng=[self.rngs[b] for b in idx.tolist()],
-                                           constants=self._constants)
-        base_used, pre_sat = residual_base(base, sub.applied, self.config, self._limits)
-        H = self.config.history_length
-        history = np.zeros(base.shape[:-1] + (H, 4)) if H else None
-        obs, n_clipped = observe_world(self._layout, sub, ctl, base_used, self._limits,
-                                       self.config, self._body_radius, history=history)
-        if indices is None or self.world is None:
+        new, obs, n_clipped = pipeline.reset(spec, sub, [self.rngs[b] for b in idx.tolist()])
+        if indices is None or self.state is None:
             order = np.argsort(idx)
-            self.world = batched.take(sub, order) if not np.array_equal(
-                order, np.arange(idx.size)) else sub
-            self.base, self.ctl = base[order], _take_rows(ctl, order)
-            self.base_used = base_used[order]
-            self.pre_sat = None if pre_sat is None else pre_sat[order]
-            self.history = None if history is None else history[order]
+            if not np.array_equal(order, np.arange(idx.size)):
+                new = _take_state(new, order)
+            self.state = new
         else:
-            self.world = batched.set_envs(self.world, idx, sub)
-            self.base, self.base_used = _set(self.base, idx, base), _set(self.base_used, idx,
-                                                                          base_used)
-            self.pre_sat = None if pre_sat is None else _set(self.pre_sat, idx, pre_sat)
-            self.history = None if history is None else _set(self.history, idx, history)
-            self.ctl = _set_rows(self.ctl, idx, ctl)
+            self.state = _set_state(self.state, idx, new)
         self.steps[idx] = 0
         return obs[:, self.rows], n_clipped
 
@@ -213,7 +206,7 @@ class BatchedCore:
     # ------------------------------------------------------------------ step
     def step(self, actions):
         """One step of every environment; see the module docstring for the returns."""
-        if self.world is None:
+        if self.state is None:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(actions, dtype=np.float64)
         shape = (self.num_envs, self.n_agents, 2)
@@ -223,44 +216,17 @@ class BatchedCore:
                 raise ValueError(f"actions must have shape {shape}, got {np.shape(actions)}")
         if not np.isfinite(a).all():
             raise ValueError("actions must be finite (no NaN or inf)")
-        clipped_a = np.maximum(a, -1.0)  # np.clip(a, -1, 1), as min(max(a, -1), 1)
-        np.minimum(clipped_a, 1.0, out=clipped_a)
-        changed = clipped_a != a
-        action_clipped = changed[..., 0] | changed[..., 1]  # any over the two inputs
-        cfg = self.config
-        sc = self.scenario
         rows = self.rows
-        base_cmd, base_used = self.base, self.base_used
-        command = actions_to_command(base_cmd, base_used, self.world.robots, rows, clipped_a,
-                                     cfg, self._limits, self._residual_scale,
-                                     sc.assumed_vehicle, self._u_min)
-        self.history = push_history(self.history, self.world, self._limits)
-        # world.step, then world.scripted_command at the new state, by the backend of the
-        # template env (numpy or compiled).
-        self.world, sinfo, self.base, self.ctl = compiled.step_world(
-            self.world, command, sc, self._prep, self.ctl, rng=self.rngs,
-            constants=self._constants)
-        terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, base_used,
-                                           self._limits)
-        sinfo = merge_saturation(sinfo, self.pre_sat)
-        self.base_used, self.pre_sat = residual_base(self.base, self.world.applied, cfg,
-                                                     self._limits)
+        # the whole step (actions, world, rewards, observations, infos) by the backend
+        self.state, out = pipeline.step(self.env_spec, self.state, a, rows, self.rngs)
         self.steps += 1
-        obs, n_clipped = observe_world(self._layout, self.world, self.ctl, self.base_used,
-                                       self._limits, cfg, self._body_radius,
-                                       self._pairs_ok(sinfo.neighbors), history=self.history)
-        reward = terms.total[:, rows]
-        truncated = self.steps >= self._episode_steps
-        if cfg.terminate_on_collision:
-            terminated = sinfo.collision[:, rows]
+        truncated = self.steps >= self.config.episode_steps
+        if self.config.terminate_on_collision:
+            terminated = out.collision[:, rows]
         else:
             terminated = np.zeros((self.num_envs, self.n_agents), dtype=bool)
-        clipped_by_row = np.zeros(sinfo.collision.shape, dtype=bool)
-        clipped_by_row[:, rows] = action_clipped
-        arrays = info_arrays(sinfo, base_cmd, clipped_by_row, res_sat, terms, n_clipped,
-                             self.world.mode, self.world.t)
-        infos = {k: v[:, rows] for k, v in arrays.items()}
-        return obs[:, rows], reward, terminated, truncated, infos
+        infos = {k: v[:, rows] for k, v in out.infos.items()}
+        return out.obs[:, rows], out.reward[:, rows], terminated, truncated, infos
 
     def agent_info(self, infos: dict, b: int, j: int) -> dict[str, Any]:
         """The ParallelEnv-style info dict of agent ``j`` of environment ``b``."""
@@ -293,6 +259,23 @@ def _take_rows(nt, idx):
 
 def _set_rows(nt, idx, sub):
     return type(nt)(*(_set(v, idx, s) for v, s in zip(nt, sub, strict=True)))
+
+
+def _take_state(st: pipeline.StepState, order) -> pipeline.StepState:
+    """``st`` with its environments in ``order``."""
+    return pipeline.StepState(
+        batched.take(st.world, order), _take_rows(st.ctl, order), st.base[order],
+        st.base_used[order], None if st.pre_sat is None else st.pre_sat[order],
+        None if st.history is None else st.history[order])
+
+
+def _set_state(st: pipeline.StepState, idx, sub: pipeline.StepState) -> pipeline.StepState:
+    """``st`` with environments ``idx`` replaced by those of ``sub``."""
+    return pipeline.StepState(
+        batched.set_envs(st.world, idx, sub.world), _set_rows(st.ctl, idx, sub.ctl),
+        _set(st.base, idx, sub.base), _set(st.base_used, idx, sub.base_used),
+        None if sub.pre_sat is None else _set(st.pre_sat, idx, sub.pre_sat),
+        None if sub.history is None else _set(st.history, idx, sub.history))
 
 
 # ---------------------------------------------------------------------- Gymnasium VectorEnv
@@ -349,7 +332,7 @@ class CarFormationVectorEnv(VectorEnv):
     def observation_layout(self):
         """Named slices of one agent's block of a sub-environment's observation (as the
         single env's ``observation_layout``)."""
-        return self.core.template.observation_layout
+        return self.core.observation_layout
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
         B = self.num_envs
@@ -437,7 +420,7 @@ class CarFormationVectorEnv(VectorEnv):
         for b in range(self.num_envs):
             collided = None
             if self._collided is not None:
-                collided = np.zeros(core.template.n_robots, dtype=bool)
+                collided = np.zeros(core.n_robots, dtype=bool)
                 collided[core.rows] = self._collided[b]
             frames.append(self._renderer.render_rgb(world_frame(
                 core.world, core.ctl.slot, core.scenario.vehicle, core.mode_names, env=b,

@@ -29,7 +29,7 @@ def _close(a, b, where):
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL, err_msg=where)
 
 
-_CORE_STATE = ("world", "ctl", "base", "base_used", "pre_sat", "history", "rngs", "steps")
+_CORE_STATE = ("state", "rngs", "steps")  # the step state is one pipeline.StepState
 
 
 def _sync(dst, src, names):
@@ -47,8 +47,7 @@ def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
     env.reset(seed=4)
     rng = np.random.default_rng(0)
     for k in range(200):
-        _sync(env, ref, ("_world", "_ctl", "_base", "_base_used", "_pre_sat", "_history",
-                         "_rng", "_steps"))
+        _sync(env, ref, ("_state", "_rng", "_steps"))
         acts = {a: rng.uniform(-1.0, 1.0, 2) * 0.3 for a in ref.agents}
         o1, r1, te1, tr1, i1 = ref.step(acts)
         o2, r2, te2, tr2, i2 = env.step(acts)
@@ -131,3 +130,44 @@ def test_whole_paper_run_switches_at_the_same_steps():
     np.testing.assert_array_equal(np.flatnonzero(np.diff(m_com)) + 1, switches)
     np.testing.assert_allclose(e_com, e_num, rtol=1e-6, atol=1e-9)
     assert e_num[-1].max() < 0.05  # all formation errors below 5 cm at the end (spec 7)
+
+
+@pytest.mark.parametrize("kind", ["python", "batched"])
+@pytest.mark.parametrize("backend", ["numpy", "compiled"])
+def test_trainer_config_passes_env_backend_to_every_environment(kind, backend):
+    from training import train
+
+    cfg = {**train.load_config(None), "backend": kind, "env_backend": backend, "n_envs": 2,
+           "env": {"n_robots": 3, "obstacles": []}}
+    train._check(cfg)
+    venv = train.make_env(cfg, seed=0)
+    envs = venv.envs if kind == "python" else [venv.core]
+    assert [e.backend for e in envs] == [backend] * len(envs)
+
+
+@pytest.mark.parametrize("bad", [{"env_backend": "gpu"}, {"env": {"backend": "numpy"}}])
+def test_trainer_config_rejects_a_bad_env_backend(bad):
+    from training import train
+
+    with pytest.raises(ValueError, match="env_backend"):
+        train._check({**train.load_config(None), **bad})
+
+
+def test_scripted_rollout_on_the_compiled_backend_is_the_env_scripted_run():
+    """``rollout(backend="compiled")`` steps as the compiled env does (bit for bit, a zero
+    residual), and stays within the run tolerance of the numpy rollout."""
+    from baselines.scripted import rollout
+
+    env = carformation_env.parallel_env(backend="compiled", **_KW)
+    env.reset(seed=2)
+    zeros = {a: np.zeros(2) for a in env.agents}
+    robots = [env.world_state.robots.copy()]
+    for _ in range(39):
+        env.step(zeros)
+        robots.append(env.world_state.robots.copy())
+    log = rollout(env.scenario, seed=2, max_steps=40, backend="compiled")
+    np.testing.assert_array_equal(log["robots"], np.array(robots))
+    ref = rollout(env.scenario, seed=2, max_steps=40, backend="numpy")
+    np.testing.assert_allclose(log["robots"], ref["robots"], rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        rollout(env.scenario, max_steps=2, backend="jax")

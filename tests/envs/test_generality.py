@@ -112,7 +112,7 @@ def test_robot_neighbour_masks_match_world_dense_and_sparse(n):
     pos = env.world_state.robots[:, :2]
     d = np.hypot(*(pos[:, None, :] - pos[None, :, :]).transpose(2, 0, 1))
     np.fill_diagonal(d, np.inf)
-    lo = env._layout.slices()["robots"].start
+    lo = env.env_spec.layout.slices()["robots"].start
     for a in env.agents:
         i = env.agent_name_mapping[a]
         expect = min(k, int(np.sum(d[i] <= 2.0)))
@@ -182,7 +182,7 @@ def test_switching_on_tightens_at_obstacles(formations, n):
         assert not any(i["collision"] for i in info.values())
         assert max(i["formation_error"] for i in info.values()) < 0.5
         # the one-hot mode block of the observation names the info's mode
-        mode_block = obs["robot_1"][env._layout.slices()["mode"]]
+        mode_block = obs["robot_1"][env.env_spec.layout.slices()["mode"]]
         assert formations[int(np.argmax(mode_block))] == info["robot_1"]["formation_mode"]
 
     seen, _ = _mode_sequence(env, 160, check)

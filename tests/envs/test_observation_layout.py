@@ -26,7 +26,7 @@ def _check(layout, entries, size):
 def test_parallel_env_layout_names_every_entry(mode):
     env = carformation_env.parallel_env(action_mode=mode, **SMALL)
     layout = env.observation_layout
-    _check(layout, env._layout.entries, env.observation_space("robot_1").shape[0])
+    _check(layout, env.env_spec.layout.entries, env.observation_space("robot_1").shape[0])
     assert ("base_command" in layout) == (mode == "residual")
     obs, _ = env.reset(seed=0)
     o = obs["robot_1"]

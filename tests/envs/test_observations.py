@@ -78,9 +78,9 @@ def test_actuator_state_acceleration_plant_and_history_entries():
     env = carformation_env.parallel_env(observe_plant=True, history_length=2,
                                         actuator={"lag_time_constant": 0.2},
                                         perturbation={"position": 0.2})
-    sl = env._layout.slices()
-    assert [n for n, _ in env._layout.entries][-4:] == ["lag_input", "acceleration", "plant",
-                                                         "history"]
+    sl = env.env_spec.layout.slices()
+    entries = env.env_spec.layout.entries
+    assert [n for n, _ in entries][-4:] == ["lag_input", "acceleration", "plant", "history"]
     assert sl["history"].stop - sl["history"].start == 8
     obs, _ = env.reset(seed=1)
     lim = np.asarray(env.scenario.actuator.limits)

@@ -166,7 +166,7 @@ def test_observed_base_command_is_the_base_the_residual_is_added_to():
     envs = {b: carformation_env.parallel_env(residual_base=b, **kw) for b in ("raw", "saturated")}
     for e in envs.values():
         e.reset(seed=2)
-    sl = envs["raw"]._layout.slices()["base_command"]
+    sl = envs["raw"].env_spec.layout.slices()["base_command"]
     lim = np.asarray(envs["raw"].scenario.actuator.limits)
     seen_big = False
     for _ in range(400):

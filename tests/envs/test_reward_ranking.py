@@ -30,7 +30,7 @@ def test_lagcomp_from_the_observation_is_the_envs_lagcomp_base():
     ref = carformation_env.parallel_env(residual_base="lagcomp", lagcomp_gain=3.0, **kw)
     obs, _ = env.reset(seed=0)
     ref.reset(seed=0)
-    sl = env._layout.slices()
+    sl = env.env_spec.layout.slices()
     while env.agents:
         a = {k: rr.policy_actions("lagcomp:3", o, sl) for k, o in obs.items()}
         obs, *_ = env.step(a)

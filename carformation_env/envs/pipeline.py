@@ -1,0 +1,273 @@
+"""The environment step of B environments x N robots, by the numpy reference or in one
+compiled call (``EnvSpec.backend``).
+
+One step (:func:`step`), in order:
+
+1. the agents' actions clipped to [-1, 1] (and flagged), turned into the command before the
+   actuators by the action mode (:func:`actions_to_command`; residual mode on the base of
+   :func:`residual_base`);
+2. the actuator history pushed (``history_length`` > 0, :func:`push_history`);
+3. the world step and the scripted command at the new state (``world.step_and_command``);
+4. the reward terms (:func:`step_reward_terms`);
+5. the residual base at the new state (:func:`residual_base`);
+6. the observations (``envs.observations.observe``, :func:`observe_world`);
+7. every :data:`INFO_KEYS` array (:func:`info_arrays`).
+
+``backend="numpy"`` runs those functions one after the other (the readable reference);
+``backend="compiled"`` runs all of it in one numba call
+(:func:`carformation_env.compiled.pipeline.env_step`) writing into preallocated arrays, with the
+same results to the tolerance of ``tests/tolerance.py`` (``tests/envs/test_pipeline.py``). The
+sensor noise is drawn in Python from the environments' generators in the numpy order either way.
+Resets (:func:`reset`) are numpy for both backends.
+
+The ParallelEnv (a single ``(N, ...)`` world) and ``BatchedCore`` (a ``(B, N, ...)`` world)
+call the same two functions and only turn the arrays into their API's containers.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from carformation_env import actuators, compiled, world
+from carformation_env.control import tracking
+from carformation_env.envs import rewards
+from carformation_env.envs.config import EnvConfig
+from carformation_env.envs.observations import observe
+from carformation_env.envs.spec import EnvSpec
+
+__all__ = ["INFO_KEYS", "StepState", "StepOutput", "reset", "step", "residual_base",
+           "actions_to_command", "merge_saturation", "step_reward_terms", "info_arrays",
+           "push_history", "observe_world", "clip_actions"]
+
+INFO_KEYS: tuple[str, ...] = (
+    "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance", "collision",
+    "body_overlap", "too_close", "obstacle_collision", "base_command", "applied_command",
+    "saturated", "residual_saturated", "lagged", "steering_limited", "action_clipped",
+    "obs_clipped", "formation_mode", "time",
+    *(f"reward_{t}" for t in rewards.REWARD_TERMS))
+"""The per-agent info keys of ``step()``, in order (the ParallelEnv's manual, *Info*)."""
+
+
+class StepState(NamedTuple):
+    """What one step carries to the next (single ``(N, ...)`` or batched ``(B, N, ...)``)."""
+
+    world: world.WorldState
+    ctl: world.ControlInfo
+    """The scripted controller's report at ``world``."""
+    base: np.ndarray
+    """``(..., N, 2)`` the scripted command at ``world``."""
+    base_used: np.ndarray
+    """``(..., N, 2)`` the residual's base (:func:`residual_base`)."""
+    pre_sat: np.ndarray | None
+    """``(..., N)`` eq (13) scaled the scripted command (saturated and lagcomp bases), else
+    None."""
+    history: np.ndarray | None
+    """``(..., N, H, 4)`` the ``history`` entry's buffer (``history_length`` H > 0), else None."""
+
+
+class StepOutput(NamedTuple):
+    """One step's results over all robots (the envs pick the agents' rows)."""
+
+    obs: np.ndarray
+    """``(..., N, D)`` float32."""
+    n_clipped: np.ndarray | int
+    """Clipped observation entries per environment."""
+    reward: np.ndarray
+    """``(..., N)`` the sum of the reward terms."""
+    infos: dict
+    """Every :data:`INFO_KEYS` entry, ``(..., N)`` or ``(..., N, 2)``."""
+    collision: np.ndarray
+    """``(..., N)`` bool (termination with ``terminate_on_collision``)."""
+
+
+# ------------------------------------------------------------------------- the step's parts
+def residual_base(base, applied, cfg: EnvConfig, limits) -> tuple[np.ndarray, np.ndarray | None]:
+    """The command ``(..., N, 2)`` the residual is added to (``cfg.residual_base``), from the
+    scripted ``base`` and the input ``applied`` over the last step (both ``(..., N, 2)``).
+
+    Returns ``(base_used, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
+    scripted command ("saturated" and "lagcomp" bases), else None.
+
+    * "raw": the scripted command itself.
+    * "saturated": ``sat(tau_s)``, eq (13).
+    * "lagcomp": ``sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits, limits)``, the lead
+      compensation of the actuator lag with k = ``cfg.lagcomp_gain`` (``EnvConfig``).
+    """
+    kind = cfg.residual_base
+    if kind == "raw":
+        return base, None
+    lim = np.asarray(limits, dtype=np.float64)
+    sat, saturated = actuators.saturate(base, lim)
+    if kind == "saturated":
+        return sat, saturated
+    comp = np.minimum(np.maximum(cfg.lagcomp_gain * (sat - applied), -lim), lim)
+    return sat + comp, saturated
+
+
+def actions_to_command(base, base_used, robots, rows, clipped_a, cfg: EnvConfig, limits,
+                       residual_scale, vehicle, u_min: float) -> np.ndarray:
+    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
+    ``(..., A, 2)`` (rows ``rows`` of the robots) and the action mode (see *Action modes*).
+
+    In residual mode the agents' rows are ``base_used + a * residual_scale`` (``base_used`` from
+    :func:`residual_base`); every other robot (the leader, unless it is an agent) keeps the
+    scripted command ``base``."""
+    command = base.copy()
+    mode = cfg.action_mode
+    if mode == "residual":
+        command[..., rows, :] = base_used[..., rows, :] + clipped_a * residual_scale
+    elif mode == "torque":
+        command[..., rows, :] = clipped_a * limits
+    else:  # "acceleration"
+        V = clipped_a * cfg.acceleration_scale
+        command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
+                                                             u_min)
+    return command
+
+
+def merge_saturation(sinfo: world.StepInfo, saturated: np.ndarray | None) -> world.StepInfo:
+    """``sinfo`` with ``saturated`` (from :func:`residual_base`) or-ed into its flag."""
+    if saturated is None:
+        return sinfo
+    return sinfo._replace(saturated=sinfo.saturated | saturated)
+
+
+def step_reward_terms(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a, base_used,
+                      limits) -> tuple[rewards.RewardTerms, np.ndarray]:
+    """Every robot's reward terms ``(..., N)`` of one step (see *Rewards*) and the residual-caused
+    saturation flags ``(..., N)``; ``sinfo`` as the world returned it (its ``saturated`` the
+    chain's own eq (13) flag, before :func:`merge_saturation`). In torque and acceleration
+    modes the whole command is the agent's, so every saturation counts as its doing."""
+    if cfg.action_mode == "residual":
+        res_sat = rewards.residual_saturated(sinfo.saturated, base_used, limits)
+    else:
+        res_sat = sinfo.saturated
+    terms = rewards.reward_terms(cfg.rewards, sinfo.formation_error, sinfo.collision,
+                                 sinfo.body_overlap, rows, clipped_a, res_sat)
+    return terms, res_sat
+
+
+def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat,
+                terms: rewards.RewardTerms, n_clipped, mode, t) -> dict[str, np.ndarray]:
+    """Every :data:`INFO_KEYS` entry as an array over all robots, ``(..., N)`` or ``(..., N, 2)``
+    (``sinfo`` after :func:`merge_saturation`; ``n_clipped``, ``mode`` and ``t`` per
+    environment, broadcast to its robots; ``formation_mode`` the mode index). The ParallelEnv
+    and ``BatchedCore`` pick the agents' rows of the same arrays."""
+    shape = sinfo.formation_error.shape
+    per_env = {k: np.broadcast_to(np.asarray(v)[..., None], shape)
+               for k, v in (("obs_clipped", n_clipped), ("formation_mode", mode), ("time", t))}
+    out = {
+        "formation_error": sinfo.formation_error,
+        "nearest_robot_distance": sinfo.nearest_robot_distance,
+        "nearest_obstacle_clearance": sinfo.nearest_obstacle_clearance,
+        "collision": sinfo.collision,
+        "body_overlap": sinfo.body_overlap,
+        "too_close": sinfo.too_close,
+        "obstacle_collision": sinfo.obstacle_collision,
+        "base_command": base_cmd,
+        "applied_command": sinfo.applied,
+        "saturated": sinfo.saturated,
+        "residual_saturated": res_sat,
+        "lagged": sinfo.lagged,
+        "steering_limited": sinfo.steering_limited,
+        "action_clipped": action_clipped,
+        **per_env,
+    }
+    for name, v in zip(rewards.REWARD_TERMS, terms, strict=True):
+        out[f"reward_{name}"] = v
+    return out
+
+
+def push_history(history: np.ndarray | None, W: world.WorldState, limits) -> np.ndarray | None:
+    """The ``history`` entry's buffer ``(..., N, H, 4)`` after a step from ``W``: the lag input
+    and applied input over the step before (divided by the limits) in front, the oldest out."""
+    if history is None:
+        return None
+    new = np.empty_like(history)
+    new[..., 1:, :] = history[..., :-1, :]
+    new[..., 0, :2] = W.lag.previous_input / limits
+    new[..., 0, 2:] = W.applied / limits
+    return new
+
+
+def observe_world(spec: EnvSpec, W: world.WorldState, ctl: world.ControlInfo, base_used,
+                  pairs=None, history=None):
+    """Every robot's observation ``(..., N, D)`` float32 and the clipped-entry count.
+
+    ``base_used`` is :func:`residual_base`'s command (observed in residual mode, divided by the
+    limits); ``history`` the buffer of :func:`push_history` (with ``history_length`` > 0).
+    With sensor noise the ``pred_*`` entries are the controller's noisy measurement of the
+    predecessor (``ctl.measured_predecessor``); otherwise they come from the exact state.
+    ``pairs``: ``StepInfo.neighbors`` if they cover the robot sensing range."""
+    cfg, layout, limits = spec.config, spec.layout, spec.limits
+    base_norm = base_used / limits if layout.base_command else None
+    # Without noise the measurement is the exact predecessor state (the same gathers the
+    # observation would make), so it is passed either way.
+    meas = ctl.measured_predecessor
+    obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
+    return observe(
+        layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
+        obstacles, W.obstacle_velocities, W.mode, body_radius=spec.body_radius,
+        wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
+        robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
+        velocity=ctl.velocity, measured_predecessor=meas,
+        lag_input_norm=W.lag.previous_input / limits, acceleration=ctl.acceleration,
+        plant=spec.plant, history=history)
+
+
+def clip_actions(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(clip(a, -1, 1), clipped)``: actions ``(..., A, 2)`` and the flags ``(..., A)``."""
+    clipped_a = np.minimum(np.maximum(a, -1.0), 1.0)  # np.clip(a, -1, 1), unwrapped
+    changed = clipped_a != a
+    return clipped_a, changed[..., 0] | changed[..., 1]
+
+
+# ------------------------------------------------------------------------- reset and step
+def reset(spec: EnvSpec, W: world.WorldState, rng) -> tuple[StepState, np.ndarray, object]:
+    """The :class:`StepState` at a reset world ``W`` (single or batched; ``rng`` its generator,
+    a sequence of them for a batch), its observations ``(..., N, D)`` and clipped counts."""
+    cfg = spec.config
+    base, ctl = world.scripted_command(W, spec.scenario, rng=rng, constants=spec.constants)
+    base_used, pre_sat = residual_base(base, W.applied, cfg, spec.limits)
+    H = cfg.history_length
+    history = np.zeros(base.shape[:-1] + (H, 4)) if H else None
+    obs, n_clipped = observe_world(spec, W, ctl, base_used, history=history)
+    return StepState(W, ctl, base, base_used, pre_sat, history), obs, n_clipped
+
+
+def step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
+         ) -> tuple[StepState, StepOutput]:
+    """One step of every environment from ``state``: ``actions`` ``(..., A, 2)`` finite floats
+    (unclipped) of the agents at robot ``rows`` (an index array or slice into N), ``rng`` as in
+    :func:`reset`. Returns the next state and the :class:`StepOutput`."""
+    return numpy_step(spec, state, actions, rows, rng)
+
+
+def numpy_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
+               ) -> tuple[StepState, StepOutput]:
+    """:func:`step` by the numpy reference, part by part (the module docstring's order); the
+    world step by ``spec.prep``'s backend."""
+    cfg, limits = spec.config, spec.limits
+    W = state.world
+    clipped_a, action_clipped = clip_actions(actions)
+    command = actions_to_command(state.base, state.base_used, W.robots, rows, clipped_a, cfg,
+                                 limits, spec.residual_scale, spec.scenario.assumed_vehicle,
+                                 spec.u_min)
+    history = push_history(state.history, W, limits)
+    W2, sinfo, base, ctl = compiled.step_world(W, command, spec.scenario, spec.prep, state.ctl,
+                                               rng=rng, constants=spec.constants)
+    terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, state.base_used, limits)
+    sinfo = merge_saturation(sinfo, state.pre_sat)
+    base_used, pre_sat = residual_base(base, W2.applied, cfg, limits)
+    pairs = sinfo.neighbors
+    if pairs is not None and cfg.robot_sensing_range > world.pair_radius(spec.scenario):
+        pairs = None  # the world's pairs do not cover the observations' sensing range
+    obs, n_clipped = observe_world(spec, W2, ctl, base_used, pairs, history)
+    clipped_by_row = np.zeros(sinfo.collision.shape, dtype=bool)
+    clipped_by_row[..., rows] = action_clipped
+    infos = info_arrays(sinfo, state.base, clipped_by_row, res_sat, terms, n_clipped, W2.mode,
+                        W2.t)
+    out = StepOutput(obs, n_clipped, terms.total, infos, sinfo.collision)
+    return StepState(W2, ctl, base, base_used, pre_sat, history), out
