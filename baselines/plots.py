@@ -14,7 +14,8 @@ M formation modes; robot 0 is the leader)::
     saturated (T, N) bool          eq (13) scaled the command at this step
     steering_limited (T, N) bool   the steering-angle limit clipped tau2
     mode (T,) int, mode_names (M,) str   formation mode index and names
-    obstacles (T, K, 3)            circles [x m, y m, r m]
+    obstacles (T, K, 3)            centres and bounding radii [x m, y m, r m] (circles: the
+                                   radius)
     dist_error, angle_error (T, N) distance [m] / bearing [rad] error of each follower w.r.t.
                                    its predecessor (row 0, the leader, is ignored)
     formation_error (T, N)         distance to the slot [m]
@@ -22,7 +23,11 @@ M formation modes; robot 0 is the leader)::
 
 Optional keys ``tau1_max`` [N], ``tau2_max`` [rad/s], ``phi_max`` [rad] and
 ``steering_damping`` (C) override the limits drawn in figures 7 and 8; otherwise they are
-:class:`carformation_env.params.ActuatorParams`'s defaults (Table 1).
+:class:`carformation_env.params.ActuatorParams`'s defaults (Table 1). The optional obstacle
+geometry ``obstacle_kind (K,)``, ``obstacle_shape (K, 2)``, ``obstacle_angle (K,)`` (as in
+``world.WorldState``; ``baselines.scripted`` logs it) draws every obstacle that is not a circle
+as its outline (``carformation_env.obstacles.outline``); without it, every obstacle is the
+circle of its bounding radius.
 
 Usage::
 
@@ -409,13 +414,12 @@ def _fig4(log: Mapping[str, Any], path: Path, plt: Any) -> Path:
             ax.plot(obstacles[ok, k, 0], obstacles[ok, k, 1], color="0.55", lw=0.8, ls="--")
             for s in snaps:
                 if ok[s]:
-                    ox, oy, r = obstacles[s, k]
-                    ax.add_patch(Circle((ox, oy), r, fc="0.55", ec="0.3", alpha=0.35, lw=0.6))
+                    ax.add_patch(_obstacle_patch(log, k, obstacles[s, k], fc="0.55", ec="0.3",
+                                                 alpha=0.35, lw=0.6))
         else:
             i0 = int(np.flatnonzero(ok)[0])
-            ox, oy, r = obstacles[i0, k]
-            ax.add_patch(Circle((ox, oy), r, fc="0.62", ec="0.25", lw=0.9, zorder=2,
-                                hatch="////"))
+            ax.add_patch(_obstacle_patch(log, k, obstacles[i0, k], fc="0.62", ec="0.25",
+                                         lw=0.9, zorder=2, hatch="////"))
 
     # Paths, coloured by the formation mode in force.
     colors = np.array([_mode_color(int(m)) for m in mode[:-1]])
@@ -632,13 +636,44 @@ def _frames(log: Mapping[str, Any], every: int, trail_seconds: float) -> Any:
             length=float(log["length"]),
             width=float(log["width"]),
             wheelbase=float(log["wheelbase"]),
-            obstacles=log["obstacles"][k],
             slots=log["slot"][k],
             trails=np.swapaxes(robots[a:k + 1, :, :2], 0, 1),
             mode_name=_mode_name(log, int(log["mode"][k])),
             time=float(t[k]),
             leader=0,
-        )
+        )._replace(**_frame_obstacles(log, k))
+
+
+def _geometry(log: Mapping[str, Any]) -> tuple | None:
+    """The log's obstacle geometry ``(kind, shape, angle)``, or None (all circles)."""
+    if "obstacle_kind" not in log:
+        return None
+    return (np.asarray(log["obstacle_kind"]), np.asarray(log["obstacle_shape"]),
+            np.asarray(log["obstacle_angle"]))
+
+
+def _frame_obstacles(log: Mapping[str, Any], k: int) -> dict[str, Any]:
+    """The :class:`RenderFrame` obstacle fields at step k (circles and outlines)."""
+    geo = _geometry(log)
+    if geo is None:
+        return {"obstacles": log["obstacles"][k]}
+    from carformation_env.render import obstacle_drawing
+
+    circles, outlines = obstacle_drawing(log["obstacles"][k, :, :2], *geo)
+    return {"obstacles": circles, "obstacle_outlines": outlines}
+
+
+def _obstacle_patch(log: Mapping[str, Any], k: int, at, **style) -> Any:
+    """A matplotlib patch of obstacle k at ``at`` = (x, y, bounding radius): its circle, or
+    the outline polygon of another kind."""
+    from matplotlib.patches import Circle, Polygon
+
+    from carformation_env.obstacles import CIRCLE, outline
+
+    geo = _geometry(log)
+    if geo is None or int(geo[0][k]) == CIRCLE:
+        return Circle((at[0], at[1]), at[2], **style)
+    return Polygon(outline(geo[0][k], geo[1][k], geo[2][k], at[:2]), closed=True, **style)
 
 
 def _auto_meters(log: Mapping[str, Any], aspect: float) -> float:

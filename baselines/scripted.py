@@ -96,7 +96,7 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         log["command"][i] = cmd
         log["mode"][i] = st.mode
         log["obstacles"][i, :, :2] = st.obstacle_positions
-        log["obstacles"][i, :, 2] = st.obstacle_radii
+        log["obstacles"][i, :, 2] = st.obstacle_radii  # the bounding radius (a circle's r)
         log["dist_error"][i] = de
         log["angle_error"][i] = ae
         log["formation_error"][i] = np.hypot(*(st.robots[:, :2] - ci.slot).T)
@@ -118,5 +118,8 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
     log["tau2_max"] = np.float64(scenario.actuator.tau2_max)
     log["phi_max"] = np.float64(scenario.actuator.phi_max)
     log["steering_damping"] = np.float64(scenario.actuator.steering_damping)
+    log["obstacle_kind"] = st.obstacle_kind.copy()  # the geometry (fixed over the run)
+    log["obstacle_shape"] = st.obstacle_shape.copy()
+    log["obstacle_angle"] = st.obstacle_angle.copy()
     log["final_state"] = st
     return log

@@ -1,5 +1,8 @@
 """Robot bodies as oriented rectangles, and distances, as pure array functions.
 
+(Obstacles' shapes are :mod:`carformation_env.obstacles`'s: this module only reduces their
+clearance table to the nearest obstacle.)
+
 Each robot is a ``length x width`` rectangle (Table 1: d = 0.3 m, w = 0.2 m) centred on c and
 aligned with its body angle theta. Pairwise overlap uses the separating-axis theorem on the four
 edge normals of each pair, in closed form (the projection of a rectangle with half sides (a, b) on
@@ -28,12 +31,10 @@ __all__ = [
     "pair_overlap",
     "center_distances",
     "nearest_robot_distance",
-    "obstacle_clearance",
     "nearest_obstacle_clearance",
     "robot_contacts",
     "overlap_radius",
     "pair_offsets",
-    "obstacle_offsets",
 ]
 
 
@@ -178,24 +179,10 @@ def _sparse_contacts(p: np.ndarray, th: np.ndarray, length: float, width: float,
     return overlap.reshape(lead + (n,)), near.reshape(lead + (n,))
 
 
-def obstacle_offsets(positions, obstacle_positions) -> tuple[np.ndarray, np.ndarray]:
-    """``(d, D)``: p - o ``(..., N, K, 2)`` of each robot from each obstacle centre, and its
-    norm ``(..., N, K)`` [m]."""
-    p = np.asarray(positions, dtype=np.float64)
-    o = np.asarray(obstacle_positions, dtype=np.float64)
-    d = p[..., :, None, :] - o[..., None, :, :]
-    return d, np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
-
-
-def obstacle_clearance(positions, obstacle_positions, obstacle_radii) -> np.ndarray:
-    """Clearance ``(..., N, K)`` [m]: centre distance to each obstacle minus its radius."""
-    D = obstacle_offsets(positions, obstacle_positions)[1]
-    return D - np.asarray(obstacle_radii, dtype=np.float64)[..., None, :]
-
-
-def nearest_obstacle_clearance(positions, obstacle_positions, obstacle_radii) -> np.ndarray:
-    """Clearance ``(..., N)`` [m] to the nearest obstacle (inf with no obstacles)."""
-    c = obstacle_clearance(positions, obstacle_positions, obstacle_radii)
+def nearest_obstacle_clearance(clearance) -> np.ndarray:
+    """Clearance ``(..., N)`` [m] to the nearest obstacle from the clearance table ``(..., N,
+    K)`` of :func:`carformation_env.obstacles.surface` (inf with no obstacles)."""
+    c = np.asarray(clearance, dtype=np.float64)
     if c.shape[-1] == 0:
         return np.full(c.shape[:-1], np.inf)
     return c.min(-1)

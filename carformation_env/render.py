@@ -12,7 +12,10 @@ What is drawn (world frame: x right, y up, metres):
   midway between the axles), with the two rear wheels at ``-wheelbase/2`` along the body axis and
   the two front wheels at ``+wheelbase/2``, turned by the steering angle (heading theta + phi);
   the leader in orange, followers in blue, robots flagged in ``collided`` in red;
-* obstacles as filled circles of their true radius;
+* obstacles to scale: circles as filled circles of their true radius, every other kind
+  (rectangles, walls) as its filled outline polygon from the geometry seam
+  (:func:`carformation_env.obstacles.outline`; :func:`obstacle_drawing` splits a state's
+  obstacles into the two);
 * desired slots as small green crosses (the leader's, its path reference, in dark orange),
   trails as polylines (NaN points are skipped);
 * a 1 m grid, a scale bar in metres, and the formation mode and time as text (skipped if
@@ -42,7 +45,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 __all__ = ["RenderFrame", "Renderer", "INSTALL_HINT", "COLORS", "NoDisplayError",
-           "check_display", "world_frame"]
+           "check_display", "world_frame", "obstacle_drawing"]
 
 INSTALL_HINT = 'pygame is required for rendering: pip install "carformation-env[render]"'
 
@@ -85,6 +88,9 @@ class RenderFrame(NamedTuple):
     """Axle-to-axle distance l [m]."""
     obstacles: np.ndarray | None = None
     """(K, 3) circles [x, y, radius]; K may be 0."""
+    obstacle_outlines: tuple | None = None
+    """Other obstacles (rectangles, walls): a sequence of (P, 2) outline polygons [m], or
+    None."""
     slots: np.ndarray | None = None
     """(N, 2) desired positions (rows with NaN are skipped), or None."""
     trails: np.ndarray | None = None
@@ -102,6 +108,22 @@ class RenderFrame(NamedTuple):
 View = Any  # None | "follow" | (xmin, xmax, ymin, ymax)
 
 
+def obstacle_drawing(positions, kind, shape, angle) -> tuple[np.ndarray, tuple]:
+    """What to draw of K obstacles (``(K, 2)`` centres and the geometry arrays of
+    ``world.WorldState``): the circles ``(Kc, 3)`` [x, y, r] and the outline polygons
+    (:func:`carformation_env.obstacles.outline`) of every other kind."""
+    from carformation_env import obstacles
+
+    kind = np.asarray(kind).reshape(-1)
+    shape = np.asarray(shape, dtype=np.float64).reshape(-1, 2)
+    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 2)
+    circ = kind == obstacles.CIRCLE
+    circles = np.concatenate((pos[circ], shape[circ, :1]), axis=1)
+    outlines = tuple(obstacles.outline(kind[k], shape[k], np.asarray(angle).reshape(-1)[k],
+                                       pos[k]) for k in np.flatnonzero(~circ))
+    return circles, outlines
+
+
 def world_frame(state: Any, slots: np.ndarray, vehicle: Any, mode_names: Any, *,
                 env: int | None = None, trails: np.ndarray | None = None,
                 collided: np.ndarray | None = None) -> RenderFrame:
@@ -110,11 +132,12 @@ def world_frame(state: Any, slots: np.ndarray, vehicle: Any, mode_names: Any, *,
     def pick(a: Any) -> Any:
         return a if env is None else np.asarray(a)[env]
 
+    circles, outlines = obstacle_drawing(pick(state.obstacle_positions),
+                                         pick(state.obstacle_kind), pick(state.obstacle_shape),
+                                         pick(state.obstacle_angle))
     return RenderFrame(
         robots=pick(state.robots), length=vehicle.length, width=vehicle.width,
-        wheelbase=vehicle.wheelbase,
-        obstacles=np.concatenate((pick(state.obstacle_positions),
-                                  pick(state.obstacle_radii)[:, None]), axis=1),
+        wheelbase=vehicle.wheelbase, obstacles=circles, obstacle_outlines=outlines,
         slots=pick(slots), trails=trails, mode_name=mode_names[int(pick(state.mode))],
         time=float(pick(state.t)), collided=collided)
 
@@ -332,6 +355,18 @@ class Renderer:
             pg.draw.circle(surf, COLORS["obstacle_edge"], c, rad, width=max(1, rad // 12))
             if rad < 2000:
                 pg.gfxdraw.aacircle(surf, c[0], c[1], rad, COLORS["obstacle_edge"])
+        for poly in frame.obstacle_outlines or ():
+            pts = _as_array(poly, "obstacle_outlines", (2,), 2)
+            if len(pts) < 3 or not np.all(np.isfinite(pts)):
+                continue
+            px = self._to_px(pts, cx, cy, ppm)
+            mid = px.mean(axis=0)
+            if not self._on_surface(mid, float(np.abs(px - mid).max())):
+                continue  # off the picture
+            px = np.clip(px, -30000, 30000)  # (distorts only far off the picture)
+            corners = [(int(round(a)), int(round(b))) for a, b in px]
+            pg.draw.polygon(surf, COLORS["obstacle"], corners)
+            pg.draw.polygon(surf, COLORS["obstacle_edge"], corners, width=1)
         if slots is not None:
             arm = max(3, int(round(0.06 * ppm)))
             for i in range(n):

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from carformation_env import obstacles
 from carformation_env.control.formations import formation_names
 from carformation_env.control.paths import PathSpec
 from carformation_env.integrators import METHODS
@@ -101,29 +102,63 @@ def _simple_from_dict(cls, d, what):
 
 @dataclass(frozen=True)
 class ObstacleSpec:
-    """A circular obstacle: static, at constant velocity, or moving along a path."""
+    """An obstacle of one of the kinds of :mod:`carformation_env.obstacles` (a circle, or an
+    oriented rectangle, e.g. a wall): static, at constant velocity, or moving along a path (its
+    orientation stays fixed)."""
 
     position: tuple[float, float] = (0.0, 0.0)
     """[m], centre at t = 0 (ignored when ``path`` is given)."""
-    radius: float = 0.3
-    """[m], radius, > 0."""
+    radius: float | None = None
+    """[m], a circle's radius, > 0 (default 0.3); not given for other kinds."""
     velocity: tuple[float, float] = (0.0, 0.0)
     """[m/s], constant velocity (ignored when ``path`` is given)."""
     path: PathSpec | None = None
     """If given, the centre follows this path (position and velocity from it)."""
+    shape: str = "circle"
+    """The kind, one of ``obstacles.KINDS``: "circle" (``radius``) or "rectangle" (``size``,
+    ``angle``)."""
+    size: tuple[float, float] | None = None
+    """[m], a rectangle's (length, width) along its own axes, both > 0 (a wall: a long thin
+    one); not given for circles."""
+    angle: float = 0.0
+    """[rad], a rectangle's orientation: its length axis from the world's x axis (0 for
+    circles)."""
 
     def __post_init__(self) -> None:
-        _set(self, "position", _tuple("ObstacleSpec", "position", self.position, 2))
-        _set(self, "velocity", _tuple("ObstacleSpec", "velocity", self.velocity, 2))
-        _set(self, "radius", _real("ObstacleSpec", "radius", self.radius, positive=True))
+        o = "ObstacleSpec"
+        _set(self, "position", _tuple(o, "position", self.position, 2))
+        _set(self, "velocity", _tuple(o, "velocity", self.velocity, 2))
+        kind = self.shape
+        obstacles.kind_code(kind)  # ValueError naming the kinds
+        given = {"radius": self.radius is not None, "size": self.size is not None,
+                 "angle": self.angle != 0.0}
+        allowed = obstacles.PARAMETERS[kind]
+        for name, was_given in given.items():
+            if was_given and name not in allowed:
+                raise ValueError(f"{o}.{name} does not apply to a {kind} (its parameters: "
+                                 f"{list(allowed)}), got {getattr(self, name)!r}")
+        if "radius" in allowed:
+            _set(self, "radius", _real(o, "radius", 0.3 if self.radius is None else self.radius,
+                                       positive=True))
+        if "size" in allowed:
+            if self.size is None:
+                raise ValueError(f"{o}.size (length, width) [m] is required for a {kind}")
+            _set(self, "size", _tuple(o, "size", self.size, 2, positive=True))
+        _set(self, "angle", _real(o, "angle", self.angle))
         if self.path is not None and not isinstance(self.path, PathSpec):
-            raise ValueError(f"ObstacleSpec.path must be a PathSpec or None, got {self.path!r}")
+            raise ValueError(f"{o}.path must be a PathSpec or None, got {self.path!r}")
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-data dict."""
-        return {"position": list(self.position), "radius": self.radius,
-                "velocity": list(self.velocity),
-                "path": None if self.path is None else self.path.to_dict()}
+        """Plain-data dict (a circle's as before kinds existed: no ``shape`` key)."""
+        d: dict[str, Any] = {"position": list(self.position)}
+        if self.shape != "circle":
+            d["shape"] = self.shape
+        for name in obstacles.PARAMETERS[self.shape]:
+            v = getattr(self, name)
+            d[name] = list(v) if isinstance(v, tuple) else v
+        d["velocity"] = list(self.velocity)
+        d["path"] = None if self.path is None else self.path.to_dict()
+        return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ObstacleSpec:

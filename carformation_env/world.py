@@ -69,7 +69,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env import actuators, dynamics, geometry, integrators
+from carformation_env import actuators, dynamics, geometry, integrators, obstacles
 from carformation_env.control.field import field_acceleration, obstacle_signal
 from carformation_env.control.formations import (
     FormationTable,
@@ -143,7 +143,16 @@ class WorldState(NamedTuple):
     obstacle_velocities: np.ndarray
     """``(K, 2)`` [m/s], obstacle velocities at ``t``."""
     obstacle_radii: np.ndarray
-    """``(K,)`` [m], obstacle radii."""
+    """``(K,)`` [m], each obstacle's bounding radius (a circle's radius; a rectangle's half
+    diagonal: ``obstacles.bounding_radius``), for culling and plot extents; the shape itself is
+    in ``obstacle_kind``, ``obstacle_shape`` and ``obstacle_angle``."""
+    obstacle_kind: np.ndarray
+    """``(K,)`` int, each obstacle's kind, an index into ``obstacles.KINDS``."""
+    obstacle_shape: np.ndarray
+    """``(K, 2)`` [m], the kind's shape parameters (circle: (r, 0); rectangle: half length,
+    half width)."""
+    obstacle_angle: np.ndarray
+    """``(K,)`` [rad], each obstacle's (fixed) orientation (0 for circles)."""
     obstacle_origin: np.ndarray
     """``(K, 2)`` [m], centres at t = 0 of constant-velocity obstacles (centre = origin + v t)."""
     obstacle_path: np.ndarray
@@ -216,13 +225,15 @@ class StepInfo(NamedTuple):
     too_close: np.ndarray
     """``(N,)`` bool, centre distance to another robot < R_R."""
     obstacle_collision: np.ndarray
-    """``(N,)`` bool, clearance to an obstacle (centre distance - radius) < R_o."""
+    """``(N,)`` bool, the centre's clearance to an obstacle (``obstacles.surface``: the
+    distance to its boundary, negative inside) < R_o."""
     collision: np.ndarray
     """``(N,)`` bool, any of the three above."""
     nearest_robot_distance: np.ndarray
     """``(N,)`` [m], centre distance to the nearest other robot."""
     nearest_obstacle_clearance: np.ndarray
-    """``(N,)`` [m], clearance to the nearest obstacle (inf without obstacles)."""
+    """``(N,)`` [m], the centre's clearance to the nearest obstacle (``obstacles.surface``; inf
+    without obstacles)."""
     formation_error: np.ndarray
     """``(N,)`` [m], distance from each robot to its (blended) slot; the leader's to its path."""
     slot: np.ndarray
@@ -382,7 +393,8 @@ def reset(scenario: Scenario, rng: np.random.Generator,
         robots[1:, 2] += rng.uniform(-pert.heading, pert.heading, size=n - 1)
     origin = [ob.position for ob in scenario.obstacles]
     vels = [ob.velocity for ob in scenario.obstacles]
-    radii = [ob.radius for ob in scenario.obstacles]
+    kind, shape, angle = obstacles.geometry_rows(scenario.obstacles)
+    radii = [float(r) for r in obstacles.bounding_radius(kind, shape)]
     opath = [k if ob.path is not None else -1 for k, ob in enumerate(scenario.obstacles)]
     ro = scenario.random_obstacles
     if ro is not None:
@@ -404,6 +416,11 @@ def reset(scenario: Scenario, rng: np.random.Generator,
             radii.append(r)
             opath.append(-1)
     k = len(origin)
+    n_random = k - kind.shape[0]  # random obstacles are circles
+    kind = np.concatenate((kind, np.full(n_random, obstacles.CIRCLE, dtype=np.intp)))
+    shape = np.concatenate((shape, np.stack((radii[k - n_random:], np.zeros(n_random)),
+                                            axis=-1).reshape(n_random, 2)))
+    angle = np.concatenate((angle, np.zeros(n_random)))
     zero2 = np.zeros((n, 2))
     mode = c.init_mode
     proto = WorldState(
@@ -412,6 +429,7 @@ def reset(scenario: Scenario, rng: np.random.Generator,
         obstacle_positions=np.asarray(origin, dtype=np.float64).reshape(k, 2),
         obstacle_velocities=np.asarray(vels, dtype=np.float64).reshape(k, 2),
         obstacle_radii=np.asarray(radii, dtype=np.float64).reshape(k),
+        obstacle_kind=kind, obstacle_shape=shape, obstacle_angle=angle,
         obstacle_origin=np.asarray(origin, dtype=np.float64).reshape(k, 2),
         obstacle_path=np.asarray(opath, dtype=np.intp).reshape(k),
         mode=mode, mode_time=0.0, blend_offset=_world_offsets(c, robots, mode),
@@ -419,8 +437,9 @@ def reset(scenario: Scenario, rng: np.random.Generator,
         switch_signal=0.0,
     )
     pos, vel = _obstacles_at(c, proto, 0.0)
-    signal = float(obstacle_signal(robots[:, :2], pos, proto.obstacle_radii, c.preset.field))
-    return proto._replace(obstacle_positions=pos, obstacle_velocities=vel, switch_signal=signal)
+    proto = proto._replace(obstacle_positions=pos, obstacle_velocities=vel)
+    clear = obstacles.surface_of(proto, robots[:, :2]).clearance
+    return proto._replace(switch_signal=float(obstacle_signal(clear, c.preset.field)))
 
 
 def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
@@ -547,9 +566,8 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     ad[..., 0, :] = la
     # The field of eq (21), then eq (8)-(10).
     pairs = _pairs_for(c, robots, neighbors) if c.sparse_field else None
-    fr = field_acceleration(robots[..., :2], vel, state.obstacle_positions,
-                            state.obstacle_velocities, state.obstacle_radii, pre.field,
-                            veh.mass, pairs)
+    surface = obstacles.surface_of(state, robots[..., :2])
+    fr = field_acceleration(robots[..., :2], vel, surface, pre.field, veh.mass, pairs)
     total = ad + fr.acc
     command, V = tracking_command(robots, slot, vd, total, pre.controller, veh, tr, vel)
     bt = pre.switching.blend_time
@@ -659,8 +677,8 @@ def step(state: WorldState, command, scenario: Scenario,
     if control_info is not None:
         signal = _scalar(control_info.obstacle_force_sum, batched)
     else:
-        signal = _scalar(obstacle_signal(robots[..., :2], state.obstacle_positions,
-                                         state.obstacle_radii, c.preset.field), batched)
+        clear = obstacles.surface_of(state, robots[..., :2]).clearance
+        signal = _scalar(obstacle_signal(clear, c.preset.field), batched)
     forced = None
     if c.schedule_t.size:
         i = np.searchsorted(c.schedule_t, t_new + 1e-9, side="right") - 1
@@ -687,8 +705,9 @@ def step(state: WorldState, command, scenario: Scenario,
         t=t_new, step_count=state.step_count + 1, robots=new_robots, lag=lag,
         command=cmd.copy(), applied=applied,
         obstacle_positions=obs_pos, obstacle_velocities=obs_vel,
-        obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
-        obstacle_path=state.obstacle_path,
+        obstacle_radii=state.obstacle_radii, obstacle_kind=state.obstacle_kind,
+        obstacle_shape=state.obstacle_shape, obstacle_angle=state.obstacle_angle,
+        obstacle_origin=state.obstacle_origin, obstacle_path=state.obstacle_path,
         mode=new_mode, mode_time=_scalar(sw.mode_time, batched), blend_offset=blend_offset,
         blend_elapsed=_scalar(sw.blend_elapsed, batched), switch_signal=signal,
     )
@@ -699,7 +718,7 @@ def step(state: WorldState, command, scenario: Scenario,
     pairs = _pairs_for(c, new_robots, None)
     overlap, near = geometry.robot_contacts(pos, new_robots[..., 2], veh.length, veh.width,
                                             pairs)
-    clear = geometry.nearest_obstacle_clearance(pos, obs_pos, state.obstacle_radii)
+    clear = geometry.nearest_obstacle_clearance(obstacles.surface_of(new_state, pos).clearance)
     too_close = near < fp.R_R
     obs_hit = clear < fp.R_o
     slot = formation_slots(new_state, scenario, constants=c)

@@ -193,12 +193,13 @@ def _crowd(n, seed=0):
 def test_field_from_pairs_equals_dense():
     from carformation_env.control.field import field_acceleration
     from carformation_env.presets import get_preset
+    from tests.control.test_field import circles
 
     fp = get_preset("paper-calibrated").field
     pos, _, vel = _crowd(300)
-    obst = (np.array([[3.0, 3.0]]), np.zeros((1, 2)), np.array([0.4]))
-    dense = field_acceleration(pos, vel, *obst, fp, 6.0)
-    sparse = field_acceleration(pos, vel, *obst, fp, 6.0,
+    obst = circles(pos, np.array([[3.0, 3.0]]), np.zeros((1, 2)), np.array([0.4]))
+    dense = field_acceleration(pos, vel, obst, fp, 6.0)
+    sparse = field_acceleration(pos, vel, obst, fp, 6.0,
                                 pairs=world.neighbor_pairs(pos, fp.robot_cutoff))
     assert np.abs(dense.robot_acc).max() > 1.0  # the crowd pushes
     # the same per-pair terms, summed per robot in the order the pairs come

@@ -10,8 +10,8 @@ from carformation_env.geometry import (
     center_distances,
     nearest_obstacle_clearance,
     nearest_robot_distance,
-    obstacle_clearance,
 )
+from tests.control.test_field import circles
 
 L, W = 0.3, 0.2
 
@@ -62,6 +62,7 @@ def test_symmetric_and_batched():
 def test_distances_and_clearance():
     p = np.array([[0.0, 0.0], [3.0, 4.0], [0.0, 1.0]])
     assert np.allclose(nearest_robot_distance(p), [1.0, np.hypot(3, 3), 1.0])
-    c = obstacle_clearance(p, np.array([[0.0, 2.0]]), np.array([0.5]))
+    c = circles(p, np.array([[0.0, 2.0]]), np.zeros((1, 2)), np.array([0.5])).clearance
     assert np.allclose(c[:, 0], [1.5, np.hypot(3, 2) - 0.5, 0.5])
-    assert np.all(np.isinf(nearest_obstacle_clearance(p, np.zeros((0, 2)), np.zeros(0))))
+    assert np.allclose(nearest_obstacle_clearance(c), c[:, 0])
+    assert np.all(np.isinf(nearest_obstacle_clearance(np.zeros((3, 0)))))

@@ -231,8 +231,10 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
     k = radii.shape[-1]
     lag = state.lag
     rin = np.concatenate((lag.output, lag.previous_input, cmd, state.blend_offset), axis=-1)
+    ang = np.asarray(state.obstacle_angle, dtype=np.float64)[..., None]
     obs_in = np.concatenate((state.obstacle_origin, state.obstacle_velocities,
-                             np.asarray(state.obstacle_radii)[..., None]), axis=-1)
+                             np.asarray(state.obstacle_kind, dtype=np.float64)[..., None],
+                             state.obstacle_shape, np.cos(ang), np.sin(ang)), axis=-1)
     if batched:
         env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
                            state.blend_elapsed, state.switch_signal), axis=-1).astype(np.float64,
@@ -246,7 +248,7 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
     else:
         signal = np.empty(B)
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
-                  radii.reshape(B, k), signal)
+                  np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
@@ -302,8 +304,10 @@ def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bo
         t=t, step_count=step, robots=robots_out,
         lag=_LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
         applied=applied, obstacle_positions=ob[..., 0:2], obstacle_velocities=ob[..., 2:4],
-        obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
-        obstacle_path=state.obstacle_path, mode=mode, mode_time=mode_time,
+        obstacle_radii=state.obstacle_radii, obstacle_kind=state.obstacle_kind,
+        obstacle_shape=state.obstacle_shape, obstacle_angle=state.obstacle_angle,
+        obstacle_origin=state.obstacle_origin, obstacle_path=state.obstacle_path, mode=mode,
+        mode_time=mode_time,
         blend_offset=pair(K.R_OFFSET), blend_elapsed=elapsed, switch_signal=signal)
     sinfo = world.StepInfo(
         command=cmd, applied=applied, saturated=g[K.F_SAT], lagged=g[K.F_LAGGED],

@@ -197,13 +197,53 @@ def taper(gap, cutoff_gap):
 
 @njit(cache=True, error_model="numpy")
 def spring_force(dx, dy, R, gap, cutoff_gap, gain, delta):
-    """The spring of eq (21) along (dx, dy) = p_i - p_j (or p_i - o_k) at centre distance R and
-    gap R - R_eq (robots) or clearance - R_o (obstacles), inside the cut-off (erratum 21:
+    """The spring of eq (21) along (dx, dy) = p_i - p_j at centre distance R and gap R - R_eq
+    (robots), or along an obstacle's outward normal (R = 1) at the gap clearance - R_o,
+    inside the cut-off (erratum 21:
     repulsive (x_i - x_j), bounded by 1/delta, zero at the cut-off; deviation 24):
     ``(coef dx, coef dy, g)`` with g = g(gap, cutoff_gap) and coef = k g / R."""
     g = repulsion_profile(gap, cutoff_gap, delta)
     coef = gain * g / (R if R > 1e-12 else 1.0)
     return coef * dx, coef * dy, g
+
+
+# ----------------------------------------------------------------------------- obstacles
+# Obstacle kinds (``carformation_env.obstacles.KINDS``).
+OBSTACLE_CIRCLE, OBSTACLE_RECTANGLE = 0, 1
+
+
+@njit(cache=True, error_model="numpy")
+def obstacle_surface(kind, p0, p1, ca, sa, dx, dy):
+    """The geometry seam (``carformation_env.obstacles.surface``) for one point and one
+    obstacle: ``(clearance, nx, ny)``, the signed distance from the point to the boundary (< 0
+    inside) and the outward unit normal at the nearest boundary point (from the obstacle towards
+    the point). ``(dx, dy)`` = p - o, the offset from the obstacle's centre; ``ca, sa`` cos and
+    sin of its orientation; ``p0, p1`` its kind's shape parameters: circle (r, 0): clearance
+    |(x, y)| - r along (x, y) ((1, 0) at the centre); rectangle (half length a, half width b):
+    outside, the distance to clip((x, y), -(a, b), (a, b)) along the offset to it, inside, minus
+    the distance to the nearest face along its normal; (x, y) = R(-angle)(dx, dy)."""
+    x = ca * dx + sa * dy
+    y = ca * dy - sa * dx
+    if kind == OBSTACLE_RECTANGLE:
+        ex = x - min(max(x, -p0), p0)
+        ey = y - min(max(y, -p1), p1)
+        out = math.sqrt(ex * ex + ey * ey)
+        if out > 0:
+            c, nx, ny = out, ex / out, ey / out
+        else:
+            fx, fy = p0 - abs(x), p1 - abs(y)
+            if fx <= fy:
+                c, nx, ny = -fx, -1.0 if x < 0 else 1.0, 0.0
+            else:
+                c, nx, ny = -fy, 0.0, -1.0 if y < 0 else 1.0
+    else:
+        D = math.sqrt(x * x + y * y)
+        c = D - p0
+        if D > 1e-12:
+            nx, ny = x / D, y / D
+        else:
+            nx, ny = 1.0, 0.0
+    return c, ca * nx - sa * ny, sa * nx + ca * ny
 
 
 # ----------------------------------------------------------------------------- switching

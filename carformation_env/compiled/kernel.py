@@ -49,6 +49,7 @@ from carformation_env.compiled.equations import (
     lag_component,
     limit_steering,
     linearizing_command,
+    obstacle_surface,
     outer_loop,
     path_eval,
     repulsion_profile,
@@ -74,8 +75,10 @@ from carformation_env.compiled.equations import (
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
 (V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, N_ENV_IN) = range(7)
-# obs_in (B, K, 5): origin (x, y), velocity (x, y), radius; obs_out (B, K, 4): centre, velocity
-O_ORIGIN, O_VEL, O_RADIUS, N_OBS_IN = 0, 2, 4, 5
+# obs_in (B, K, 9): origin (x, y), velocity (x, y), kind, shape parameters (p0, p1), cos and
+# sin of the orientation (the geometry of ``obstacles.surface``); obs_out (B, K, 4): centre,
+# velocity
+O_ORIGIN, O_VEL, O_KIND, O_P0, O_P1, O_COS, O_SIN, N_OBS_IN = 0, 2, 4, 5, 6, 7, 8, 9
 # rf (B, N, N_RF): per robot float outputs (pairs: x, y)
 (R_LAG_OUT, R_LAG_IN, R_APPLIED, R_OFFSET, R_NEAR, R_CLEAR, R_FERR, R_RSLOT, R_SLOT, R_VD,
  R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, N_RF) = (
@@ -127,16 +130,22 @@ def actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i):
 
 # ----------------------------------------------------------------------------- phase 2
 @njit(cache=True, error_model="numpy", inline="always")
-def obstacle_signal(par, robots, obs_pos, obs_radii, b):
+def surface_at(obs_in, obs_pos, b, k, px, py):
+    """``obstacle_surface`` of obstacle k of environment b (centre ``obs_pos``) at (px, py)."""
+    return obstacle_surface(int(obs_in[b, k, O_KIND]), obs_in[b, k, O_P0], obs_in[b, k, O_P1],
+                            obs_in[b, k, O_COS], obs_in[b, k, O_SIN], px - obs_pos[b, k, 0],
+                            py - obs_pos[b, k, 1])
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def obstacle_signal(par, robots, obs_pos, obs_in, b):
     """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
     cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
     total = 0.0
     for i in range(robots.shape[1]):
         per = 0.0
         for k in range(obs_pos.shape[1]):
-            dx = robots[b, i, 0] - obs_pos[b, k, 0]
-            dy = robots[b, i, 1] - obs_pos[b, k, 1]
-            clear = math.sqrt(dx * dx + dy * dy) - obs_radii[b, k]
+            clear = surface_at(obs_in, obs_pos, b, k, robots[b, i, 0], robots[b, i, 1])[0]
             if clear < cut:
                 per += repulsion_profile(clear - R_o, cut - R_o, par[P_DELTA])
         total += per
@@ -401,21 +410,19 @@ def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
-    """Eq (21)'s obstacle term on robot i (deviation 24: clearance from the surface), the
-    nearest clearance and sum_k g (the robot's share of the switching signal)."""
+    """Eq (21)'s obstacle term on robot i (deviation 24: clearance from the surface) along each
+    obstacle's outward normal (the geometry seam, :func:`obstacle_surface`), the nearest
+    clearance and sum_k g (the robot's share of the switching signal)."""
     nearest = math.inf
     fx = fy = ws = fdx = fdy = g_sum = 0.0
     cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
     k_do = par[P_K_DO]
     for k in range(obs_out.shape[1]):
-        dx = px - obs_out[b, k, 0]
-        dy = py - obs_out[b, k, 1]
-        D = math.sqrt(dx * dx + dy * dy)
-        clear = D - obs_in[b, k, O_RADIUS]
+        clear, nx, ny = surface_at(obs_in, obs_out, b, k, px, py)
         nearest = min(nearest, clear)
         if clear < cut:
             gap = clear - R_o
-            sx, sy, g = spring_force(dx, dy, D, gap, cut - R_o, par[P_K_PO], par[P_DELTA])
+            sx, sy, g = spring_force(nx, ny, 1.0, gap, cut - R_o, par[P_K_PO], par[P_DELTA])
             fx += sx
             fy += sy
             g_sum += g
@@ -580,7 +587,7 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
 
 
 @njit(cache=True, error_model="numpy")
-def signals(par, robots, obs_pos, obs_radii, out):
+def signals(par, robots, obs_pos, obs_in, out):
     """The switching signal of every environment at ``robots`` (no ControlInfo at hand)."""
     for b in range(robots.shape[0]):
-        out[b] = obstacle_signal(par, robots, obs_pos, obs_radii, b)
+        out[b] = obstacle_signal(par, robots, obs_pos, obs_in, b)

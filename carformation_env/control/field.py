@@ -5,10 +5,16 @@ with, for every other robot j within the robot cut-off (centre distance R)::
 
     F_ij = k_p g(R - R_R, robot_cutoff - R_R) (p_i - p_j)/R + k_d w(R) (v_j - v_i)
 
-and for every obstacle k (circle of radius r_k) within the obstacle cut-off (clearance
-c = |p_i - o_k| - r_k)::
+and for every obstacle k within the obstacle cut-off, at clearance c (the signed distance from
+p_i to the obstacle's boundary) with outward unit normal n (from the obstacle towards p_i)::
 
-    F_ik = k_po g(c - R_o, obstacle_cutoff - R_o) (p_i - o_k)/|p_i - o_k| + k_do w_o(c) (v_k - v_i)
+    F_ik = k_po g(c - R_o, obstacle_cutoff - R_o) n + k_do w_o(c) (v_k - v_i)
+
+The obstacle term needs nothing but (c, n, v_k): it takes them from the geometry seam
+(:func:`carformation_env.obstacles.surface`), so it is the same for every obstacle kind. For a
+circle of radius r_k, c = |p_i - o_k| - r_k and n = (p_i - o_k)/|p_i - o_k|: the printed
+direction (x_i - x_k) of eq (21), normalised (its 1/R_k), measured from the surface (the printed
+R_k - R_o is from the centre; deviation 24).
 
 where ``g(s, s_c) = 1/max(s, delta) - 1/s_c`` for s < s_c and 0 beyond: repulsive (erratum 21:
 the printed (x_j - x_i) attracts), bounded by 1/delta near and below the equilibrium distance,
@@ -35,6 +41,7 @@ from typing import NamedTuple
 import numpy as np
 
 from carformation_env import geometry
+from carformation_env.obstacles import Surface
 from carformation_env.presets import FieldParams
 
 __all__ = ["FieldResult", "field_acceleration", "obstacle_signal", "repulsion_profile"]
@@ -100,46 +107,42 @@ def _robot_forces(p, v, pairs, params: FieldParams):
     return out.reshape(p.shape)
 
 
-def _obstacle_profile(p, obstacle_positions, obstacle_radii, params: FieldParams):
-    """``(d, D, ogap, oin, g)``, each ``(..., N, K[, 2])``: p_i - o_k and its norm, the gap
-    c - R_o to the clearance c = D - r_k, the in-range mask and the profile g of eq (21)."""
-    d, D = geometry.obstacle_offsets(p, obstacle_positions)
-    clear = D - np.asarray(obstacle_radii, dtype=np.float64)[..., None, :]
+def _obstacle_profile(clearance, params: FieldParams):
+    """``(ogap, oin, g)``, each ``(..., N, K)``: the gap c - R_o of the clearance c, the
+    in-range mask and the profile g of eq (21)."""
+    clear = np.asarray(clearance, dtype=np.float64)
     ogap = clear - params.R_o
     oin = clear < params.obstacle_cutoff
     g = np.where(oin, repulsion_profile(ogap, params.obstacle_cutoff - params.R_o,
                                         params.delta), 0.0)
-    return d, D, ogap, oin, g
+    return ogap, oin, g
 
 
-def _obstacle_forces(p, v, obstacle_positions, obstacle_velocities, obstacle_radii,
-                     params: FieldParams):
-    """Obstacle forces ``(..., N, 2)`` [N] of eq (21) and the per-robot switching signal
-    ``(..., N)`` [1/m] (the summed profile g, i.e. |spring force| / k_po)."""
-    d, D, ogap, oin, g = _obstacle_profile(p, obstacle_positions, obstacle_radii, params)
-    force = (params.k_po * g / np.where(D > 1e-12, D, 1.0))[..., None] * d
+def _obstacle_forces(v, surface: Surface, params: FieldParams):
+    """Obstacle forces ``(..., N, 2)`` [N] of eq (21) on robots of velocity ``v (..., N, 2)``
+    from the obstacles' ``surface`` at them, and the per-robot switching signal ``(..., N)``
+    [1/m] (the summed profile g, i.e. |spring force| / k_po)."""
+    ogap, oin, g = _obstacle_profile(surface.clearance, params)
+    force = (params.k_po * g)[..., None] * surface.normal
     if params.k_do > 0:
         ocut = params.obstacle_cutoff - params.R_o
         wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
-        ov = np.asarray(obstacle_velocities, dtype=np.float64)
-        force = force + wo[..., None] * (ov[..., None, :, :] - v[..., :, None, :])
+        force = force + wo[..., None] * (surface.velocity - v[..., :, None, :])
     return force.sum(-2), g.sum(-1)
 
 
-def obstacle_signal(positions, obstacle_positions, obstacle_radii, params: FieldParams):
-    """The switching signal ``(...)`` [1/m] alone: sum over robots and obstacles of |F|/k_po
-    (``field_acceleration(...).obstacle_force_sum`` on the same inputs)."""
-    p = np.asarray(positions, dtype=np.float64)
-    g = _obstacle_profile(p, obstacle_positions, obstacle_radii, params)[-1]
+def obstacle_signal(clearance, params: FieldParams):
+    """The switching signal ``(...)`` [1/m] alone, from the clearances ``(..., N, K)`` of the
+    robots from the obstacles: sum over robots and obstacles of |F|/k_po
+    (``field_acceleration(...).obstacle_force_sum`` on the same state)."""
+    g = _obstacle_profile(clearance, params)[-1]
     return g.sum(-1).sum(-1)
 
 
 def field_acceleration(
     positions,
     velocities,
-    obstacle_positions,
-    obstacle_velocities,
-    obstacle_radii,
+    obstacle_surface: Surface,
     params: FieldParams,
     mass: float,
     pairs=None,
@@ -148,8 +151,9 @@ def field_acceleration(
 
     Args:
         positions, velocities: ``(..., N, 2)`` robot centres [m] and their velocities [m/s].
-        obstacle_positions, obstacle_velocities: ``(..., K, 2)``; K may be 0.
-        obstacle_radii: ``(..., K)`` [m].
+        obstacle_surface: the obstacles seen from the robots, ``(..., N, K)`` clearances and
+            ``(..., N, K, 2)`` normals and velocities (:func:`carformation_env.obstacles.surface`
+            at ``positions``); K may be 0.
         params: field parameters.
         mass: M [kg], force to acceleration.
         pairs: None (dense: the pairs in range are found from ``(N, N)`` tables), or ordered
@@ -162,8 +166,7 @@ def field_acceleration(
     if pairs is None:
         pairs = _dense_pairs(p, params.robot_cutoff)
     f_robot = _robot_forces(p, v, pairs, params)
-    f_obs, per_robot = _obstacle_forces(p, v, obstacle_positions, obstacle_velocities,
-                                        obstacle_radii, params)
+    f_obs, per_robot = _obstacle_forces(v, obstacle_surface, params)
     ra = f_robot / mass
     oa = f_obs / mass
     return FieldResult(ra + oa, ra, oa, per_robot, per_robot.sum(-1))

@@ -116,22 +116,23 @@ def start_positions(sc: Any) -> tuple[np.ndarray, float]:
 def _check_obstacle_starts(sc: Any) -> None:
     if not sc.obstacles:
         return
+    from carformation_env import obstacles
     from carformation_env.control.paths import path_eval
 
     pos, th0 = start_positions(sc)
-    half = np.array([0.5 * sc.vehicle.length, 0.5 * sc.vehicle.width])
-    c, s = math.cos(th0), math.sin(th0)
+    kind, shape, angle = obstacles.geometry_rows(sc.obstacles)
     for k, ob in enumerate(sc.obstacles):
         centre = np.asarray(ob.position if ob.path is None else path_eval(ob.path, 0.0)[0])
-        d = centre - pos  # (N, 2), into each body frame, then to the nearest body point
-        local = np.stack((c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]), axis=1)
-        gap = np.hypot(*(local - np.clip(local, -half, half)).T)
-        hit = np.flatnonzero(gap < ob.radius)
+        hit = np.flatnonzero(obstacles.overlaps_box(kind[k], shape[k], angle[k], centre, pos,
+                                                    th0, 0.5 * sc.vehicle.length,
+                                                    0.5 * sc.vehicle.width))
         if hit.size:
             i = int(hit[0])
+            what = (f"radius {ob.radius} m" if ob.shape == "circle"
+                    else f"{ob.shape} {list(ob.size)} m at {ob.angle} rad")
             raise ValueError(
-                f"obstacles[{k}] (centre {tuple(np.round(centre, 3).tolist())}, radius "
-                f"{ob.radius} m) overlaps robot_{i}'s body at its start "
+                f"obstacles[{k}] (centre {tuple(np.round(centre, 3).tolist())}, {what}) "
+                f"overlaps robot_{i}'s body at its start "
                 f"{tuple(np.round(pos[i], 3).tolist())}"
                 + (f" (and robots {hit[1:].tolist()})" if hit.size > 1 else "")
                 + "; move the obstacle or the leader path's start")

@@ -16,11 +16,15 @@ pred_velocity       2     predecessor's velocity relative to own [m/s]          
 pred_heading        2     (cos, sin) of predecessor heading minus own heading            +-1
 slot_position       2     own slot (desired position) relative to own centre [m]         +-10
 slot_velocity       2     slot velocity relative to own velocity [m/s]                   +-5
-obstacles           6K    K nearest obstacles in range: rel. position [m], rel. velocity  +-10,
-                          [m/s], radius [m], mask (1 = present); sorted by clearance     +-5, 0..5,
+obstacles           6K    K nearest obstacles in range, from the geometry seam            +-10,
+                          (``obstacles.surface`` at the own centre): the nearest          +-5, +-5,
+                          boundary point relative to own centre [m], the obstacle's       0..1
+                          velocity relative to own [m/s], clearance c [m] (signed
+                          distance to the boundary, < 0 inside), mask (1 = present);
+                          sorted by clearance, in range if c <= obstacle_range
+robots              6K    K nearest robots in range: rel. position, rel. velocity,        +-10,
+                          body radius (half diagonal) [m], mask                          +-5, 0..5,
                                                                                          0..1
-robots              6K    K nearest robots in range: rel. position, rel. velocity,        as
-                          body radius (half diagonal) [m], mask                          obstacles
 mode                M     one-hot formation mode                                          0..1
 base_command        2     residual mode only: the command the residual is added to,      +-5
                           / limits (``residual_base``: "raw" the scripted command before
@@ -54,6 +58,7 @@ import numpy as np
 
 from carformation_env.dynamics import PHI, THETA, U, center_velocity, trig
 from carformation_env.neighbors import radius_pairs
+from carformation_env.obstacles import Surface
 
 __all__ = ["DENSE_LIMIT", "ObservationLayout", "make_layout", "observe"]
 
@@ -113,7 +118,8 @@ def make_layout(n_obstacles: int, n_robots: int, n_modes: int, base_command: boo
     add("slot_velocity", [-_VEL] * 2, [_VEL] * 2)
     row_lo = [-_POS, -_POS, -_VEL, -_VEL, 0.0, 0.0]
     row_hi = [_POS, _POS, _VEL, _VEL, _RAD, 1.0]
-    add("obstacles", row_lo * n_obstacles, row_hi * n_obstacles)
+    obstacle_lo = [-_POS, -_POS, -_VEL, -_VEL, -_RAD, 0.0]  # a clearance is < 0 inside
+    add("obstacles", obstacle_lo * n_obstacles, row_hi * n_obstacles)
     add("robots", row_lo * n_robots, row_hi * n_robots)
     add("mode", [0.0] * n_modes, [1.0] * n_modes)
     if base_command:
@@ -205,29 +211,32 @@ def _mask_rows(rows, sel_key, kk: int) -> None:
         rows[:kk] *= mask[:, None].astype(np.float32)
 
 
-def _nearest_obstacles_into(rows, obstacles, obstacle_vel, px, py, vx, vy, ct, st,
+def _nearest_obstacles_into(rows, surface: Surface, vx, vy, ct, st,
                             obstacle_range: float) -> None:
     """Rows ``(k, 6, ..., N)`` (entry-major) of the k obstacles with the smallest clearance
-    within range, sorted by clearance (stable), padded with zero rows."""
-    lead = px.shape[:-1]
-    if obstacles.shape[:-2] != lead:  # broadcasting obstacles: one table per environment
-        obstacles = np.broadcast_to(obstacles, lead + obstacles.shape[-2:])
-    if obstacle_vel.shape[:-2] != lead:
-        obstacle_vel = np.broadcast_to(obstacle_vel, lead + obstacle_vel.shape[-2:])
-    m = obstacles.shape[-2]
+    within range, sorted by clearance (stable: ties by index), padded with zero rows, from the
+    obstacles' ``surface`` at the robots' centres (``(..., N, K)``): the nearest boundary point
+    ``-c n`` and the velocity relative to the robot's, in its body frame, and the clearance c."""
+    clear = surface.clearance
+    m = clear.shape[-1]
     kk = min(rows.shape[0], m)
     rows[kk:] = 0.0
     if kk == 0:
         return
-    ox, oy, rad = obstacles[..., 0], obstacles[..., 1], obstacles[..., 2]
-    gap = np.hypot(ox[..., None, :] - px[..., :, None], oy[..., None, :] - py[..., :, None])
-    gap -= rad[..., None, :]
-    key = np.where(gap <= obstacle_range, gap, np.inf)
-    sel_key, idx = _selected_rows_into(rows, key, kk, px, py, vx, vy, ox, oy,
-                                       obstacle_vel[..., 0], obstacle_vel[..., 1], ct, st)
-    rows[:kk, 4] = np.ascontiguousarray(rad).reshape(-1).take(idx)
+    key = np.where(clear <= obstacle_range, clear, np.inf)
+    order = np.argsort(key, axis=-1, kind="stable")[..., :kk]  # (..., N, kk)
+
+    def pick(a):  # a (..., N, K) at the selected obstacles: (kk, ..., N)
+        return _front(np.take_along_axis(a, order, axis=-1))
+
+    c = pick(clear)
+    _rotate_into(rows[:kk, 0], rows[:kk, 1], -c * pick(surface.normal[..., 0]),
+                 -c * pick(surface.normal[..., 1]), ct, st)
+    _rotate_into(rows[:kk, 2], rows[:kk, 3], pick(surface.velocity[..., 0]) - vx,
+                 pick(surface.velocity[..., 1]) - vy, ct, st)
+    rows[:kk, 4] = c
     rows[:kk, 5] = 1.0
-    _mask_rows(rows, sel_key, kk)
+    _mask_rows(rows, pick(key), kk)
 
 
 def _nearest_robots_sparse(pos, vel, ct, st, body_radius, k: int, robot_range: float,
@@ -335,8 +344,7 @@ def observe(
     predecessor: np.ndarray,
     slot_pos: np.ndarray,
     slot_vel: np.ndarray,
-    obstacles: np.ndarray,
-    obstacle_vel: np.ndarray,
+    obstacle_surface: Surface,
     mode,
     *,
     body_radius: float,
@@ -361,7 +369,9 @@ def observe(
         last_applied_norm: ``(..., N, 2)`` applied commands divided by the limits.
         predecessor: ``(..., N)`` predecessor index per robot, -1 for the leader.
         slot_pos, slot_vel: ``(..., N, 2)`` desired position and velocity (world frame).
-        obstacles: ``(..., K, 3)`` [x, y, radius]; obstacle_vel ``(..., K, 2)``.
+        obstacle_surface: the K obstacles seen from the robots' centres
+            (``obstacles.surface_of(state, robots[..., :2])``: ``(..., N, K)`` clearances,
+            ``(..., N, K, 2)`` normals and velocities).
         mode: ``(...)`` formation mode index.
         pairs: optional ordered robot pairs ``(i, j)`` over the flattened ``(..., N)`` robots
             containing every pair within ``robot_range`` (e.g. ``world.StepInfo.neighbors``);
@@ -426,9 +436,7 @@ def observe(
     _rotate_into(E[i], E[i + 1], slot_vel[..., 0] - vx, slot_vel[..., 1] - vy, ct, st)
     if layout.n_obstacles:
         rows = E[sl["obstacles"]].reshape((layout.n_obstacles, 6) + lead + (n,))
-        _nearest_obstacles_into(rows, np.asarray(obstacles, dtype=np.float64),
-                                np.asarray(obstacle_vel, dtype=np.float64), px, py, vx, vy,
-                                ct, st, obstacle_range)
+        _nearest_obstacles_into(rows, obstacle_surface, vx, vy, ct, st, obstacle_range)
     if layout.n_robots:
         if n > DENSE_LIMIT:
             rows = _nearest_robots_sparse(robots[..., :2], vel, ct, st, body_radius,

@@ -162,7 +162,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from carformation_env import actuators, compiled, world
+from carformation_env import actuators, compiled, obstacles, world
 from carformation_env.control import tracking
 from carformation_env.envs import checks, rewards
 from carformation_env.envs.config import EnvConfig
@@ -175,6 +175,8 @@ __all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "residual_b
 
 _TRAIL = 200
 _STATE_BOUND = 100.0
+_OBSTACLE_STATE = 8
+"""Columns per obstacle in ``state()``."""
 
 INFO_KEYS: tuple[str, ...] = (
     "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance", "collision",
@@ -183,11 +185,6 @@ INFO_KEYS: tuple[str, ...] = (
     "obs_clipped", "formation_mode", "time",
     *(f"reward_{t}" for t in rewards.REWARD_TERMS))
 """The per-agent info keys of ``step()``, in order (see *Info*)."""
-
-
-def _obstacle_array(W: world.WorldState) -> np.ndarray:
-    """``(K, 3)`` [x, y, radius] of the obstacles at the state's time."""
-    return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
 
 
 def residual_base(base, applied, cfg: EnvConfig, limits) -> tuple[np.ndarray, np.ndarray | None]:
@@ -320,10 +317,10 @@ def observe_world(layout, W: world.WorldState, ctl: world.ControlInfo, base_used
     # Without noise the measurement is the exact predecessor state (the same gathers the
     # observation would make), so it is passed either way.
     meas = ctl.measured_predecessor
-    obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
+    surface = obstacles.surface_of(W, W.robots[..., :2]) if layout.n_obstacles else None
     return observe(
         layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
-        obstacles, W.obstacle_velocities, W.mode, body_radius=body_radius,
+        surface, W.mode, body_radius=body_radius,
         wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
         robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
         velocity=ctl.velocity, measured_predecessor=meas,
@@ -407,7 +404,8 @@ class CarFormationParallelEnv(ParallelEnv):
         }
         self._n_obstacles = len(sc.obstacles) + (
             sc.random_obstacles.count if sc.random_obstacles is not None else 0)
-        state_dim = sc.n_robots * 7 + self._n_obstacles * 5 + len(self._mode_names) + 1
+        state_dim = (sc.n_robots * 7 + self._n_obstacles * _OBSTACLE_STATE
+                     + len(self._mode_names) + 1)
         self.state_space = spaces.Box(-_STATE_BOUND, _STATE_BOUND, shape=(state_dim,),
                                       dtype=np.float32)
         self._rng: np.random.Generator | None = None
@@ -609,8 +607,11 @@ class CarFormationParallelEnv(ParallelEnv):
         return self._ctl
 
     def state(self) -> np.ndarray:
-        """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
-        applied tau1/tau1max... see the manual; float32 in the state_space Box."""
+        """Global state, float32 in the state_space Box: per robot [x, y] relative to the
+        leader, cos/sin theta, phi, u, applied tau1/tau1max (7); per obstacle its centre
+        relative to the leader, first shape parameter (a circle's radius), velocity, kind code
+        (``obstacles.KINDS``), second shape parameter and orientation (8; the geometry of
+        ``WorldState``); the formation mode one-hot; t / duration."""
         if self._world is None:
             raise RuntimeError("call reset() before state()")
         W = self._world
@@ -619,9 +620,10 @@ class CarFormationParallelEnv(ParallelEnv):
         rob = np.concatenate(
             (r[:, :2] - origin, np.cos(r[:, 2:3]), np.sin(r[:, 2:3]), r[:, 3:5],
              W.applied[:, :1] / self._limits[0]), axis=1)
-        obst = _obstacle_array(W)
-        obs_part = np.concatenate((obst[:, :2] - origin, obst[:, 2:3], W.obstacle_velocities),
-                                  axis=1)
+        obs_part = np.concatenate(
+            (W.obstacle_positions - origin, W.obstacle_shape[:, :1], W.obstacle_velocities,
+             W.obstacle_kind[:, None], W.obstacle_shape[:, 1:], W.obstacle_angle[:, None]),
+            axis=1)
         onehot = np.zeros(len(self._mode_names))
         onehot[int(W.mode)] = 1.0
         s = np.concatenate((rob.ravel(), obs_part.ravel(), onehot,

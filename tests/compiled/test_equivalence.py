@@ -148,6 +148,29 @@ def test_crossing_obstacle():
     run_lockstep(sc.replace(obstacles=(ObstacleSpec((3.0, -2.0), 0.3, (0.0, 0.3)),)), 200)
 
 
+def test_walls_funnel_and_corridor():
+    """The rectangle kind (the shipped walls scenario, started 1 m before the funnel so that
+    the walls act, switch the formation and push robots within 200 steps)."""
+    sc = shipped("walls").replace(leader_path=PathSpec("line", start=(7.0, 0.0), speed=0.5))
+    _, seen = run_lockstep(sc, 200)
+    assert seen["switched"] >= 1
+
+
+def test_moving_turned_rectangles_and_circles_mixed():
+    """Rectangles turned by several angles, static, at constant velocity and on a path, with
+    circles, a robot inside one (negative clearance, the face normals) and random circles."""
+    walls = (ObstacleSpec((3.0, 1.6), shape="rectangle", size=(3.0, 0.2), angle=0.4,
+                          velocity=(0.05, -0.1)),
+             ObstacleSpec(shape="rectangle", size=(1.0, 0.5), angle=-1.2, path=PathSpec(
+                 "circle", center=(5.0, 0.0), radius=1.5, speed=0.3)),
+             ObstacleSpec((6.0, -1.8), 0.3),
+             ObstacleSpec((-1.0, -1.5), shape="rectangle", size=(2.0, 2.0), angle=0.1))
+    sc = paper_scenario(obstacles=walls, perturbation=_PERTURBED,
+                        random_obstacles=RandomObstacleSpec(count=2, region=(2, 8, -2, 2)))
+    _, seen = run_lockstep(sc, 200, seeds=(6, 7))
+    assert seen["collision"] > 0  # robots start inside the last one
+
+
 def test_circle_path():
     W, _ = run_lockstep(shipped("circle"), 200)
     assert W.t == pytest.approx(10.0)

@@ -5,18 +5,30 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from carformation_env import obstacles
 from carformation_env.control.field import field_acceleration, obstacle_signal, repulsion_profile
 from carformation_env.presets import FieldParams
 from tests.tolerance import assert_close
 
 FP = FieldParams()
 M = 6.0
-NO_OBS = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
+
+
+def circles(p, centres, velocities, radii):
+    """The seam's surface of circles at the robots ``p`` (the field's obstacle input)."""
+    r = np.asarray(radii, dtype=np.float64)
+    return obstacles.surface(p, np.zeros(r.shape, dtype=np.intp),
+                             np.stack((r, np.zeros(r.shape)), axis=-1), np.zeros(r.shape),
+                             centres, velocities)
+
+
+def no_obs(p):
+    return circles(p, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
 
 
 def _pair(d, fp=FP):
     p = np.array([[0.0, 0.0], [d, 0.0]])
-    return field_acceleration(p, np.zeros((2, 2)), *NO_OBS, fp, M)
+    return field_acceleration(p, np.zeros((2, 2)), no_obs(p), fp, M)
 
 
 def test_robots_repel_each_other_symmetrically():
@@ -40,16 +52,17 @@ def test_zero_and_continuous_at_cutoff_and_bounded_near_equilibrium():
 
 def test_every_pair_counts_so_the_last_robot_avoids_too():
     p = np.array([[0.0, 0.0], [0.4, 0.0], [0.8, 0.0]])
-    r = field_acceleration(p, np.zeros((3, 2)), *NO_OBS, FP, M)
+    r = field_acceleration(p, np.zeros((3, 2)), no_obs(p), FP, M)
     assert r.acc[2, 0] > 0  # the last robot is pushed away by robot 1 (printed j > i misses it)
 
 
 def test_damping_only_in_range_and_tapered():
     v = np.array([[0.0, 0.0], [1.0, 0.0]])
-    far = field_acceleration(np.array([[0.0, 0.0], [2.0, 0.0]]), v, *NO_OBS, FP, M)
+    p = np.array([[0.0, 0.0], [2.0, 0.0]])
+    far = field_acceleration(p, v, no_obs(p), FP, M)
     assert np.all(far.acc == 0)
     damping_only = FieldParams(k_p=0.0)
-    near = [field_acceleration(np.array([[0.0, 0.0], [d, 0.0]]), v, *NO_OBS, damping_only,
+    near = [field_acceleration(np.array([[0.0, 0.0], [d, 0.0]]), v, no_obs(p), damping_only,
                                M).acc[0, 0] for d in (0.3, 0.6, 0.85)]
     assert near[0] > near[1] > near[2] > 0  # drags robot 0 along, less with distance
 
@@ -57,13 +70,13 @@ def test_damping_only_in_range_and_tapered():
 def test_obstacle_repulsion_and_signal():
     p = np.array([[0.0, 0.0], [5.0, 5.0]])
     obs = (np.array([[1.0, 0.0]]), np.zeros((1, 2)), np.array([0.3]))
-    r = field_acceleration(p, np.zeros((2, 2)), *obs, FP, M)
+    r = field_acceleration(p, np.zeros((2, 2)), circles(p, *obs), FP, M)
     clear = 1.0 - 0.3
     g = 1 / (clear - FP.R_o) - 1 / (FP.obstacle_cutoff - FP.R_o)
     assert r.obstacle_acc[0] == pytest.approx([-FP.k_po * g / M, 0.0])
     assert np.all(r.obstacle_acc[1] == 0)
     assert r.obstacle_force_sum == pytest.approx(g)
-    assert obstacle_signal(p, obs[0], obs[2], FP) == r.obstacle_force_sum
+    assert obstacle_signal(circles(p, *obs).clearance, FP) == r.obstacle_force_sum
 
 
 def test_batch_equals_single():
@@ -74,9 +87,9 @@ def test_batch_equals_single():
     op = rng.uniform(-2, 2, (B, K, 2))
     ov = rng.normal(size=(B, K, 2))
     orad = rng.uniform(0.2, 0.4, (B, K))
-    r = field_acceleration(p, v, op, ov, orad, FP, M)
+    r = field_acceleration(p, v, circles(p, op, ov, orad), FP, M)
     for b in range(B):
-        s = field_acceleration(p[b], v[b], op[b], ov[b], orad[b], FP, M)
+        s = field_acceleration(p[b], v[b], circles(p[b], op[b], ov[b], orad[b]), FP, M)
         for x, y in zip(r, s, strict=True):
             assert_close(x[b], y)  # batch and single calls: to 1e-9
 
@@ -87,8 +100,8 @@ def test_robot_on_an_obstacle_centre_and_coincident_robots_stay_finite():
     p = np.array([[0.0, 0.0], [0.0, 0.0], [2.0, 0.0]])
     v = np.array([[0.5, 0.0], [0.0, 0.5], [0.0, 0.0]])
     with np.errstate(all="raise"):
-        r = field_acceleration(p, v, np.array([[2.0, 0.0]]), np.array([[0.1, 0.0]]),
-                               np.array([0.3]), FP, M)
+        r = field_acceleration(p, v, circles(p, np.array([[2.0, 0.0]]), np.array([[0.1, 0.0]]),
+                                             np.array([0.3])), FP, M)
     for x in r:
         assert np.isfinite(x).all()
     assert r.obstacle_force[2] == pytest.approx(1.0 / FP.delta - 1.0 / (FP.obstacle_cutoff

@@ -60,9 +60,17 @@ def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
                 _close(i2[a][key], i1[a][key], f"step {k} info {a} {key}")
 
 
-def test_batched_core_compiled_equals_numpy_step_by_step():
-    ref = BatchedCore(4, backend="numpy", **_KW, max_episode_steps=60)
-    core = BatchedCore(4, backend="compiled", **_KW, max_episode_steps=60)
+_WALLS = dict(obstacles=[
+    {"shape": "rectangle", "position": [4.0, 1.5], "size": [6.0, 0.2], "angle": -0.2},
+    {"shape": "rectangle", "position": [6.0, -1.7], "size": [3.0, 0.3], "angle": 0.3,
+     "velocity": [0.0, 0.1]},
+    {"position": [9.0, 0.2], "radius": 0.3}])
+
+
+@pytest.mark.parametrize("kw", [_KW, dict(_KW, **_WALLS)], ids=["circles", "rectangles"])
+def test_batched_core_compiled_equals_numpy_step_by_step(kw):
+    ref = BatchedCore(4, backend="numpy", **kw, max_episode_steps=60)
+    core = BatchedCore(4, backend="compiled", **kw, max_episode_steps=60)
     ref.reset(seeds=10)
     core.reset(seeds=10)
     rng = np.random.default_rng(1)

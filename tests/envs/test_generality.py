@@ -257,8 +257,9 @@ def test_obstacle_layouts(layout, n):
     kw = OBSTACLES[layout]
     env = carformation_env.parallel_env(n_robots=n, max_episode_steps=100, **kw)
     k = _n_obstacles(kw)
-    # state: 7 per robot, 5 per obstacle, the mode one-hot and the time
-    assert env.state_space.shape == (7 * n + 5 * k + 3 + 1,)
+    # state: 7 per robot, 8 per obstacle (5 before the obstacle kinds: the geometry's kind,
+    # second shape parameter and angle were added), the mode one-hot and the time
+    assert env.state_space.shape == (7 * n + 8 * k + 3 + 1,)
     e, states, _ = _rollout(env, 100, seed=1)
     assert env.world_state.obstacle_positions.shape == (k, 2)
     assert np.isfinite(env.world_state.obstacle_positions).all()

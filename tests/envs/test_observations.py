@@ -5,16 +5,19 @@ from __future__ import annotations
 import numpy as np
 
 from carformation_env.envs.observations import make_layout, observe
+from tests.control.test_field import circles
 
 
 def _obs(robots, obstacles, obst_vel=None, k=2, mode=0):
+    """``obstacles (K, 3)``: circles [x, y, radius], seen through the geometry seam."""
     n = robots.shape[0]
     layout = make_layout(k, k, 3, False)
     pred = np.arange(n) - 1
     slot = robots[:, :2] + np.array([1.0, 0.0])
+    vel = np.zeros((len(obstacles), 2)) if obst_vel is None else obst_vel
+    surf = circles(robots[:, :2], obstacles[:, :2], vel, obstacles[:, 2])
     obs, clipped = observe(
-        layout, robots, np.zeros((n, 2)), pred, slot, np.zeros((n, 2)), obstacles,
-        np.zeros((len(obstacles), 2)) if obst_vel is None else obst_vel, mode,
+        layout, robots, np.zeros((n, 2)), pred, slot, np.zeros((n, 2)), surf, mode,
         body_radius=0.18, wheelbase=0.3, obstacle_range=3.0, robot_range=2.0)
     return layout, obs, clipped
 
@@ -38,11 +41,13 @@ def test_nearest_obstacles_sorted_masked_and_padded():
     obstacles = np.array([[2.0, 0.0, 0.3], [1.0, 0.0, 0.2], [50.0, 0.0, 0.2]])
     layout, obs, _ = _obs(robots, obstacles, k=3)
     rows = obs[0, layout.slices()["obstacles"]].reshape(3, 6)
-    np.testing.assert_allclose(rows[0, :2], [1.0, 0.0])  # nearest first
-    np.testing.assert_allclose(rows[1, :2], [2.0, 0.0])
+    # (rows hold the nearest boundary point and the clearance since the geometry seam; before,
+    # the centre and the radius: the centre minus the radius is the boundary point here)
+    np.testing.assert_allclose(rows[0, :2], [1.0 - 0.2, 0.0])  # nearest first
+    np.testing.assert_allclose(rows[1, :2], [2.0 - 0.3, 0.0])
     assert rows[0, 5] == 1 and rows[1, 5] == 1
     assert np.all(rows[2] == 0)  # out of range: padded, mask 0
-    assert np.isclose(rows[0, 4], 0.2)
+    assert np.isclose(rows[0, 4], 1.0 - 0.2) and np.isclose(rows[1, 4], 2.0 - 0.3)
 
 
 def test_values_are_clipped_into_the_box_and_counted():
@@ -57,7 +62,8 @@ def test_nan_never_reaches_an_observation():
     layout = make_layout(2, 2, 3, True)
     obs, clipped = observe(
         layout, robots, np.zeros((2, 2)), np.array([-1, 0]), np.full((2, 2), np.nan),
-        np.zeros((2, 2)), np.zeros((0, 3)), np.zeros((0, 2)), 0, body_radius=0.18,
+        np.zeros((2, 2)), circles(robots[:, :2], np.zeros((0, 2)), np.zeros((0, 2)),
+                                  np.zeros(0)), 0, body_radius=0.18,
         wheelbase=0.3, obstacle_range=3.0, robot_range=2.0,
         base_command_norm=np.array([[np.inf, 0.0], [0.0, -np.inf]]))
     assert np.isfinite(obs).all() and clipped > 0

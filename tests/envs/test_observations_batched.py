@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from carformation_env import obstacles as obst
 from carformation_env.envs import observations as ob
 
 
@@ -15,13 +16,20 @@ def _inputs(rng, b, n, k):
     robots[..., 3] = rng.uniform(-1, 1, (b, n))
     robots[..., 4] = rng.uniform(-1, 1, (b, n))
     pred = np.broadcast_to(np.arange(n) - 1, (b, n))
-    obstacles = np.concatenate([rng.uniform(0, np.sqrt(n), (b, k, 2)),
-                                rng.uniform(0.1, 0.5, (b, k, 1))], axis=-1)
+    kind = rng.integers(0, len(obst.KINDS), (b, k))  # circles and rectangles
+    surface = obst.surface(robots[..., :2], kind, rng.uniform(0.1, 0.5, (b, k, 2)),
+                           rng.uniform(-np.pi, np.pi, (b, k)) * (kind == obst.RECTANGLE),
+                           rng.uniform(0, np.sqrt(n), (b, k, 2)), rng.normal(0, 0.2, (b, k, 2)))
     return dict(robots=robots, last_applied_norm=rng.uniform(-1, 1, (b, n, 2)),
                 predecessor=pred, slot_pos=robots[..., :2] + rng.normal(0, 0.3, (b, n, 2)),
-                slot_vel=rng.normal(0, 0.3, (b, n, 2)), obstacles=obstacles,
-                obstacle_vel=rng.normal(0, 0.2, (b, k, 2)), mode=rng.integers(0, 3, b),
-                base_command_norm=rng.normal(0, 1, (b, n, 2)))
+                slot_vel=rng.normal(0, 0.3, (b, n, 2)), obstacle_surface=surface,
+                mode=rng.integers(0, 3, b), base_command_norm=rng.normal(0, 1, (b, n, 2)))
+
+
+def _env(inp, b):
+    """Environment b of the batched inputs (the surface field by field)."""
+    return {k: obst.Surface(*(a[b] for a in v)) if isinstance(v, obst.Surface) else v[b]
+            for k, v in inp.items()}
 
 
 KW = dict(body_radius=0.18, wheelbase=0.3, obstacle_range=3.0, robot_range=2.0)
@@ -34,7 +42,7 @@ def test_batched_equals_single_calls_bit_for_bit():
     obs, clipped = ob.observe(layout, **inp, **KW)
     assert obs.shape == (5, 7, layout.size) and clipped.shape == (5,)
     for b in range(5):
-        single = {k: v[b] for k, v in inp.items()}
+        single = _env(inp, b)
         o, c = ob.observe(layout, **single, **KW)
         assert np.array_equal(obs[b], o) and clipped[b] == c
 
