@@ -181,11 +181,6 @@ __all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "residual_b
 _TRAIL = 200
 
 
-def _obstacle_array(W: world.WorldState) -> np.ndarray:
-    """``(K, 3)`` [x, y, radius] of the obstacles at the state's time."""
-    return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
-
-
 class CarFormationParallelEnv(ParallelEnv):
     """PettingZoo ParallelEnv of the car formation; the module docstring is its manual."""
 
@@ -402,8 +397,11 @@ class CarFormationParallelEnv(ParallelEnv):
         return self._state.ctl
 
     def state(self) -> np.ndarray:
-        """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
-        applied tau1/tau1max... see the manual; float32 in the state_space Box."""
+        """Global state, float32 in the state_space Box: per robot [x, y] relative to the
+        leader, cos/sin theta, phi, u, applied tau1/tau1max (7); per obstacle its centre
+        relative to the leader, first shape parameter (a circle's radius), velocity, kind code
+        (``obstacles.KINDS``), second shape parameter and orientation (8; the geometry of
+        ``WorldState``); the formation mode one-hot; t / duration."""
         if self._state is None:
             raise RuntimeError("call reset() before state()")
         W = self._state.world
@@ -412,9 +410,10 @@ class CarFormationParallelEnv(ParallelEnv):
         rob = np.concatenate(
             (r[:, :2] - origin, np.cos(r[:, 2:3]), np.sin(r[:, 2:3]), r[:, 3:5],
              W.applied[:, :1] / self.env_spec.limits[0]), axis=1)
-        obst = _obstacle_array(W)
-        obs_part = np.concatenate((obst[:, :2] - origin, obst[:, 2:3], W.obstacle_velocities),
-                                  axis=1)
+        obs_part = np.concatenate(
+            (W.obstacle_positions - origin, W.obstacle_shape[:, :1], W.obstacle_velocities,
+             W.obstacle_kind[:, None], W.obstacle_shape[:, 1:], W.obstacle_angle[:, None]),
+            axis=1)
         onehot = np.zeros(len(self.env_spec.mode_names))
         onehot[int(W.mode)] = 1.0
         s = np.concatenate((rob.ravel(), obs_part.ravel(), onehot,
