@@ -194,11 +194,11 @@ def test_step_is_its_five_phases_composed(batch):
         t = (st.step_count + 1) * sc.dt
         pos, vel = world.move_obstacles(st, t, sc)
         dec = world.switch(st, robots, sc, ci)
-        after = world.WorldState(
+        # the obstacles' geometry (radii, shapes, paths) carried over from st unchanged
+        after = st._replace(
             t=t, step_count=st.step_count + 1, robots=robots, lag=act.lag,
             command=act.command, applied=act.applied, obstacle_positions=pos,
-            obstacle_velocities=vel, obstacle_radii=st.obstacle_radii,
-            obstacle_origin=st.obstacle_origin, obstacle_path=st.obstacle_path, mode=dec.mode,
+            obstacle_velocities=vel, mode=dec.mode,
             mode_time=dec.mode_time, blend_offset=dec.blend_offset,
             blend_elapsed=dec.blend_elapsed, switch_signal=dec.signal)
         assert _same(tuple(after), tuple(new))
