@@ -46,8 +46,11 @@ action, a wrong shape, a missing or an unknown agent key raises `ValueError`.
 Per agent, in its body frame (see ``carformation_env.envs.observations`` for the table of
 entries, their units and bounds): own speed, yaw rate, steering angle and last applied command;
 the predecessor's relative position, velocity and heading; the own slot's relative position and
-velocity (the formation error); the K nearest obstacles and K nearest robots within sensing range
-(relative position, velocity, radius, mask; padded); the formation mode (one-hot); in residual
+velocity (the formation error); the K nearest obstacles within sensing range, sorted by
+clearance (each obstacle as the geometry seam `carformation_env.obstacles` gives it: the nearest
+point of its boundary relative to the own centre, its velocity relative to the own, the
+clearance c (signed distance to the boundary, < 0 inside), mask; padded); the K nearest robots
+(relative position, velocity, body radius, mask; padded); the formation mode (one-hot); in residual
 mode, the command the residual is added to (`base_command`, divided by the limits; see
 `residual_base`); the actuator state a residual needs (`lag_input`, the lag's input over the
 last step, beside `last_command`, its output) and the own measured acceleration; optionally the
@@ -145,6 +148,13 @@ both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=..
   and `acceleration` entries (observations are 4 entries longer) and the optional `plant` and
   `history`; `residual_base="lagcomp"` and `lagcomp_gain`; the reward terms and
   `residual_saturated` in `info`.
+* v0, change (issue 12): obstacle kinds behind one geometry seam (`carformation_env.obstacles`):
+  circles and oriented rectangles (walls; `ObstacleSpec(shape="rectangle", size=(length,
+  width), angle=...)`, the shipped `walls` scenario). An obstacle row of the observation is now
+  the nearest boundary point, the relative velocity, the clearance and the mask (before: the
+  centre, the relative velocity, the radius and the mask; the committed policy was trained on
+  those), and `state()` has 8 columns per obstacle (before 5: the kind, second shape parameter
+  and orientation added). Circles' field, reports and runs are unchanged to rounding.
 * v0, issue 13: the construction and argument checks of *Arguments* (an obstacle on a start,
   `dt > duration`, bad seeds and complex actions were accepted before); `observation_layout`;
   headless `"human"` rendering raises instead of drawing into an invisible window.
