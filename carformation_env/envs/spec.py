@@ -31,12 +31,15 @@ from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import ObservationLayout, make_layout
 from carformation_env.presets import get_preset
 
-__all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STATE_BOUND"]
+__all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STATE_BOUND",
+           "OBSTACLE_STATE"]
 
 STATE_BOUND = 100.0
 OBSTACLE_STATE = 8
 """Columns per obstacle in ``state()``."""
 """Bound of every entry of the global state vector (``ParallelEnv.state()``)."""
+OBSTACLE_STATE = 8
+"""Columns per obstacle in the global state vector (``ParallelEnv.state()``)."""
 
 
 def lag_pole(sc) -> float:
