@@ -35,8 +35,6 @@ __all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STA
            "OBSTACLE_STATE"]
 
 STATE_BOUND = 100.0
-OBSTACLE_STATE = 8
-"""Columns per obstacle in ``state()``."""
 """Bound of every entry of the global state vector (``ParallelEnv.state()``)."""
 OBSTACLE_STATE = 8
 """Columns per obstacle in the global state vector (``ParallelEnv.state()``)."""
