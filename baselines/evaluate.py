@@ -66,6 +66,8 @@ from typing import Any
 
 import numpy as np
 
+from carformation_env.envs.actions import ACTION_MODES
+
 __all__ = ["EVAL_SEED_BASE", "VALIDATION_SEED_BASE", "SPLITS", "SUITES", "FAMILIES", "METRICS",
            "run_batch", "run_episode", "evaluate", "summarize", "markdown_table", "plot",
            "compare", "seeds_to_resolve", "parse_seeds", "select_entries", "set_torch_threads",
@@ -482,7 +484,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", choices=("compiled", "numpy"),
                     help="the world step's backend (default: the env's, compiled)")
     ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--mode", choices=("residual", "torque", "acceleration"),
+    ap.add_argument("--mode", choices=ACTION_MODES,
                     help="action mode (default: the policy's, else residual)")
     ap.add_argument("--scenarios", help="comma-separated subset of the suite's scenarios "
                     "(default: all); " + "; ".join(

@@ -8,9 +8,10 @@ Every policy has::
     actions = policy.act_batch(obs, core)   # (B, A, D) -> (B, A, 2); what evaluation uses
     policy.action_mode                      # the action mode it needs, or None (any)
 
-* :class:`ScriptedPolicy`: the paper's controller. In residual mode its action is zero (the
-  scripted command is the env's base); in torque mode it is the scripted command divided by the
-  actuator limits and clipped to [-1, 1] (``baselines.scripted.ScriptedPolicy.action``; it
+* :class:`ScriptedPolicy`: the paper's controller, the env's scripted command expressed as an
+  action by the inverse of its mode's row of ``carformation_env.envs.actions.ACTIONS``, clipped
+  to [-1, 1]. In residual mode on the "raw" base its action is zero (the scripted command is
+  the env's base); in torque mode it is the scripted command divided by the actuator limits (it
   matches the scripted run except on steps where eq (13) saturates, since clipping per channel
   differs from eq (13)'s joint scaling). It reads the env's current world state.
 * :class:`ZeroResidual`: zeros (residual mode: the scripted run, bit for bit).
@@ -33,6 +34,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from carformation_env.envs.actions import ACTIONS, ActionScales, residual_base
 
 __all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "LagCompensation",
            "LowPass", "RandomPolicy", "SB3Policy", "make_policy"]
@@ -95,26 +98,22 @@ class ScriptedPolicy(Policy):
     name = "scripted"
 
     def act(self, observations):
-        env = self.env
-        mode = env.config.action_mode
-        if mode == "residual":
-            return {a: np.zeros(2, dtype=np.float32) for a in observations}
         # The env has already evaluated the controller at this state (with its own sensor-noise
         # draw, if any): express that command in the env's action mode.
-        if mode == "torque":
-            rows = np.clip(env.base_command / np.asarray(env.scenario.actuator.limits), -1, 1)
-        else:  # "acceleration": the env commands V = a * acceleration_scale
-            rows = np.clip(env.control_info.V / env.config.acceleration_scale, -1, 1)
+        env = self.env
+        cfg = env.config
+        base = env.base_command
+        scales = ActionScales.from_config(cfg)
+        base_used = residual_base(base, env.world_state.applied, cfg, scales.limits)[0]
+        rows = np.clip(ACTIONS[cfg.action_mode].action(base, base_used, env.world_state.robots,
+                                                        scales), -1, 1)
         return {a: rows[env.agent_name_mapping[a]].astype(np.float32) for a in observations}
 
     def act_batch(self, obs, core):
-        mode = core.config.action_mode
-        if mode == "residual":
-            return np.zeros(obs.shape[:2] + (2,), dtype=np.float32)
-        if mode == "torque":
-            rows = core.base[:, core.rows] / np.asarray(core.scenario.actuator.limits)
-        else:
-            rows = core.ctl.V[:, core.rows] / core.config.acceleration_scale
+        r = core.rows
+        rows = ACTIONS[core.config.action_mode].action(
+            core.base[:, r], core.base_used[:, r], core.world.robots[:, r],
+            ActionScales.from_config(core.config))
         return np.clip(rows, -1, 1).astype(np.float32)
 
 

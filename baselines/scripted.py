@@ -3,9 +3,10 @@
 ``ScriptedPolicy`` wraps :func:`carformation_env.world.scripted_command` (paper sections 3-7 with
 the project's corrections): given a :class:`~carformation_env.world.WorldState` and its
 :class:`~carformation_env.scenario.Scenario` it returns the ``(N, 2)`` command before the
-actuators. Helpers give the same command in the environments' action modes: ``"torque"``
-(normalised to [-1, 1] by the actuator limits, clipped), ``"residual"`` (zero: the scripted
-command itself is the base), ``"acceleration"`` (the V of eq 8).
+actuators. ``ScriptedPolicy.action`` gives the same command in an environment action mode (the
+inverse of its row of ``carformation_env.envs.actions.ACTIONS``): ``"torque"`` (normalised to
+[-1, 1] by the actuator limits, clipped), ``"residual"`` (zero: the scripted command itself is
+the base), ``"acceleration"`` (the V of eq 8, divided by the acceleration scale, clipped).
 
 ``rollout(scenario, seed)`` runs one episode with a policy and returns the trajectory log whose
 keys and shapes are those of ``trajectory.npz`` (see :mod:`baselines.plots`), plus per-step
@@ -19,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from carformation_env import world
+from carformation_env.envs.actions import ActionScales, get_action_mode
+from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
 
 __all__ = ["ScriptedPolicy", "rollout"]
@@ -39,22 +42,23 @@ class ScriptedPolicy:
         return world.scripted_command(state, scenario, rng=rng)
 
     def action(self, state: world.WorldState, scenario: Scenario,
-               mode: str = "torque", rng: np.random.Generator | None = None) -> np.ndarray:
-        """The scripted command expressed in an environment action mode, ``(N, 2)``.
+               mode: str = "torque", rng: np.random.Generator | None = None, *,
+               acceleration_scale: float = 1.0) -> np.ndarray:
+        """The scripted command expressed in an environment action mode, ``(N, 2)``: the
+        inverse of the mode's row of ``carformation_env.envs.actions.ACTIONS``, clipped to
+        [-1, 1], on the "raw" residual base with a unit residual scale.
 
-        ``"torque"``: command / (tau1max, tau2max), clipped to [-1, 1] (the env rescales it and
-        applies the actuator chain, whose saturation then changes only the clipped rows: eq (13)
-        scales both channels, clipping does not); ``"residual"``: zeros; ``"acceleration"``: V.
+        ``"torque"``: command / (tau1max, tau2max), clipped (the env rescales it and applies the
+        actuator chain, whose saturation then changes only the clipped rows: eq (13) scales both
+        channels, clipping does not); ``"residual"``: zeros; ``"acceleration"``: the V of eq (8)
+        whose linearization (eq 10) is the command, divided by ``acceleration_scale`` [m/s^2].
         """
-        if mode == "residual":
-            return np.zeros((scenario.n_robots, 2))
-        cmd, info = world.scripted_command(state, scenario, rng=rng)
-        if mode == "torque":
-            lim = np.asarray(scenario.actuator.limits)
-            return np.clip(cmd / lim, -1.0, 1.0)
-        if mode == "acceleration":
-            return info.V
-        raise ValueError(f"mode must be 'torque', 'residual' or 'acceleration', got {mode!r}")
+        spec = get_action_mode(mode)
+        cmd = world.scripted_command(state, scenario, rng=rng)[0]
+        scales = ActionScales(np.asarray(scenario.actuator.limits, dtype=np.float64),
+                              np.ones(2), float(acceleration_scale), scenario.assumed_vehicle,
+                              get_preset(scenario.preset).controller.u_min)
+        return np.clip(spec.action(cmd, cmd, state.robots, scales), -1.0, 1.0)
 
 
 def rollout(scenario: Scenario, seed: int = 0, policy=None,

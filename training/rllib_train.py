@@ -48,9 +48,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from carformation_env.envs.actions import ACTION_MODES
+
 __all__ = ["build_config", "env_config", "main", "parse_args", "zero_init_action_head"]
 
-MODES = ("residual", "torque", "acceleration")
+MODES = ACTION_MODES
 ENV_NAME = "carformation"
 MODULE_ID = "shared"
 

@@ -44,6 +44,8 @@ from typing import Any
 
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+from carformation_env.envs.actions import ACTION_MODES
+
 __all__ = ["INFO_KEYS", "BOOL_INFO_KEYS", "FLOAT_INFO_KEYS", "NumericInfos", "make_torchrl_env",
            "main"]
 
@@ -125,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--n-robots", type=int, default=None, dest="n_robots")
-    ap.add_argument("--mode", default="residual", choices=("residual", "torque", "acceleration"))
+    ap.add_argument("--mode", default="residual", choices=ACTION_MODES)
     ap.add_argument("--env", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(sys.argv[1:] if argv is None else argv)

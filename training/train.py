@@ -41,6 +41,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from carformation_env.envs.actions import ACTION_MODES
 from training import console
 
 __all__ = ["DEFAULTS", "load_config", "build_model", "zero_init_action_head", "main"]
@@ -58,7 +59,8 @@ ALGOS: dict[str, tuple[str, str, str]] = {
 name holds the constructor's keyword arguments."""
 ON_POLICY = ("ppo", "recurrentppo")
 """Algorithms whose actor can be frozen for a critic warm-up (``critic_warmup_updates``)."""
-MODES = ("residual", "torque", "acceleration")
+MODES = ACTION_MODES
+"""The action modes (``carformation_env.envs.actions``), the config's ``mode``."""
 
 DEFAULTS: dict[str, Any] = {
     "algo": "ppo",

@@ -19,16 +19,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
+from carformation_env.envs.actions import ACTION_MODES, RESIDUAL_BASES
 from carformation_env.params import check_nonnegative, check_positive
 from carformation_env.scenario import Scenario, paper_scenario, to_plain
 
 __all__ = ["ACTION_MODES", "RESIDUAL_BASES", "RewardWeights", "EnvConfig", "load_mapping"]
-
-ActionMode = Literal["torque", "residual", "acceleration"]
-ACTION_MODES: tuple[str, ...] = ("torque", "residual", "acceleration")
-RESIDUAL_BASES: tuple[str, ...] = ("raw", "saturated", "lagcomp")
 
 
 @dataclass(frozen=True)
@@ -81,11 +78,11 @@ class EnvConfig:
     scenario: Scenario = field(default_factory=paper_scenario)
     """The world: robots, formations, leader path, obstacles, parameter preset. Default: the
     paper's run (7 robots, arrowhead, three obstacles, 70 s)."""
-    action_mode: ActionMode = "residual"
-    """"torque": a in [-1, 1]^2 scaled to (tau1max, tau2max); "residual": the scripted
-    controller's command plus a * residual_scale, saturated after the sum; "acceleration":
-    a * acceleration_scale is the V of eq (8)/(11), turned into torques by the feedback
-    linearization of eq (10)."""
+    action_mode: str = "residual"
+    """One of ``ACTION_MODES`` (the table ``envs/actions.py``). "torque": a in [-1, 1]^2
+    scaled to (tau1max, tau2max); "residual": the scripted controller's command plus
+    a * residual_scale, saturated after the sum; "acceleration": a * acceleration_scale is the
+    V of eq (8)/(11), turned into torques by the feedback linearization of eq (10)."""
     residual_scale: tuple[float, float] = (0.5, 0.5)
     """Per-channel scale of the residual, (N, rad/s); one number sets both."""
     residual_base: str = "raw"

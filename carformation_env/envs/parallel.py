@@ -20,6 +20,9 @@ ones the scripted controller tracks.
 
 ## Action modes (`action_mode`)
 
+One table, `carformation_env.envs.actions.ACTIONS`, holds every mode: its command from the
+action, its inverse (a command as the mode's action), whether the base command is observed.
+
 * `"residual"` (default): the scripted paper controller's command plus a residual,
   `tau = tau_scripted + a * residual_scale` (default (0.5 N, 0.5 rad/s)); the sum then passes
   the actuator chain (so it is saturated after the sum). With `residual_base="saturated"` the
@@ -162,9 +165,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from carformation_env import actuators, compiled, world
-from carformation_env.control import tracking
+from carformation_env import compiled, world
 from carformation_env.envs import checks, rewards
+from carformation_env.envs.actions import ACTIONS, actions_to_command, residual_base
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import make_layout, observe
 from carformation_env.presets import get_preset
@@ -190,50 +193,6 @@ def _obstacle_array(W: world.WorldState) -> np.ndarray:
     return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
 
 
-def residual_base(base, applied, cfg: EnvConfig, limits) -> tuple[np.ndarray, np.ndarray | None]:
-    """The command ``(..., N, 2)`` the residual is added to (``cfg.residual_base``), from the
-    scripted ``base`` and the input ``applied`` over the last step (both ``(..., N, 2)``).
-
-    Returns ``(base_used, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
-    scripted command ("saturated" and "lagcomp" bases), else None.
-
-    * "raw": the scripted command itself.
-    * "saturated": ``sat(tau_s)``, eq (13).
-    * "lagcomp": ``sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits, limits)``, the lead
-      compensation of the actuator lag with k = ``cfg.lagcomp_gain`` (``EnvConfig``).
-    """
-    kind = cfg.residual_base
-    if kind == "raw":
-        return base, None
-    lim = np.asarray(limits, dtype=np.float64)
-    sat, saturated = actuators.saturate(base, lim)
-    if kind == "saturated":
-        return sat, saturated
-    comp = np.minimum(np.maximum(cfg.lagcomp_gain * (sat - applied), -lim), lim)
-    return sat + comp, saturated
-
-
-def actions_to_command(base, base_used, robots, rows, clipped_a, cfg: EnvConfig, limits,
-                       residual_scale, vehicle, u_min: float) -> np.ndarray:
-    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
-    ``(..., A, 2)`` (rows ``rows`` of the robots) and the action mode (see *Action modes*).
-
-    In residual mode the agents' rows are ``base_used + a * residual_scale`` (``base_used`` from
-    :func:`residual_base`); every other robot (the leader, unless it is an agent) keeps the
-    scripted command ``base``."""
-    command = base.copy()
-    mode = cfg.action_mode
-    if mode == "residual":
-        command[..., rows, :] = base_used[..., rows, :] + clipped_a * residual_scale
-    elif mode == "torque":
-        command[..., rows, :] = clipped_a * limits
-    else:  # "acceleration"
-        V = clipped_a * cfg.acceleration_scale
-        command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
-                                                             u_min)
-    return command
-
-
 def merge_saturation(sinfo: world.StepInfo, saturated: np.ndarray | None) -> world.StepInfo:
     """``sinfo`` with ``saturated`` (from :func:`residual_base`) or-ed into its flag."""
     if saturated is None:
@@ -247,7 +206,7 @@ def step_reward_terms(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a, ba
     saturation flags ``(..., N)``; ``sinfo`` as the world returned it (its ``saturated`` the
     chain's own eq (13) flag, before :func:`merge_saturation`). In torque and acceleration
     modes the whole command is the agent's, so every saturation counts as its doing."""
-    if cfg.action_mode == "residual":
+    if ACTIONS[cfg.action_mode].residual:
         res_sat = rewards.residual_saturated(sinfo.saturated, base_used, limits)
     else:
         res_sat = sinfo.saturated
@@ -391,7 +350,7 @@ class CarFormationParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._mode_names = tuple(world.mode_names(sc))
         self._layout = make_layout(cfg.n_obstacles_observed, cfg.n_robots_observed,
-                                   len(self._mode_names), cfg.action_mode == "residual",
+                                   len(self._mode_names), ACTIONS[cfg.action_mode].base_observed,
                                    plant=cfg.observe_plant, history=cfg.history_length)
         self._limits = np.asarray(sc.actuator.limits, dtype=np.float64)
         self._residual_scale = np.asarray(cfg.residual_scale, dtype=np.float64)

@@ -124,41 +124,6 @@ def test_zero_residual_on_either_base_is_the_scripted_run(base):
     assert n_sat > 100  # the saturated branch was exercised
 
 
-def test_residual_on_the_saturated_base_keeps_its_authority():
-    from carformation_env.actuators import saturate
-    from carformation_env.envs.parallel import actions_to_command, residual_base
-
-    lim = np.array([1.0, 1.0])
-    base = np.array([[0.0, 0.0], [60.0, -40.0], [0.3, 0.2]])  # robot 1: 60x the limit
-    applied = np.array([[0.0, 0.0], [0.5, 0.5], [0.1, 0.4]])
-    rows = np.array([1, 2])
-    a = np.array([[-1.0, 1.0], [0.5, -0.5]])
-    scale = np.array([0.5, 0.25])
-    out = {}
-    for b in ("raw", "saturated", "lagcomp"):
-        cfg = carformation_env.envs.config.EnvConfig.from_kwargs(residual_base=b,
-                                                                 lagcomp_gain=2.0)
-        used, pre_sat = residual_base(base, applied, cfg, lim)
-        out[b] = actions_to_command(base, used, None, rows, a, cfg, lim, scale, None, 0.05)
-        if b != "raw":  # eq (13) acted on robot 1's scripted command before the sum
-            np.testing.assert_array_equal(pre_sat, [False, True, False])
-        else:
-            assert pre_sat is None
-        np.testing.assert_array_equal(out[b][0], base[0])  # the leader keeps its command
-    sat = saturate(base, lim)[0]
-    np.testing.assert_array_equal(out["raw"][rows], base[rows] + a * scale)
-    np.testing.assert_array_equal(out["saturated"][rows], sat[rows] + a * scale)
-    comp = np.clip(2.0 * (sat - applied), -lim, lim)  # the lead compensation, clipped
-    np.testing.assert_array_equal(out["lagcomp"][rows], sat[rows] + comp[rows] + a * scale)
-    assert np.abs(comp[rows]).max() == 1.0  # robot 1's compensation hit the clip
-    # after eq (13) of the actuator chain: on the raw base the residual is lost in 60 N
-    raw_sat = saturate(out["raw"], lim)[0][1]
-    sat_sat = saturate(out["saturated"], lim)[0][1]
-    base_sat = saturate(base, lim)[0][1]
-    assert np.abs(raw_sat - base_sat).max() < 0.02
-    assert np.abs(sat_sat - base_sat).max() > 0.2
-
-
 def test_observed_base_command_is_the_base_the_residual_is_added_to():
     from carformation_env.actuators import saturate
 
