@@ -30,9 +30,9 @@ from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env import actuators, compiled, obstacles, world
-from carformation_env.control import tracking
+from carformation_env import compiled, obstacles, world
 from carformation_env.envs import rewards
+from carformation_env.envs.actions import ACTIONS, actions_to_command, residual_base
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import observe
 from carformation_env.envs.spec import EnvSpec
@@ -83,50 +83,6 @@ class StepOutput(NamedTuple):
 
 
 # ------------------------------------------------------------------------- the step's parts
-def residual_base(base, applied, cfg: EnvConfig, limits) -> tuple[np.ndarray, np.ndarray | None]:
-    """The command ``(..., N, 2)`` the residual is added to (``cfg.residual_base``), from the
-    scripted ``base`` and the input ``applied`` over the last step (both ``(..., N, 2)``).
-
-    Returns ``(base_used, saturated)``: ``saturated`` ``(..., N)`` flags where eq (13) scaled the
-    scripted command ("saturated" and "lagcomp" bases), else None.
-
-    * "raw": the scripted command itself.
-    * "saturated": ``sat(tau_s)``, eq (13).
-    * "lagcomp": ``sat(tau_s) + clip(k (sat(tau_s) - tau_applied), -limits, limits)``, the lead
-      compensation of the actuator lag with k = ``cfg.lagcomp_gain`` (``EnvConfig``).
-    """
-    kind = cfg.residual_base
-    if kind == "raw":
-        return base, None
-    lim = np.asarray(limits, dtype=np.float64)
-    sat, saturated = actuators.saturate(base, lim)
-    if kind == "saturated":
-        return sat, saturated
-    comp = np.minimum(np.maximum(cfg.lagcomp_gain * (sat - applied), -lim), lim)
-    return sat + comp, saturated
-
-
-def actions_to_command(base, base_used, robots, rows, clipped_a, cfg: EnvConfig, limits,
-                       residual_scale, vehicle, u_min: float) -> np.ndarray:
-    """The command ``(..., N, 2)`` before the actuators from the agents' clipped actions
-    ``(..., A, 2)`` (rows ``rows`` of the robots) and the action mode (see *Action modes*).
-
-    In residual mode the agents' rows are ``base_used + a * residual_scale`` (``base_used`` from
-    :func:`residual_base`); every other robot (the leader, unless it is an agent) keeps the
-    scripted command ``base``."""
-    command = base.copy()
-    mode = cfg.action_mode
-    if mode == "residual":
-        command[..., rows, :] = base_used[..., rows, :] + clipped_a * residual_scale
-    elif mode == "torque":
-        command[..., rows, :] = clipped_a * limits
-    else:  # "acceleration"
-        V = clipped_a * cfg.acceleration_scale
-        command[..., rows, :] = tracking.linearizing_command(robots[..., rows, :], V, vehicle,
-                                                             u_min)
-    return command
-
-
 def merge_saturation(sinfo: world.StepInfo, saturated: np.ndarray | None) -> world.StepInfo:
     """``sinfo`` with ``saturated`` (from :func:`residual_base`) or-ed into its flag."""
     if saturated is None:
@@ -140,7 +96,7 @@ def step_reward_terms(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a, ba
     saturation flags ``(..., N)``; ``sinfo`` as the world returned it (its ``saturated`` the
     chain's own eq (13) flag, before :func:`merge_saturation`). In torque and acceleration
     modes the whole command is the agent's, so every saturation counts as its doing."""
-    if cfg.action_mode == "residual":
+    if ACTIONS[cfg.action_mode].residual:
         res_sat = rewards.residual_saturated(sinfo.saturated, base_used, limits)
     else:
         res_sat = sinfo.saturated
