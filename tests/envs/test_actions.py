@@ -64,8 +64,10 @@ def test_every_mode_round_trips_between_action_and_command(name):
                                             robots, s), c, rtol=1e-9, atol=1e-12)
 
 
-def test_the_scripted_command_as_each_modes_action():
-    cfg = EnvConfig()
+@pytest.mark.parametrize("vehicle", ["dynamic_car", "kinematic_bicycle"])
+def test_the_scripted_command_as_each_modes_action(vehicle):
+    cfg = EnvConfig.from_kwargs(vehicle={"model": vehicle})
+    assert cfg.scenario.assumed_vehicle.model == vehicle
     sc = cfg.scenario
     st = world.reset(sc, np.random.default_rng(2))
     for _ in range(30):  # moving, with some lag state
