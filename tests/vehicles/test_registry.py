@@ -91,3 +91,16 @@ def test_the_registry_entry_is_what_the_world_uses(monkeypatch):
     new, _ = world.step(st, cmd, sc, ci)
     assert np.array_equal(new.robots[:, :3], st.robots[:, :3])
     assert car is vehicles.get_model("dynamic_car")
+
+
+def test_the_model_round_trips_through_the_scenario_mapping():
+    """A YAML/JSON scenario selects the model by name (``vehicle: {model: ...}``)."""
+    sc = paper_scenario(vehicle=VehicleParams(model="kinematic_bicycle"),
+                        controller_vehicle=VehicleParams())
+    d = sc.to_dict()
+    assert d["vehicle"]["model"] == "kinematic_bicycle"
+    assert d["controller_vehicle"]["model"] == "dynamic_car"
+    assert Scenario.from_dict(d) == sc
+    d["vehicle"]["model"] = "bicycle"
+    with pytest.raises(ValueError, match="kinematic_bicycle"):
+        Scenario.from_dict(d)
