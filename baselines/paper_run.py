@@ -23,10 +23,11 @@ from typing import Any
 import numpy as np
 
 from baselines.scripted import rollout
+from carformation_env.control.paths import path_eval
 from carformation_env.presets import PRESET_NAMES, get_preset
 from carformation_env.scenario import Scenario, paper_scenario
 
-__all__ = ["compute_metrics", "claims_table", "TRAJECTORY_KEYS", "save_trajectory", "main"]
+__all__ = ["compute_metrics", "path_heading", "heading_deviation", "round_trips", "claims_table", "TRAJECTORY_KEYS", "save_trajectory", "main"]
 
 TRAJECTORY_KEYS = (
     "t", "robots", "slot", "desired_acc", "field_acc", "command", "applied", "saturated",
@@ -40,8 +41,48 @@ SETTLE_WINDOW = 30.0
 """[s], the errors must fall below SETTLE_TOL within this time of the last switch."""
 
 
-def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
-    """The paper's claims, measured on a rollout log (:func:`baselines.scripted.rollout`)."""
+def path_heading(scenario: Scenario, t) -> np.ndarray:
+    """The leader path's heading ``(T,)`` [rad] at the times ``t``, unwrapped along ``t``
+    (atan2 of the path's velocity)."""
+    v = np.asarray(path_eval(scenario.leader_path, np.asarray(t, dtype=np.float64))[1])
+    v = np.broadcast_to(v, np.shape(t) + (2,))
+    return np.unwrap(np.arctan2(v[..., 1], v[..., 0]))
+
+
+def heading_deviation(log: dict[str, Any], scenario: Scenario) -> np.ndarray:
+    """``(T, N)`` [rad]: each robot's body angle minus the leader path's heading, unwrapped in
+    time (a robot spinning round accumulates 2 pi per turn), counted from the start's branch."""
+    dev = log["robots"][:, :, 2] - path_heading(scenario, log["t"])[:, None]
+    return dev - 2 * np.pi * np.round(dev[:1] / (2 * np.pi))
+
+
+def round_trips(levels) -> int:
+    """How many times a formation-level sequence starts tightening: 1 for a single round trip
+    (up, then down), 0 with no switch; every tightening after a loosening adds one."""
+    trips, last = 0, 0
+    for a, b in zip(levels, levels[1:], strict=False):
+        step = (b > a) - (b < a)
+        if step > 0 and last <= 0:
+            trips += 1
+        last = step if step else last
+    return trips
+
+
+def compute_metrics(log: dict[str, Any], scenario: Scenario,
+                    reference: dict[str, Any] | None = None, passages: int = 1
+                    ) -> dict[str, Any]:
+    """The paper's claims, measured on a rollout log (:func:`baselines.scripted.rollout`).
+
+    Claims that mean the same on any path (issue 15):
+
+    - "drives forward" is judged on each robot's body angle relative to the leader *path's*
+      heading at the same time (on a straight path along +x that is abs(theta));
+    - "errors settle" is judged on the formation error in excess of ``reference``'s, the log of
+      the same scenario without obstacles (on a curve the chain keeps a steady error of its own,
+      docs/model.md); without a reference the excess is the error itself;
+    - "one round trip": the formation tightens at most ``passages`` times (once per obstacle
+      passage; a chattering sequence such as ar, dl, co, dl, co, dl, ar counts 2).
+    """
     fp = get_preset(scenario.preset).field
     t = log["t"]
     dt = scenario.dt
@@ -55,8 +96,16 @@ def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     passes = (idx[0] == 0 and (top == 0 or (top in idx and all(
         lvl in idx[: idx.index(top) + 1] for lvl in range(top + 1)))))
     returns = idx[-1] == idx[0]
+    trips = round_trips(idx)
     last_switch = seq[-1][1] if len(seq) > 1 else 0.0
-    ferr = log["formation_error"][:, 1:].max(axis=1)
+    ferr_all = log["formation_error"][:, 1:]
+    if reference is not None:
+        ref = reference["formation_error"][: len(t), 1:]
+        if ref.shape != ferr_all.shape:
+            raise ValueError(f"reference must be a log of the same scenario without obstacles "
+                             f"(formation_error {ferr_all.shape}), got {ref.shape}")
+        ferr_all = ferr_all - ref
+    ferr = ferr_all.max(axis=1)
     above = np.nonzero(ferr >= SETTLE_TOL)[0]
     if above.size == 0:
         settled = float(t[0])
@@ -71,6 +120,7 @@ def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
     min_clear = float(clear.min()) if np.isfinite(clear).any() else math.inf
     max_phi = float(np.degrees(np.abs(robots[:, :, 3]).max()))
     max_theta = float(np.degrees(np.abs(robots[:, :, 2]).max()))
+    max_dev = float(np.degrees(np.abs(heading_deviation(log, scenario)).max()))
     sat_frac = float(log["saturated"].mean())
     phi_lim = math.degrees(scenario.actuator.phi_max)
     claims = {
@@ -78,8 +128,9 @@ def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
         "no_body_overlap": overlap_steps == 0,
         "no_obstacle_collision": min_clear > fp.R_o,
         "formation_passes_and_returns": bool(passes and returns),
+        "one_round_trip": trips <= passages,
         "steering_within_limit": max_phi <= phi_lim + 1e-9,
-        "drives_forward": max_theta < 90.0,
+        "drives_forward": max_dev < 90.0,
         "torques_saturate": sat_frac > 0,
         "errors_settle_within_30s": settled is not None
         and settled - last_switch <= SETTLE_WINDOW,
@@ -90,6 +141,7 @@ def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
         "n_robots": scenario.n_robots,
         "duration_s": float(t[-1] + dt),
         "mode_sequence": [[nm, round(tt, 4)] for nm, tt in seq],
+        "round_trips": trips,
         "last_switch_s": round(last_switch, 4),
         "min_center_distance_m": min_dist,
         "R_R_m": fp.R_R,
@@ -98,12 +150,14 @@ def compute_metrics(log: dict[str, Any], scenario: Scenario) -> dict[str, Any]:
         "R_o_m": fp.R_o,
         "max_abs_phi_deg": max_phi,
         "max_abs_theta_deg": max_theta,
+        "max_heading_deviation_deg": max_dev,
         "saturated_fraction": sat_frac,
         "steering_limited_fraction": float(log["steering_limited"].mean()),
         "settled_at_s": settled,
         "settle_after_last_switch_s": None if settled is None
         else round(settled - last_switch, 4),
-        "final_max_formation_error_m": float(ferr[-1]),
+        "settle_reference": "obstacle-free run" if reference is not None else "zero",
+        "final_max_formation_error_m": float(log["formation_error"][-1, 1:].max()),
         "final_leader_path_error_m": float(log["formation_error"][-1, 0]),
         "claims": claims,
         "all_claims_met": all(claims.values()),
@@ -124,12 +178,16 @@ def claims_table(m: dict[str, Any]) -> str:
         ("no collision with obstacles: clearance > R_o", f"min {m['min_obstacle_clearance_m']:.3f}"
          f" m (R_o = {m['R_o_m']} m)", "no_obstacle_collision"),
         ("arrowhead -> double line -> convoy and back", seq, "formation_passes_and_returns"),
+        ("one round trip of formation changes", f"{m['round_trips']} tightening(s)",
+         "one_round_trip"),
         ("|phi| <= 60 deg", f"max {m['max_abs_phi_deg']:.1f} deg", "steering_within_limit"),
-        ("robots drive forward: |theta| < 90 deg", f"max {m['max_abs_theta_deg']:.1f} deg",
+        ("robots drive forward: heading within 90 deg of the path's",
+         f"max {m['max_heading_deviation_deg']:.1f} deg",
          "drives_forward"),
         ("torques saturate several times", f"{100 * m['saturated_fraction']:.1f} % of "
          f"robot-steps", "torques_saturate"),
-        ("errors converge (< 5 cm within 30 s of last switch)", settle,
+        ("errors converge (< 5 cm above the obstacle-free run's within 30 s of the last "
+         "switch)", settle,
          "errors_settle_within_30s"),
     ]
     w0 = max(len(r[0]) for r in rows)
