@@ -61,12 +61,38 @@ class ControllerParams:
     """e_max [m], the position error (x - x_d, y - y_d) fed to eq (8) is clipped to this norm
     (spec section 7: without it a robot that fell behind catches up at 1.5-2 m/s and weaves).
     inf disables it (the paper)."""
+    heading_guard: float = math.inf
+    """[deg], heading guard (issue 15; :func:`carformation_env.control.guards.heading_guard`):
+    past this angle between a robot's heading and the leader path's heading, the part of eq
+    (8)'s V that would turn it further away is faded out (to zero at heading_guard +
+    heading_guard_width), so a robot held up at an obstacle does not turn back to reach a slot
+    behind it. inf: off (the paper)."""
+    heading_guard_width: float = 20.0
+    """[deg], the angle over which the heading guard fades the outward turn to zero."""
+    heading_guard_lookahead: float = 0.0
+    """[s], the guard judges the heading deviation predicted this far ahead at the current yaw
+    rate, dev + theta_dot T (at the 60 deg steering limit and 0.5 m/s a robot turns at 83 deg/s
+    and needs about 1 s to unwind its steering at tau2max = 1 rad/s)."""
+    path_rate_feedforward: float = 0.0
+    """[-], gain on the slot velocity and acceleration of a formation turning with the leader's
+    path, omega x r and -omega^2 r, omega the path's turning rate (issue 15; errata 18, 20 drop
+    the predecessor's measured theta-dot, which destabilises the chain; the path's omega is
+    exogenous). 0: off (as errata 18, 20); 1: the rigid rotation of the path."""
 
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "k3", "k4", "u_min"):
             check_positive("ControllerParams", name, getattr(self, name))
         check_positive("ControllerParams", "position_error_bound", self.position_error_bound,
                        allow_inf=True)
+        check_positive("ControllerParams", "heading_guard", self.heading_guard, allow_inf=True)
+        check_positive("ControllerParams", "heading_guard_width", self.heading_guard_width)
+        if math.isfinite(self.heading_guard) and \
+                self.heading_guard + self.heading_guard_width > 180.0:
+            raise ValueError("ControllerParams.heading_guard + heading_guard_width must be <= 180"
+                             f" deg, got {self.heading_guard!r} + {self.heading_guard_width!r}")
+        check_nonnegative("ControllerParams", "path_rate_feedforward", self.path_rate_feedforward)
+        check_nonnegative("ControllerParams", "heading_guard_lookahead",
+                          self.heading_guard_lookahead)
 
 
 @dataclass(frozen=True)
@@ -108,9 +134,15 @@ class FieldParams:
     """delta [m], the spring's 1/(R - R_eq) is evaluated at max(R - R_eq, delta), so the force is
     bounded by k/delta near and below the equilibrium distance (erratum 21: the printed term is
     singular at R_R and flips sign below it)."""
+    obstacle_swirl: float = 0.0
+    """[-], sideways share of the obstacle term's braking part (issue 15;
+    :func:`carformation_env.control.guards.obstacle_swirl`): an obstacle dead ahead only brakes
+    a robot under eq (21) (a saddle: the group stops, spec section 7); this gain times the
+    braking acceleration is added perpendicular to the heading, on the side the term already
+    pushes to (left when straight back). 0: off (the paper)."""
 
     def __post_init__(self) -> None:
-        for name in ("k_p", "k_d", "k_po", "k_do"):
+        for name in ("k_p", "k_d", "k_po", "k_do", "obstacle_swirl"):
             check_nonnegative("FieldParams", name, getattr(self, name))
         for name in ("R_R", "R_o", "delta"):
             check_positive("FieldParams", name, getattr(self, name))
@@ -146,6 +178,10 @@ class SwitchingParams:
     1 = no hysteresis (the paper)."""
     dwell_time: float = 3.0
     """[s], minimum time in a formation before loosening (spec section 7); 0 = none (the paper)."""
+    release_time: float = 0.0
+    """[s], loosen only after the signal has stayed below the loosening threshold for this long
+    (issue 15: a signal that dips while the formation is still passing the obstacle loosened it
+    into the obstacle, and the group chattered). 0: as soon as the dwell is over."""
     blend_time: float = 12.0
     """[s], after a switch each slot moves from the old formation's to the new one along a smooth
     step (C2 quintic) in the world frame over this time (spec section 7: jumping slots, or a 2 s
@@ -178,6 +214,7 @@ class SwitchingParams:
                 f"SwitchingParams.hysteresis must be in (0, 1], got {self.hysteresis!r}"
             )
         check_nonnegative("SwitchingParams", "dwell_time", self.dwell_time)
+        check_nonnegative("SwitchingParams", "release_time", self.release_time)
         check_nonnegative("SwitchingParams", "blend_time", self.blend_time)
         if self.blend_clock not in ("time", "leader_progress"):
             raise ValueError("SwitchingParams.blend_clock must be 'time' or 'leader_progress', "
@@ -246,7 +283,15 @@ class Preset:
 
 
 PRESETS: dict[str, Preset] = {
-    "paper-calibrated": Preset("paper-calibrated"),
+    "paper-calibrated": Preset(
+        "paper-calibrated",
+        controller=ControllerParams(heading_guard=30.0, heading_guard_width=40.0,
+                                    heading_guard_lookahead=1.0,
+                                    path_rate_feedforward=1.0),
+        field=FieldParams(obstacle_swirl=1.0),
+        switching=SwitchingParams(release_time=3.0),
+    ),
+    "prototype": Preset("prototype"),
     "paper-literal": Preset(
         "paper-literal",
         controller=ControllerParams(position_error_bound=math.inf),

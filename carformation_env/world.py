@@ -71,6 +71,12 @@ import numpy as np
 
 from carformation_env import actuators, dynamics, geometry, integrators
 from carformation_env.control.field import field_acceleration, obstacle_signal
+from carformation_env.control.guards import (
+    obstacle_swirl,
+    path_heading_rate,
+    path_rate_terms,
+    wrap_angle,
+)
 from carformation_env.control.formations import (
     FormationTable,
     body_offsets,
@@ -172,7 +178,8 @@ class ControlInfo(NamedTuple):
     feedforward_acc: np.ndarray
     """``(N, 2)`` [m/s^2], desired acceleration from the chain / path, without the field."""
     field_acc: np.ndarray
-    """``(N, 2)`` [m/s^2], Lambda_dd of eq (21) (agents + obstacles, /M)."""
+    """``(N, 2)`` [m/s^2], Lambda_dd of eq (21) (agents + obstacles, /M), plus the obstacle
+    swirl (``FieldParams.obstacle_swirl``)."""
     desired_acc: np.ndarray
     """``(N, 2)`` [m/s^2], total desired acceleration = feedforward_acc + field_acc."""
     V: np.ndarray
@@ -538,10 +545,14 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     acc = _measured_acceleration(robots, state.applied, veh, tr)
     # Targets: the leader's path; each follower's (blended) slot on its predecessor.
     lp, lv, la = path_eval(scenario.leader_path, state.t)
+    psi, omega = path_heading_rate(lv, la)
     rate = blend_rate(vel[..., 0, :], lv, pre.switching)
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, rate, vel, acc, noise)
+    if pre.controller.path_rate_feedforward > 0:  # the formation turning with the path
+        dv, da = path_rate_terms(slot - meas[..., :2], omega, pre.controller.path_rate_feedforward)
+        vd, ad = vd + dv, ad + da
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
@@ -550,8 +561,13 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     fr = field_acceleration(robots[..., :2], vel, state.obstacle_positions,
                             state.obstacle_velocities, state.obstacle_radii, pre.field,
                             veh.mass, pairs)
-    total = ad + fr.acc
-    command, V = tracking_command(robots, slot, vd, total, pre.controller, veh, tr, vel)
+    field = fr.acc
+    if pre.field.obstacle_swirl > 0:  # an obstacle dead ahead pushes sideways, not only back
+        field = field + obstacle_swirl(fr.obstacle_acc, tr[0], tr[1], pre.field.obstacle_swirl)
+    total = ad + field
+    dev = wrap_angle(robots[..., 2] - np.asarray(psi)[..., None]) \
+        + pre.controller.heading_guard_lookahead * dynamics.yaw_rate_unchecked(robots, veh, tr)
+    command, V = tracking_command(robots, slot, vd, total, pre.controller, veh, tr, vel, dev)
     bt = pre.switching.blend_time
     if bt > 0:
         q = smooth_step(np.asarray(state.blend_elapsed, dtype=np.float64) / bt)[0]
@@ -559,7 +575,7 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     else:
         blend = np.ones(robots.shape[0]) if batched else 1.0
     info = ControlInfo(
-        slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=fr.acc, desired_acc=total,
+        slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=field, desired_acc=total,
         V=V, predecessor=c.tables.predecessor[state.mode],
         obstacle_force=fr.obstacle_force,
         obstacle_force_sum=_scalar(fr.obstacle_force_sum, batched),

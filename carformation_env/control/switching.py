@@ -6,7 +6,16 @@ double line, convoy). The switching signal ``S`` is the summed obstacle repulsio
 
 - tighten from level m to the highest level k with ``S > thresholds[k-1]`` (k > m), at once;
 - loosen from m to m - 1 when ``S < hysteresis * thresholds[m-1]`` and the group has been in m for
-  at least ``dwell_time`` (spec sections 6-7: without hysteresis and dwell the formation chatters).
+  at least ``dwell_time`` (spec sections 6-7: without hysteresis and dwell the formation chatters)
+  and, with ``release_time`` > 0, the signal has stayed below that loosening threshold for at
+  least ``release_time`` (issue 15: the signal dips between two robots passing the obstacle).
+
+The timer ``mode_time`` restarts at a switch and, with ``release_time`` > 0, at every step whose
+signal is at or above the current level's loosening threshold, so it is the shorter of the time
+since the switch and the time the signal has been quiet; loosening needs
+``mode_time >= max(dwell_time, release_time)``. Hence between a tightening and the next loosening
+at least that long passes, and a signal oscillating across the hysteresis band faster than
+``release_time`` never loosens the formation.
 
 **Blend.** At a switch every follower keeps the slot it had (possibly itself mid-blend), expressed
 as a world-frame offset from its predecessor in the *new* formation, ``d_from = slot - p_p``.
@@ -38,7 +47,7 @@ from carformation_env.control.formations import world_offset
 from carformation_env.presets import SwitchingParams
 
 __all__ = ["SwitchState", "smooth_step", "blend_targets", "blend_rate", "next_mode",
-           "switch_update", "reanchor"]
+           "loosen_threshold", "switch_update", "reanchor"]
 
 
 class SwitchState(NamedTuple):
@@ -47,7 +56,8 @@ class SwitchState(NamedTuple):
     mode: np.ndarray
     """int ``(...)``, index of the current (target) formation level."""
     mode_time: np.ndarray
-    """[s] ``(...)``, time since the last switch (or since reset)."""
+    """[s] ``(...)``, time since the last switch (or since reset); with ``release_time`` > 0,
+    also since the signal was last at or above the loosening threshold, whichever is shorter."""
     blend_offset: np.ndarray
     """[m] ``(..., N, 2)``, d_from: each slot's world-frame offset from its predecessor (in the
     current formation) at the moment of the last switch."""
@@ -109,9 +119,18 @@ def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
         return mode
     signal = np.asarray(signal, dtype=np.float64)
     level = np.sum(signal[..., None] > th, axis=-1)  # thresholds below the signal
-    lower = th[np.minimum(np.maximum(mode - 1, 0), th.size - 1)] * params.hysteresis
-    loosen = (mode > 0) & (signal < lower) & (np.asarray(mode_time) >= params.dwell_time)
+    lower = loosen_threshold(mode, params, n_modes)
+    wait = max(params.dwell_time, params.release_time)
+    loosen = (mode > 0) & (signal < lower) & (np.asarray(mode_time) >= wait)
     return np.where(level > mode, level, np.where(loosen, mode - 1, mode)).astype(np.intp)
+
+
+def loosen_threshold(mode, params: SwitchingParams, n_modes: int):
+    """``hysteresis * thresholds[mode - 1]`` ``(...)``: the signal below which level ``mode``
+    may loosen (level 0: the first threshold's, unused)."""
+    th = np.asarray(params.thresholds[: n_modes - 1], dtype=np.float64)
+    return th[np.minimum(np.maximum(np.asarray(mode, dtype=np.intp) - 1, 0),
+                         th.size - 1)] * params.hysteresis
 
 
 def blend_rate(leader_velocity, path_velocity, params: SwitchingParams):
@@ -132,7 +151,8 @@ def blend_rate(leader_velocity, path_velocity, params: SwitchingParams):
 
 def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n_modes: int,
                   forced_mode=None, rate=1.0) -> tuple[SwitchState, np.ndarray]:
-    """Advance the timers by ``dt`` and decide the level for ``signal``.
+    """Advance the timers by ``dt`` and decide the level for ``signal`` (the timer restarts
+    where ``signal`` is at or above the loosening threshold, with ``release_time`` > 0).
 
     ``forced_mode`` (int array or None) overrides the decision (a scripted schedule); the blend
     clock advances by ``rate * dt`` (:func:`blend_rate`).
@@ -143,6 +163,9 @@ def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n
     mt = np.asarray(sw.mode_time) + dt
     el = np.asarray(sw.blend_elapsed) + dt * np.asarray(rate, dtype=np.float64)
     if forced_mode is None:
+        if params.release_time > 0 and n_modes > 1:  # the quiet timer (release_time)
+            mt = np.where(np.asarray(signal) >= loosen_threshold(sw.mode, params, n_modes),
+                          0.0, mt)
         new = next_mode(sw.mode, mt, signal, params, n_modes)
     else:
         new = np.asarray(forced_mode, dtype=np.intp)

@@ -6,7 +6,8 @@ acceleration), the outer loop is eq (8)::
     V = [xdd_d - k1 (xd - xd_d) - k2 (x - x_d),  ydd_d - k3 (yd - yd_d) - k4 (y - y_d)]
 
 (erratum 13: k1, k3 velocity gains, k2, k4 position gains), with the position error clipped to the
-norm ``position_error_bound`` (spec section 7). The inner loop inverts the decoupling matrix E of
+norm ``position_error_bound`` (spec section 7), and V's outward turn faded past the heading
+guard (``heading_guard``, issue 15; :mod:`carformation_env.control.guards`). The inner loop inverts the decoupling matrix E of
 eq (7) in closed form::
 
     w_t =  cos(theta) (Vx + yd thd) + sin(theta) (Vy - xd thd)
@@ -25,6 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from carformation_env import dynamics
+from carformation_env.control.guards import heading_guard
 from carformation_env.params import VehicleParams
 from carformation_env.presets import ControllerParams
 
@@ -77,7 +79,7 @@ def linearizing_command(state, V, vehicle: VehicleParams, u_min: float, tr=None,
 
 def tracking_command(
     state, pos_d, vel_d, acc_d, gains: ControllerParams, vehicle: VehicleParams, tr=None,
-    vel=None,
+    vel=None, heading_deviation=None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Eq (8)-(10): command ``(..., 2)`` and V ``(..., 2)`` tracking a desired centre trajectory.
 
@@ -88,6 +90,8 @@ def tracking_command(
         gains: controller parameters (Table 1 gains, u_min, error bound).
         vehicle: vehicle parameters.
         tr, vel: ``dynamics.trig(state)`` and the centre velocities, if at hand.
+        heading_deviation: ``(...)`` [rad], each robot's heading minus the leader path's
+            (wrapped), for the heading guard (``gains.heading_guard``; None: no guard).
 
     Returns:
         ``(command, V)``: the command before the actuators, and the V of eq (8).
@@ -97,4 +101,7 @@ def tracking_command(
     vel = dynamics.center_velocity_unchecked(state, tr) if vel is None else vel
     V = outer_loop(state[..., :2], vel, pos_d, np.asarray(vel_d, dtype=np.float64),
                    np.asarray(acc_d, dtype=np.float64), gains)
+    if heading_deviation is not None:
+        V = heading_guard(V, tr[0], tr[1], heading_deviation, gains.heading_guard,
+                          gains.heading_guard_width)
     return linearizing_command(state, V, vehicle, gains.u_min, tr, vel), V

@@ -1,0 +1,87 @@
+"""Robustness terms of the scripted controller (issue 15), as pure array functions.
+
+Each is a named parameter of a preset (:mod:`carformation_env.presets`) and is off in
+``"paper-literal"`` and ``"prototype"``; the default preset ``"paper-calibrated"`` uses all of
+them (docs/paper-reproduction.md: what each fixes, with numbers).
+
+- :func:`heading_guard` (``ControllerParams.heading_guard``): the part of eq (8)'s V that would
+  turn a robot further away from the leader path's heading is faded out between ``heading_guard``
+  and ``heading_guard + heading_guard_width`` degrees off that heading, so a robot does not turn
+  back (a car-like robot reaches a slot behind it only by turning round). Continuous in the
+  heading and in V.
+- :func:`path_rate_terms` (``ControllerParams.path_rate_feedforward``): the slot velocity and
+  acceleration of a formation turning with the leader's *path* at the rate omega = (v x a)/|v|^2,
+  omega x r and -omega^2 r for a slot at world offset r from its predecessor. Errata 18 and 20
+  leave out the predecessor's measured theta-dot (it makes the chain string-unstable); omega of
+  the path is an exogenous signal of the reference, so feeding it forward does not couple the
+  robots' headings along the chain, and it removes the steady error on arcs (docs/model.md).
+- :func:`obstacle_swirl` (``FieldParams.obstacle_swirl``): eq (21)'s obstacle term pushes along
+  the line of centres, so an obstacle dead ahead only brakes a robot (a saddle: the group stops
+  and robots reverse, spec section 7). The braking part of the obstacle acceleration, -a.h > 0
+  for the heading h, is added again, times the gain, sideways (perpendicular to the heading) on
+  the side the obstacle term already pushes to, the left when it pushes straight back.
+
+All functions take leading batch axes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["wrap_angle", "path_heading_rate", "heading_guard", "path_rate_terms",
+           "obstacle_swirl"]
+
+
+def wrap_angle(a):
+    """``a`` wrapped to [-pi, pi)."""
+    return (np.asarray(a, dtype=np.float64) + np.pi) % (2 * np.pi) - np.pi
+
+
+def path_heading_rate(path_velocity, path_acceleration):
+    """The path's heading atan2(v) and turning rate omega = (v x a)/|v|^2 (0 where v = 0),
+    each ``(...)``, from its velocity and acceleration ``(..., 2)``."""
+    v = np.asarray(path_velocity, dtype=np.float64)
+    a = np.asarray(path_acceleration, dtype=np.float64)
+    sp2 = v[..., 0] ** 2 + v[..., 1] ** 2
+    cross = v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0]
+    omega = np.where(sp2 > 1e-12, cross / np.where(sp2 > 1e-12, sp2, 1.0), 0.0)
+    return np.arctan2(v[..., 1], v[..., 0]), omega
+
+
+def heading_guard(V, cos_th, sin_th, deviation, start_deg: float, width_deg: float):
+    """V ``(..., N, 2)`` with its outward normal part faded out past ``start_deg``.
+
+    ``deviation (..., N)`` [rad] is each robot's heading minus the path's, wrapped. The body-frame
+    normal component V_n = -sin(theta) Vx + cos(theta) Vy turns the robot (towards +deviation for
+    V_n > 0); where it points away from the path's heading it is scaled by
+    ``1 - clip((|deviation| - start)/width, 0, 1)``. The tangential part is kept. ``start_deg``
+    inf: V unchanged.
+    """
+    V = np.asarray(V, dtype=np.float64)
+    if not np.isfinite(start_deg):
+        return V
+    vt = cos_th * V[..., 0] + sin_th * V[..., 1]
+    vn = -sin_th * V[..., 0] + cos_th * V[..., 1]
+    dev = np.asarray(deviation, dtype=np.float64)
+    fade = np.clip((np.abs(dev) - np.radians(start_deg)) / np.radians(width_deg), 0.0, 1.0)
+    vn = np.where(vn * dev > 0, vn * (1.0 - fade), vn)
+    return np.stack((cos_th * vt - sin_th * vn, sin_th * vt + cos_th * vn), axis=-1)
+
+
+def path_rate_terms(offset, omega, gain: float):
+    """``(dv, da)`` ``(..., N, 2)``: w x r and -w^2 r, w = gain omega, for world offsets
+    ``r = offset (..., N, 2)`` of the slots from their predecessors, omega ``(...)``."""
+    r = np.asarray(offset, dtype=np.float64)
+    w = (gain * np.asarray(omega, dtype=np.float64))[..., None, None]  # the frame's rate
+    return w * np.stack((-r[..., 1], r[..., 0]), axis=-1), -(w * w) * r
+
+
+def obstacle_swirl(obstacle_acc, cos_th, sin_th, gain: float):
+    """The sideways term ``(..., N, 2)`` [m/s^2] added to the obstacle acceleration ``a``:
+    gain max(0, -a.h) s n, h = (cos, sin) the heading, n = (-sin, cos) its left normal and
+    s = +1 where a.n >= 0 (the term pushes left or straight back), else -1."""
+    a = np.asarray(obstacle_acc, dtype=np.float64)
+    brake = np.maximum(-(a[..., 0] * cos_th + a[..., 1] * sin_th), 0.0)
+    side = np.where(-a[..., 0] * sin_th + a[..., 1] * cos_th >= 0.0, 1.0, -1.0)
+    k = gain * brake * side
+    return np.stack((-k * sin_th, k * cos_th), axis=-1)
