@@ -78,6 +78,10 @@ class ControllerParams:
     path, omega x r and -omega^2 r, omega the path's turning rate (issue 15; errata 18, 20 drop
     the predecessor's measured theta-dot, which destabilises the chain; the path's omega is
     exogenous). 0: off (as errata 18, 20); 1: the rigid rotation of the path."""
+    path_rate_window: float = 0.0
+    """[s], the path rate is fed forward only where steady: its smallest magnitude at t,
+    t - window/2 and t - window, and 0 where it changed sign in that window
+    (:func:`carformation_env.control.guards.steady_path_rate`). 0: the rate at t."""
 
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "k3", "k4", "u_min"):
@@ -91,6 +95,7 @@ class ControllerParams:
             raise ValueError("ControllerParams.heading_guard + heading_guard_width must be <= 180"
                              f" deg, got {self.heading_guard!r} + {self.heading_guard_width!r}")
         check_nonnegative("ControllerParams", "path_rate_feedforward", self.path_rate_feedforward)
+        check_nonnegative("ControllerParams", "path_rate_window", self.path_rate_window)
         check_nonnegative("ControllerParams", "heading_guard_lookahead",
                           self.heading_guard_lookahead)
 
@@ -287,7 +292,7 @@ PRESETS: dict[str, Preset] = {
         "paper-calibrated",
         controller=ControllerParams(heading_guard=30.0, heading_guard_width=40.0,
                                     heading_guard_lookahead=1.0,
-                                    path_rate_feedforward=1.0),
+                                    path_rate_feedforward=1.0, path_rate_window=15.0),
         field=FieldParams(obstacle_swirl=1.0),
         switching=SwitchingParams(release_time=3.0),
     ),

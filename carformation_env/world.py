@@ -75,6 +75,7 @@ from carformation_env.control.guards import (
     obstacle_swirl,
     path_heading_rate,
     path_rate_terms,
+    steady_path_rate,
     wrap_angle,
 )
 from carformation_env.control.formations import (
@@ -545,13 +546,16 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     acc = _measured_acceleration(robots, state.applied, veh, tr)
     # Targets: the leader's path; each follower's (blended) slot on its predecessor.
     lp, lv, la = path_eval(scenario.leader_path, state.t)
-    psi, omega = path_heading_rate(lv, la)
+    psi = path_heading_rate(lv, la)[0]
     rate = blend_rate(vel[..., 0, :], lv, pre.switching)
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, rate, vel, acc, noise)
     if pre.controller.path_rate_feedforward > 0:  # the formation turning with the path
-        dv, da = path_rate_terms(slot - meas[..., :2], omega, pre.controller.path_rate_feedforward)
+        steady = steady_path_rate(scenario.leader_path, state.t,
+                                  pre.controller.path_rate_window)
+        dv, da = path_rate_terms(slot - meas[..., :2], steady,
+                                 pre.controller.path_rate_feedforward)
         vd, ad = vd + dv, ad + da
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv

@@ -134,7 +134,13 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_BLEND_TIME, sw.blend_time),
                  (K.P_LEADER_PROGRESS, sw.blend_clock == "leader_progress"),
                  (K.P_MIN_RATE, sw.min_blend_rate), (K.P_SPARSE, sparse),
-                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0)):
+                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0),
+                 (K.P_GUARD, math.radians(ctl.heading_guard)),
+                 (K.P_GUARD_WIDTH, math.radians(ctl.heading_guard_width)),
+                 (K.P_GUARD_LOOKAHEAD, ctl.heading_guard_lookahead),
+                 (K.P_PATH_RATE, ctl.path_rate_feedforward),
+                 (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
+                 (K.P_RELEASE, sw.release_time)):
         par[i] = float(v)
     tables = (
         np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,

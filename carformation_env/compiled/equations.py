@@ -236,6 +236,43 @@ def rotate(c, s, mx, my):
     return c * mx - s * my, s * mx + c * my
 
 
+# ----------------------------------------------------------------------------- guards
+@njit(cache=True, error_model="numpy")
+def wrap_angle(a):
+    """``a`` wrapped to [-pi, pi)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@njit(cache=True, error_model="numpy")
+def path_heading_rate(vx, vy, ax, ay):
+    """The path's heading atan2(v) and turning rate (v x a)/|v|^2 (0 where v = 0)."""
+    sp2 = vx * vx + vy * vy
+    omega = (vx * ay - vy * ax) / sp2 if sp2 > 1e-12 else 0.0
+    return math.atan2(vy, vx), omega
+
+
+@njit(cache=True, error_model="numpy")
+def heading_guard(ct, st, Vx, Vy, dev, start, width):
+    """V with its body-normal part faded by 1 - clip((|dev| - start)/width, 0, 1) where it
+    turns the robot further from the path's heading (``dev`` [rad], start and width [rad];
+    ``guards.heading_guard``)."""
+    vt = ct * Vx + st * Vy
+    vn = -st * Vx + ct * Vy
+    if vn * dev > 0:
+        vn = vn * (1.0 - min(max((abs(dev) - start) / width, 0.0), 1.0))
+    return ct * vt - st * vn, st * vt + ct * vn
+
+
+@njit(cache=True, error_model="numpy")
+def obstacle_swirl(ax, ay, ct, st, gain):
+    """gain max(0, -a.h) s (-sin, cos) for the obstacle acceleration a and the heading
+    h = (cos, sin); s = +1 where a pushes left or straight back, else -1
+    (``guards.obstacle_swirl``)."""
+    brake = max(-(ax * ct + ay * st), 0.0)
+    k = gain * brake * (1.0 if -ax * st + ay * ct >= 0.0 else -1.0)
+    return -k * st, k * ct
+
+
 # ----------------------------------------------------------------------------- geometry
 @njit(cache=True, error_model="numpy")
 def bodies_overlap(dx, dy, ci, si, cj, sj, half_length, half_width):

@@ -46,11 +46,14 @@ from carformation_env.compiled.equations import (
     bodies_overlap,
     center_velocity,
     euler_step,
+    heading_guard,
     lag_component,
     limit_steering,
     linearizing_command,
+    obstacle_swirl,
     outer_loop,
     path_eval,
+    path_heading_rate,
     repulsion_profile,
     rk4_step,
     rotate,
@@ -59,6 +62,7 @@ from carformation_env.compiled.equations import (
     spring_force,
     taper,
     world_acceleration,
+    wrap_angle,
 )
 
 # ----------------------------------------------------------------------------- layouts
@@ -69,7 +73,9 @@ from carformation_env.compiled.equations import (
  P_K1, P_K2, P_K3, P_K4, P_U_MIN, P_BOUND,
  P_K_P, P_K_D, P_R_R, P_ROBOT_CUTOFF, P_K_PO, P_K_DO, P_R_O, P_OBSTACLE_CUTOFF, P_DELTA,
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
- P_MIN_RATE, P_SPARSE, P_CELL, N_PAR) = range(45)
+ P_MIN_RATE, P_SPARSE, P_CELL,
+ P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
+ N_PAR) = range(52)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
@@ -84,8 +90,8 @@ O_ORIGIN, O_VEL, O_RADIUS, N_OBS_IN = 0, 2, 4, 5
 (F_SAT, F_LAGGED, F_LIMITED, F_OVERLAP, F_CLOSE, F_OBSTACLE, F_COLLISION, N_RB) = range(8)
 # env_out (B, N_ENV): per environment outputs and scratch
 (E_MODE, E_MODE_TIME, E_ELAPSED, E_SIGNAL, E_SWITCHED, E_FSUM, E_BLEND, E_RATE_PRE, E_EL_PRE,
- E_LEADER, E_RATE, E_Q, E_DQ, E_DDQ, E_GRID, N_ENV) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 18, 19, 22)
+ E_LEADER, E_RATE, E_Q, E_DQ, E_DDQ, E_GRID, E_OMEGA, N_ENV) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 18, 19, 22, 23)
 
 NEAREST_RINGS = 6
 """Rings of cells searched for the nearest robot before falling back to all robots."""
@@ -146,7 +152,9 @@ def obstacle_signal(par, robots, obs_pos, obs_radii, b):
 @njit(cache=True, error_model="numpy", inline="always")
 def next_mode(par, thresholds, mode, mode_time, signal):
     """Tighten at once to the highest level whose threshold the signal exceeds; loosen one
-    level below ``hysteresis`` x the threshold after ``dwell_time`` (deviation 26)."""
+    level below ``hysteresis`` x the threshold after ``max(dwell_time, release_time)``
+    (deviation 26; ``mode_time`` restarts where the signal is at or above that threshold, with
+    ``release_time`` > 0: see :func:`switch_env`)."""
     n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
     if n_th == 0:
         return mode
@@ -157,7 +165,7 @@ def next_mode(par, thresholds, mode, mode_time, signal):
     lower = thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]
     if level > mode:
         return level
-    if mode > 0 and signal < lower and mode_time >= par[P_DWELL]:
+    if mode > 0 and signal < lower and mode_time >= max(par[P_DWELL], par[P_RELEASE]):
         return mode - 1
     return mode
 
@@ -183,6 +191,10 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
             n_le += 1
         new = sched_mode[n_le - 1] if n_le > 0 else int(par[P_INIT_MODE])
     else:
+        n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
+        if par[P_RELEASE] > 0 and n_th > 0:  # the quiet timer (release_time)
+            if signal >= thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]:
+                mode_time = 0.0
         new = next_mode(par, thresholds, mode, mode_time, signal)
     changed = new != mode
     e[E_MODE] = new
@@ -277,6 +289,26 @@ def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
     else:
         e[E_Q], e[E_DQ], e[E_DDQ] = 1.0, 0.0, 0.0
     e[E_BLEND] = e[E_Q]
+    e[E_OMEGA] = steady_path_rate(par, path_par, path_seg, path_nseg, p, env_in[b, V_STEP] + 1)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def steady_path_rate(par, path_par, path_seg, path_nseg, p, step):
+    """The leader path's turning rate at step ``step`` (``p``: the path there), kept where
+    steady: the smallest magnitude at t, t - window/2, t - window with the sign at t, 0 where
+    the signs differ (``guards.steady_path_rate``)."""
+    w0 = path_heading_rate(p[2], p[3], p[4], p[5])[1]
+    window = par[P_PATH_WINDOW]
+    if window <= 0:
+        return w0
+    mag = abs(w0)
+    for f in (0.5, 1.0):
+        q = path_eval(path_par[0], path_seg[0], path_nseg[0], step * par[P_DT] - f * window)
+        w = path_heading_rate(q[2], q[3], q[4], q[5])[1]
+        if not w * w0 > 0:
+            return 0.0
+        mag = min(mag, abs(w))
+    return mag if w0 > 0 else -mag
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -449,6 +481,10 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     rb[b, i, F_COLLISION] = overlap or close or hit
     inv_m = 1.0 / par[P_C_MASS]  # the field's 1/M (erratum 21)
     fax, fay = frx * inv_m + fox * inv_m, fry * inv_m + foy * inv_m
+    ct, st = rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1]
+    if par[P_SWIRL] > 0:  # an obstacle dead ahead pushes sideways too (guards.obstacle_swirl)
+        wx, wy = obstacle_swirl(fox * inv_m, foy * inv_m, ct, st, par[P_SWIRL])
+        fax, fay = fax + wx, fay + wy
     rf[b, i, R_FIELD], rf[b, i, R_FIELD + 1] = fax, fay
     # the slot (eq 19-20, deviation 27) from the predecessor's measurement (errata 18, 20)
     mode = int(env_out[b, E_MODE])
@@ -473,8 +509,14 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     k_rate = env_out[b, E_RATE] / bt if bt > 0 else 0.0
     vdx, vdy = m3 + dq * k_rate * dx, m4 + dq * k_rate * dy
     adx, ady = m5 + ddq * k_rate * k_rate * dx, m6 + ddq * k_rate * k_rate * dy
+    L = E_LEADER
+    psi = math.atan2(env_out[b, L + 3], env_out[b, L + 2])  # the path's heading
+    if par[P_PATH_RATE] > 0:  # the formation turning with the path (guards.path_rate_terms)
+        w = par[P_PATH_RATE] * env_out[b, E_OMEGA]
+        ox, oy = sx - m0, sy - m1
+        vdx, vdy = vdx - w * oy, vdy + w * ox
+        adx, ady = adx - w * w * ox, ady - w * w * oy
     if i == 0:  # the leader tracks its path
-        L = E_LEADER
         sx, sy, vdx, vdy = env_out[b, L], env_out[b, L + 1], env_out[b, L + 2], \
             env_out[b, L + 3]
         adx, ady = env_out[b, L + 4], env_out[b, L + 5]
@@ -493,6 +535,10 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     rf[b, i, R_ADES], rf[b, i, R_ADES + 1] = tx, ty
     Vx, Vy = outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, tx, ty, par[P_K1], par[P_K2],
                         par[P_K3], par[P_K4], par[P_BOUND])
+    if math.isfinite(par[P_GUARD]):  # the heading guard (guards.heading_guard)
+        dev = wrap_angle(robots_out[b, i, 2] - psi) + par[P_GUARD_LOOKAHEAD] * \
+            robots_out[b, i, 4] * rf[b, i, R_TRIG + 3] / par[P_C_WHEELBASE]
+        Vx, Vy = heading_guard(ct, st, Vx, Vy, dev, par[P_GUARD], par[P_GUARD_WIDTH])
     rf[b, i, R_V], rf[b, i, R_V + 1] = Vx, Vy
     rf[b, i, R_BASE], rf[b, i, R_BASE + 1] = linearizing_command(
         rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2], rf[b, i, R_TRIG + 3],

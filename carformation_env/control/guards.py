@@ -28,7 +28,10 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["wrap_angle", "path_heading_rate", "heading_guard", "path_rate_terms",
+from carformation_env.control.paths import path_eval
+
+__all__ = ["wrap_angle", "path_heading_rate", "steady_path_rate", "heading_guard",
+           "path_rate_terms",
            "obstacle_swirl"]
 
 
@@ -46,6 +49,22 @@ def path_heading_rate(path_velocity, path_acceleration):
     cross = v[..., 0] * a[..., 1] - v[..., 1] * a[..., 0]
     omega = np.where(sp2 > 1e-12, cross / np.where(sp2 > 1e-12, sp2, 1.0), 0.0)
     return np.arctan2(v[..., 1], v[..., 0]), omega
+
+
+def steady_path_rate(path, t, window: float):
+    """The leader path's turning rate at ``t`` ``(...)``, kept only where it is steady: the
+    smallest magnitude of omega at t, t - window/2 and t - window, with omega(t)'s sign, and 0
+    where the three signs differ (``window`` 0: omega(t)). On an arc it is the arc's rate; on a
+    path whose curvature keeps changing sign (a sinusoid of period below about 2 windows) it is
+    0 (feeding forward a wavering rate made the wide formation's rear robots swing: 96 deg off
+    the path on a 20 s-period sinusoid, docs/model.md)."""
+    t = np.asarray(t, dtype=np.float64)
+    omegas = [path_heading_rate(*path_eval(path, t - f * window)[1:])[1]
+              for f in ((0.0, 0.5, 1.0) if window > 0 else (0.0,))]
+    w0 = omegas[0]
+    mag = np.min(np.abs(np.stack(omegas)), axis=0)
+    same = np.all(np.stack([w * w0 > 0 for w in omegas]), axis=0)
+    return np.where(same, np.sign(w0) * mag, 0.0)
 
 
 def heading_guard(V, cos_th, sin_th, deviation, start_deg: float, width_deg: float):
