@@ -3,6 +3,7 @@
 Usage::
 
     python -m baselines.paper_run --out out/paper_run [--preset paper-calibrated] [--seed 0]
+                                  [--backend numpy|compiled]
 
 Runs :func:`carformation_env.scenario.paper_scenario` (7 robots in arrowhead, leader at 0.5 m/s
 along +x, an obstacle on its path at t = 16.8 s and two flanking ones, 70 s at dt = 0.05 s),
@@ -24,7 +25,8 @@ import numpy as np
 
 from baselines.scripted import rollout
 from carformation_env.control.paths import path_eval
-from carformation_env.presets import PRESET_NAMES, get_preset
+from carformation_env.compiled import BACKENDS
+from carformation_env.presets import DEFAULT_PRESET, PRESET_NAMES, get_preset
 from carformation_env.scenario import Scenario, paper_scenario
 
 __all__ = ["compute_metrics", "path_heading", "heading_deviation", "round_trips", "claims_table", "TRAJECTORY_KEYS", "save_trajectory", "main"]
@@ -186,8 +188,7 @@ def claims_table(m: dict[str, Any]) -> str:
          "drives_forward"),
         ("torques saturate several times", f"{100 * m['saturated_fraction']:.1f} % of "
          f"robot-steps", "torques_saturate"),
-        ("errors converge (< 5 cm above the obstacle-free run's within 30 s of the last "
-         "switch)", settle,
+        ("errors converge (< 5 cm over the obstacle-free run, 30 s)", settle,
          "errors_settle_within_30s"),
     ]
     w0 = max(len(r[0]) for r in rows)
@@ -225,7 +226,9 @@ def main(argv: list[str] | None = None) -> int:
                     "trajectory.npz, figures 4-8 and an animation.")
     parser.add_argument("--out", type=Path, default=Path("out/paper_run"),
                         help="output directory (created)")
-    parser.add_argument("--preset", default="paper-calibrated", choices=PRESET_NAMES)
+    parser.add_argument("--preset", default=DEFAULT_PRESET, choices=PRESET_NAMES)
+    parser.add_argument("--backend", default="numpy", choices=BACKENDS,
+                        help="world-step backend (numpy: the reference core; compiled: numba)")
     parser.add_argument("--seed", type=int, default=0, help="reset seed (the run has no noise)")
     parser.add_argument("--duration", type=float, default=None, help="override 70 s")
     parser.add_argument("--no-figures", action="store_true", help="skip figures and video")
@@ -234,8 +237,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.duration is not None:
         changes["duration"] = args.duration
     scenario = paper_scenario(**changes)
-    log = rollout(scenario, seed=args.seed)
-    metrics = compute_metrics(log, scenario)
+    log = rollout(scenario, seed=args.seed, backend=args.backend)
+    # settling is judged against the same path without obstacles (on this straight path the
+    # obstacle-free run has no error: the claim is the paper's "errors converge")
+    reference = rollout(scenario.replace(obstacles=()), seed=args.seed, backend=args.backend)
+    metrics = compute_metrics(log, scenario, reference=reference)
+    metrics["backend"] = args.backend
     metrics["command"] = "python -m baselines.paper_run " + " ".join(
         argv if argv is not None else __import__("sys").argv[1:])
     args.out.mkdir(parents=True, exist_ok=True)

@@ -36,15 +36,16 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from baselines.batch_rollout import BACKENDS, rollout_batch
-from baselines.paper_run import compute_metrics
+from baselines.paper_run import compute_metrics, heading_deviation
 from carformation_env.compiled import DEFAULT_BACKEND
 from carformation_env.presets import DEFAULT_PRESET, PRESET_NAMES
 from carformation_env.scenario import ObstacleSpec, Scenario, paper_scenario
 
 __all__ = ["OFFSETS", "RADII", "FLANKS", "HELD_OUT_OFFSETS", "HELD_OUT_RADII",
            "HELD_OUT_FLANKS", "CROSSING", "HELD_OUT_CROSSING", "PARTS", "family",
-           "evaluate", "claim_counts", "markdown", "main"]
+           "evaluate", "diagnose", "claim_counts", "markdown", "main"]
 
 OFFSETS = (-0.5, -0.35, -0.2, -0.1, 0.0, 0.1, 0.2, 0.35, 0.5)
 """[m], tuned part: lateral offset dy of the central obstacle at x = 8.4 m (0.1: the paper's)."""
@@ -146,6 +147,61 @@ def evaluate(members, backend: str = DEFAULT_BACKEND) -> list[dict[str, Any]]:
                                           "min_obstacle_clearance_m", "max_heading_deviation_deg",
                                           "settle_after_last_switch_s")}})
     return rows
+
+
+def diagnose(members, backend: str = DEFAULT_BACKEND) -> dict[str, Any]:
+    """The quantities behind each failure kind (issue 15 item 1), over ``members``:
+
+    - ``turn``: for each run with a robot past 90 deg off the path's heading, that robot's
+      index, the formation level and the blend progress q (``state.blend_elapsed``-based, from
+      the log's mode times) when it first passes 90 deg, its steering angle and speed then, and
+      the leader's speed (the group held up at the obstacle);
+    - ``chatter``: for each loosening that was followed by a tightening, how long the signal had
+      been below the loosening threshold before it (the dip) and how long until it rose above
+      the tightening threshold again;
+    - ``saddle``: the leader's lowest speed and the time it spent below 0.05 m/s;
+    - ``overlap``: the robot pairs whose bodies overlapped, and the level at the first overlap.
+    """
+    from carformation_env.presets import get_preset
+
+    scs = [sc for _, _, sc in members]
+    logs = rollout_batch(scs, backend)
+    out: dict[str, Any] = {"turn": [], "chatter": [], "saddle": [], "overlap": []}
+    for (label, _, sc), log in zip(members, logs, strict=True):
+        sw = get_preset(sc.preset).switching
+        t, mode, sig = log["t"], log["mode"], log["switch_signal"]
+        dev = np.degrees(np.abs(heading_deviation(log, sc)))
+        lead_speed = log["robots"][:, 0, 4]
+        if (dev > 90).any():
+            k = int(np.argmax((dev > 90).any(axis=1)))
+            i = int(np.argmax(dev[k] > 90))
+            last = np.nonzero(np.diff(mode[: k + 1]))[0]
+            since = t[k] - (t[last[-1] + 1] if last.size else 0.0)
+            out["turn"].append({"label": label, "robot": i, "level": int(mode[k]), "t": t[k],
+                                "since_switch_s": float(since),
+                                "phi_deg": float(np.degrees(abs(log["robots"][k, i, 3]))),
+                                "speed": float(log["robots"][k, i, 4]),
+                                "leader_speed": float(lead_speed[k])})
+        sw_idx = np.nonzero(np.diff(mode))[0] + 1
+        for a, b in zip(sw_idx, sw_idx[1:], strict=False):
+            if mode[a] < mode[a - 1] and mode[b] > mode[b - 1]:
+                lower = sw.hysteresis * sw.thresholds[int(mode[a - 1]) - 1]
+                above = np.nonzero(sig[:a] >= lower)[0]
+                dip = t[a] - t[above[-1] + 1] if above.size else t[a]
+                out["chatter"].append({"label": label, "loosen_t": float(t[a]),
+                                       "dip_s": float(dip), "retighten_after_s":
+                                       float(t[b] - t[a])})
+        slow = lead_speed < 0.05
+        if slow.any():
+            out["saddle"].append({"label": label, "min_leader_speed": float(lead_speed.min()),
+                                  "stopped_s": float(slow.sum() * sc.dt)})
+        ov = np.nonzero(log["body_overlap"].any(axis=1))[0]
+        if ov.size:
+            rs = np.nonzero(log["body_overlap"][ov[0]])[0].tolist()
+            out["overlap"].append({"label": label, "robots": rs, "level": int(mode[ov[0]]),
+                                   "t": float(t[ov[0]]),
+                                   "min_dist": float(log["nearest_robot_distance"].min())})
+    return out
 
 
 def claim_counts(rows) -> dict[str, int]:

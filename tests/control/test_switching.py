@@ -112,3 +112,54 @@ def test_blend_targets_batch_equals_single():
                                rate[b])
         for x, y in zip(out, single, strict=True):
             assert_close(x[b], y)  # batch and single calls: to 1e-9
+
+
+def _switch_times(params, signal, dt=0.05):
+    sw = SwitchState(np.asarray(0), np.asarray(0.0), np.zeros((3, 2)), np.asarray(np.inf))
+    times, modes = [], []
+    for k, s in enumerate(signal):
+        sw, ch = switch_update(sw, s, dt, params, 3)
+        if ch:
+            times.append(k * dt)
+            modes.append(int(sw.mode))
+    return np.array(times), modes
+
+
+def test_release_time_a_signal_across_the_band_cannot_chatter():
+    release = SwitchingParams(release_time=3.0)
+    t = np.arange(0.0, 100.0, 0.05)
+    # a signal oscillating across the whole hysteresis band of the first threshold (0.125 ..
+    # 0.25), period 2 s, with noise: one tightening, never a loosening
+    rng = np.random.default_rng(1)
+    sig = 0.2 + 0.15 * np.sin(2 * np.pi * t / 2.0) + rng.normal(0, 0.02, t.size)
+    times, modes = _switch_times(release, sig)
+    assert modes == [1]
+    # without the release timer the same signal switches every few seconds
+    assert len(_switch_times(SwitchingParams(), sig)[0]) > 20
+
+
+@pytest.mark.parametrize("period", [4.0, 7.0, 13.0, 29.0])
+def test_at_most_one_switch_per_dwell_between_a_tightening_and_a_loosening(period):
+    params = SwitchingParams(release_time=3.0)
+    t = np.arange(0.0, 200.0, 0.05)
+    sig = 0.2 + 0.2 * np.sin(2 * np.pi * t / period)  # around the first threshold
+    times, modes = _switch_times(params, sig)
+    wait = max(params.dwell_time, params.release_time)
+    loosen = np.nonzero(np.diff([0, *modes]) < 0)[0]
+    # every loosening comes at least max(dwell, release) after the switch before it
+    assert all(times[i] - (times[i - 1] if i else 0.0) >= wait - 1e-9 for i in loosen)
+    # so in any window of one dwell there is at most one loosening, and tightening-loosening
+    # pairs are at least a dwell apart
+    assert np.all(np.diff(times[loosen]) >= wait - 1e-9)
+    assert len(times) <= 2 * (200.0 / max(period, wait)) + 1
+
+
+def test_release_timer_restarts_while_the_signal_is_high():
+    params = SwitchingParams(release_time=3.0)
+    # 5 s above the loosening threshold in level 1, then quiet: loosens 3 s after the quiet
+    sig = np.r_[np.full(10, 0.3), np.full(100, 0.2), np.zeros(200)]
+    times, modes = _switch_times(params, sig)
+    assert modes == [1, 0]
+    assert times[1] == pytest.approx(0.05 * 110 + 3.0 - 0.05, abs=0.051)
+    with pytest.raises(ValueError, match="release_time"):
+        SwitchingParams(release_time=-1.0)

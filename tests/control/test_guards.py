@@ -1,0 +1,101 @@
+"""The robustness terms of issue 15: heading guard, steady path-rate feed-forward, swirl."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from carformation_env.control.guards import (
+    heading_guard,
+    obstacle_swirl,
+    path_heading_rate,
+    path_rate_terms,
+    steady_path_rate,
+    wrap_angle,
+)
+from carformation_env.control.paths import PathSpec, path_eval
+from carformation_env.presets import ControllerParams
+
+
+def _guard(dev_deg, V=(0.0, 1.0), th=0.0, start=30.0, width=40.0):
+    return heading_guard(np.array(V), math.cos(th), math.sin(th), math.radians(dev_deg), start,
+                         width)
+
+
+def test_heading_guard_fades_only_the_outward_turn():
+    # heading +x, V pushes left (+y): turns towards +deviation
+    assert np.allclose(_guard(10.0), [0.0, 1.0])  # below start: unchanged
+    assert np.allclose(_guard(50.0), [0.0, 0.5])  # half way through the 40 deg fade
+    assert np.allclose(_guard(75.0), [0.0, 0.0])  # past start + width: no outward turn
+    assert np.allclose(_guard(-75.0), [0.0, 1.0])  # the same V turns back: kept
+    # the tangential part (braking/driving) is never touched
+    assert np.allclose(_guard(75.0, V=(-0.3, 1.0)), [-0.3, 0.0])
+    # a rotated frame: heading 90 deg, V to its left is -x
+    assert np.allclose(_guard(75.0, V=(-1.0, 0.2), th=math.pi / 2), [0.0, 0.2], atol=1e-12)
+    assert np.array_equal(_guard(75.0, start=math.inf), [0.0, 1.0])  # off
+
+
+def test_heading_guard_is_continuous_in_the_deviation():
+    devs = np.linspace(-179.0, 179.0, 20001)
+    out = np.array([_guard(d, V=(0.2, -0.7)) for d in devs])
+    # Lipschitz in the deviation: |dV| <= |V| * d(dev)/width everywhere (no jump at start,
+    # start + width, or dev = 0 where the outward side changes)
+    step = np.abs(np.diff(out, axis=0)).max()
+    assert step <= np.hypot(0.2, 0.7) * (devs[1] - devs[0]) / 40.0 + 1e-12
+
+
+def test_heading_guard_parameters_are_checked():
+    with pytest.raises(ValueError, match="heading_guard"):
+        ControllerParams(heading_guard=170.0, heading_guard_width=20.0)
+    with pytest.raises(ValueError, match="heading_guard_width"):
+        ControllerParams(heading_guard_width=0.0)
+    with pytest.raises(ValueError, match="path_rate_feedforward"):
+        ControllerParams(path_rate_feedforward=-1.0)
+
+
+def test_swirl_turns_a_head_on_push_sideways_only_when_the_obstacle_is_ahead():
+    c, s = 1.0, 0.0  # heading +x
+    # obstacle dead ahead: the field pushes straight back; the swirl pushes left, |a| * gain
+    assert np.allclose(obstacle_swirl(np.array([-2.0, 0.0]), c, s, 0.5), [0.0, 1.0])
+    # obstacle ahead and to the left: the field pushes back and right; the swirl goes right
+    assert np.allclose(obstacle_swirl(np.array([-2.0, -1.0]), c, s, 1.0), [0.0, -2.0])
+    # beside or behind: no braking part, no swirl
+    assert np.allclose(obstacle_swirl(np.array([0.0, 3.0]), c, s, 1.0), 0.0)
+    assert np.allclose(obstacle_swirl(np.array([1.0, 0.5]), c, s, 1.0), 0.0)
+    # mirror symmetric away from the line of travel
+    a = np.array([[-1.0, 0.4], [-1.0, -0.4]])
+    sw = obstacle_swirl(a, c, s, 1.0)
+    assert np.allclose(sw[0], -sw[1] * [1, 1]) and sw[0, 1] > 0
+
+
+def test_path_rate_terms_are_the_rigid_rotation():
+    r = np.array([[0.0, 0.0], [-1.6, 0.5]])
+    dv, da = path_rate_terms(r, 0.1, 1.0)
+    assert np.allclose(dv[1], 0.1 * np.array([-0.5, -1.6]))  # omega x r
+    assert np.allclose(da[1], -0.01 * r[1])  # centripetal
+    dv0, da0 = path_rate_terms(r, 0.1, 0.0)
+    assert np.allclose(dv0, 0.0) and np.allclose(da0, 0.0)
+
+
+def test_steady_path_rate_is_the_arc_rate_and_zero_on_a_wavering_path():
+    arc = PathSpec("circle", center=(0.0, 12.0), radius=12.0, speed=0.5,
+                   start_angle=-math.pi / 2)
+    assert steady_path_rate(arc, 30.0, 15.0) == pytest.approx(0.5 / 12.0)
+    psi, w = path_heading_rate(*path_eval(arc, 0.0)[1:])
+    assert psi == pytest.approx(0.0) and w == pytest.approx(0.5 / 12.0)
+    line = PathSpec("line", speed=0.5)
+    assert steady_path_rate(line, 10.0, 15.0) == 0.0
+    sine = PathSpec("sinusoid", speed=0.5, amplitude=1.0, period=20.0)
+    t = np.linspace(20.0, 60.0, 801)
+    raw = path_heading_rate(*path_eval(sine, t)[1:])[1]
+    steady = steady_path_rate(sine, t, 15.0)
+    assert np.abs(raw).max() > 0.1 and np.abs(steady).max() == 0.0
+    # with no window the rate itself
+    assert np.allclose(steady_path_rate(sine, t, 0.0), raw)
+
+
+def test_wrap_angle():
+    assert np.allclose(wrap_angle([0.0, 3 * math.pi / 2, -3 * math.pi / 2, 7.0]),
+                       [0.0, -math.pi / 2, math.pi / 2, 7.0 - 2 * math.pi])

@@ -1,0 +1,116 @@
+"""The widened placement family (issue 15): its ranges, a sample meeting every claim, the docs
+writer; the claims that mean the same on any path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from baselines import placement_family as pf
+from baselines.batch_rollout import rollout_batch
+from baselines.paper_run import compute_metrics, round_trips
+from baselines.scripted import rollout
+from carformation_env.control.paths import PathSpec
+from carformation_env.scenario import paper_scenario
+
+
+def test_family_covers_the_issue_ranges_with_a_disjoint_held_out_part():
+    tuned, held = pf.family("tuned"), pf.family("held-out")
+    for part in (tuned, held):
+        st = [p for _, p, _ in part if p["kind"] == "static"]
+        assert min(p["dy"] for p in st) <= -0.45 and max(p["dy"] for p in st) >= 0.45
+        assert {"none", "paper"} <= {p["flank"] for p in st}
+        assert any(p["kind"] == "crossing" for _, p, _ in part)
+    st = [p for _, p, _ in tuned if p["kind"] == "static"]
+    assert min(p["dy"] for p in st) == -0.5 and max(p["dy"] for p in st) == 0.5
+    assert min(p["radius"] for p in st) == 0.2 and max(p["radius"] for p in st) == 0.5
+    assert not {lb for lb, _, _ in tuned} & {lb for lb, _, _ in held}
+    assert len(pf.family()) == len(tuned) + len(held)
+    with pytest.raises(ValueError, match="part"):
+        pf.family("test")
+
+
+def test_a_sample_of_the_family_meets_every_claim():
+    # an obstacle dead on the path, the smallest and the largest radius, the flanks, a crossing
+    # obstacle from either side; tuned and held-out members
+    want = {"dy=+0.00 r=0.35 flank=paper", "dy=-0.50 r=0.20 flank=none",
+            "dy=+0.35 r=0.50 flank=paper", "dy=+0.05 r=0.25 flank=closer",
+            "dy=-0.25 r=0.45 flank=none", "v=0.30 from left  t=19.0s",
+            "v=0.35 from right t=17.5s"}
+    members = [m for m in pf.family() if m[0] in want]
+    assert len(members) == len(want)
+    rows = pf.evaluate(members)  # the compiled backend (tests/compiled checks it)
+    failed = {r["label"]: [k for k, ok in r["claims"].items() if not ok] for r in rows
+              if not r["all_claims_met"]}
+    assert not failed
+    assert all(r["round_trips"] == 1 and r["max_heading_deviation_deg"] < 90 for r in rows)
+
+
+def test_the_prototype_calibration_fails_where_the_issue_says():
+    # the spec-7 calibration (the previous default): the obstacle dead on the path stops the
+    # group (never returns past convoy) and robots spin; a small obstacle chatters
+    members = [m for m in pf.family("tuned", preset="prototype")
+               if m[0] in ("dy=+0.00 r=0.35 flank=none", "dy=-0.10 r=0.20 flank=none")]
+    rows = {r["label"]: r for r in pf.evaluate(members)}
+    saddle = rows["dy=+0.00 r=0.35 flank=none"]
+    assert not saddle["claims"]["formation_passes_and_returns"]
+    assert saddle["max_heading_deviation_deg"] > 180
+    assert rows["dy=-0.10 r=0.20 flank=none"]["round_trips"] >= 2
+
+
+def test_markdown_and_write_docs(tmp_path):
+    rows = [{"label": "x", "kind": "static", "part": "tuned", "dy": 0.1, "radius": 0.3,
+             "flank": "none", "claims": {k: k != "drives_forward" for k in pf.SHORT},
+             "all_claims_met": False}]
+    text = pf.markdown(rows, "paper-calibrated", "numpy", "python -m baselines.placement_family")
+    assert "| tuned | static | 1 | 0 (0 %) |" in text and "no (theta)" in text
+    doc = tmp_path / "d.md"
+    doc.write_text(f"head\n{pf.BEGIN}\nold\n{pf.END}\ntail\n")
+    pf.write_docs(doc, text)
+    out = doc.read_text()
+    assert out.startswith("head\n") and out.endswith("tail\n") and "old" not in out
+    assert "no (theta)" in out
+    plain = tmp_path / "plain.md"
+    plain.write_text("no markers\n")
+    with pytest.raises(ValueError, match="placement-family"):
+        pf.write_docs(plain, text)
+
+
+def test_round_trips():
+    assert round_trips([0]) == 0
+    assert round_trips([0, 1, 2, 1, 0]) == 1
+    assert round_trips([0, 2, 0]) == 1
+    assert round_trips([0, 1, 2, 1, 2, 1, 2, 1, 0]) == 3
+    assert round_trips([0, 1, 0, 1, 0]) == 2
+
+
+def test_claims_on_an_arc_are_judged_against_the_path():
+    # No obstacle, a 12 m-radius arc: the body angle leaves +-90 deg in the world frame, but no
+    # robot is far off the path's heading, and the run settles against itself.
+    arc = PathSpec("circle", center=(0.0, 12.0), radius=12.0, speed=0.5,
+                   start_angle=-math.pi / 2)
+    sc = paper_scenario(obstacles=(), leader_path=arc, duration=45.0)
+    log = rollout(sc)
+    m = compute_metrics(log, sc, reference=log)
+    assert m["max_abs_theta_deg"] > 90.0
+    assert m["max_heading_deviation_deg"] < 30.0
+    assert m["claims"]["drives_forward"] and m["claims"]["errors_settle_within_30s"]
+    # the path-rate feed-forward removes the chain's steady error on the arc (docs/model.md)
+    assert log["formation_error"][600:, 1:].max() < 0.01
+    proto = rollout_batch([sc.replace(preset="prototype")], "numpy")[0]
+    assert 0.2 < proto["formation_error"][600:, 1:].max() < 0.35
+    with pytest.raises(ValueError, match="reference"):
+        compute_metrics(log, sc, reference={"formation_error": np.zeros((3, 7))})
+
+
+def test_batch_rollout_matches_the_single_rollout():
+    sc = paper_scenario(duration=20.0)
+    single = rollout(sc)
+    batch = rollout_batch([sc, sc.replace(obstacles=())], "numpy")
+    for k in ("robots", "formation_error", "nearest_obstacle_clearance"):
+        assert np.allclose(batch[0][k], single[k], rtol=1e-9, atol=1e-9)
+    assert np.array_equal(batch[0]["mode"], single["mode"])
+    assert compute_metrics(batch[0], sc)["mode_sequence"] == \
+        compute_metrics(single, sc)["mode_sequence"]
