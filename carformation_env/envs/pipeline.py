@@ -30,7 +30,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env import actuators, compiled, world
+from carformation_env import actuators, compiled, obstacles, world
 from carformation_env.control import tracking
 from carformation_env.envs import rewards
 from carformation_env.envs.config import EnvConfig
@@ -206,10 +206,10 @@ def observe_world(spec: EnvSpec, W: world.WorldState, ctl: world.ControlInfo, ba
     # Without noise the measurement is the exact predecessor state (the same gathers the
     # observation would make), so it is passed either way.
     meas = ctl.measured_predecessor
-    obstacles = np.concatenate((W.obstacle_positions, W.obstacle_radii[..., None]), axis=-1)
+    surface = obstacles.surface_of(W, W.robots[..., :2]) if layout.n_obstacles else None
     return observe(
         layout, W.robots, W.applied / limits, ctl.predecessor, ctl.slot, ctl.desired_vel,
-        obstacles, W.obstacle_velocities, W.mode, body_radius=spec.body_radius,
+        surface, W.mode, body_radius=spec.body_radius,
         wheelbase=cfg.scenario.vehicle.wheelbase, obstacle_range=cfg.obstacle_sensing_range,
         robot_range=cfg.robot_sensing_range, base_command_norm=base_norm, pairs=pairs,
         velocity=ctl.velocity, measured_predecessor=meas,

@@ -31,10 +31,15 @@ from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import ObservationLayout, make_layout
 from carformation_env.presets import get_preset
 
-__all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STATE_BOUND"]
+__all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STATE_BOUND",
+           "OBSTACLE_STATE"]
 
 STATE_BOUND = 100.0
+OBSTACLE_STATE = 8
+"""Columns per obstacle in ``state()``."""
 """Bound of every entry of the global state vector (``ParallelEnv.state()``)."""
+OBSTACLE_STATE = 8
+"""Columns per obstacle in the global state vector (``ParallelEnv.state()``)."""
 
 
 def lag_pole(sc) -> float:
@@ -147,7 +152,7 @@ def build_spec(cfg: EnvConfig, backend: str = compiled.DEFAULT_BACKEND) -> EnvSp
     v = sc.vehicle
     n_obstacles = len(sc.obstacles) + (
         sc.random_obstacles.count if sc.random_obstacles is not None else 0)
-    state_dim = sc.n_robots * 7 + n_obstacles * 5 + len(mode_names) + 1
+    state_dim = sc.n_robots * 7 + n_obstacles * OBSTACLE_STATE + len(mode_names) + 1
     return EnvSpec(
         config=cfg, backend=backend,
         agent_names=tuple(f"robot_{i}" for i in rows.tolist()), agent_rows=rows,
