@@ -24,12 +24,13 @@ from typing import Any
 import numpy as np
 
 from baselines.scripted import rollout
-from carformation_env.control.paths import path_eval
 from carformation_env.compiled import BACKENDS
+from carformation_env.control.paths import path_eval
 from carformation_env.presets import DEFAULT_PRESET, PRESET_NAMES, get_preset
 from carformation_env.scenario import Scenario, paper_scenario
 
-__all__ = ["compute_metrics", "path_heading", "heading_deviation", "round_trips", "claims_table", "TRAJECTORY_KEYS", "save_trajectory", "main"]
+__all__ = ["compute_metrics", "path_heading", "heading_deviation", "round_trips", "claims_table",
+           "TRAJECTORY_KEYS", "save_trajectory", "main"]
 
 TRAJECTORY_KEYS = (
     "t", "robots", "slot", "desired_acc", "field_acc", "command", "applied", "saturated",

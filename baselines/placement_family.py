@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from baselines.batch_rollout import BACKENDS, rollout_batch
 from baselines.paper_run import compute_metrics, heading_deviation
 from carformation_env.compiled import DEFAULT_BACKEND

@@ -1,14 +1,21 @@
 """Controller, potential-field, switching and formation parameters, as named presets.
 
 Every field carries its unit, the paper's symbol and equation, and the erratum of the
-project's model-and-errata spec where the value departs from the paper. Two presets ship:
+project's model-and-errata spec where the value departs from the paper. Three presets ship:
 
 ``"paper-calibrated"`` (the default)
     The calibration of spec section 7, with which the seven-robot run meets the paper's claims:
     k_po = 40 (1000x the printed 0.04, erratum 22), switching thresholds stated as F/k_po
     (0.25 and 1.0 m^-1), robot and obstacle sensing cut-offs with the forces shifted to zero there
     (erratum 21), a 0.5 m bound on the position error fed to eq (8), slots blended over 12 s
-    after a switch, hysteresis and a 3 s dwell.
+    after a switch, hysteresis and a 3 s dwell; and issue 15's robustness terms
+    (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead), a 3 s
+    release time on loosening, the obstacle term's braking part turned sideways (swirl 1) and the
+    path's steady turning rate fed forward (15 s window). With them the paper's claims hold in
+    113 of 140 placements of ``baselines.placement_family`` (docs/paper-reproduction.md).
+``"prototype"``
+    Spec section 7's calibration alone (the project's previous default): the same without the
+    issue-15 terms (36 of 140 placements).
 ``"paper-literal"``
     The printed numbers (Table 1): k_po = 0.04, F1c = 60 N, F2c = 150 N, no cut-offs, no error
     bound, no blend, no hysteresis. Only the sign and singularity fixes of erratum 21 remain

@@ -34,7 +34,12 @@ findings; every deviation is listed in docs/paper-reproduction.md):
 - the field of eq (21), corrected (erratum 21), is added to the desired acceleration of every
   robot, the leader included;
 - eq (8)-(10) in closed form give the command (before the actuators), with the assumed vehicle
-  parameters (as is the field's 1/M).
+  parameters (as is the field's 1/M);
+- issue 15's robustness terms, each a preset parameter (:mod:`carformation_env.control.guards`):
+  the obstacle term's braking part added sideways (``FieldParams.obstacle_swirl``), the slot
+  velocity and acceleration of a formation turning with the leader path's steady rate
+  (``ControllerParams.path_rate_feedforward``), and the heading guard on V
+  (``ControllerParams.heading_guard``), judged against the leader path's heading.
 
 ``step`` is five named phases, each a function of its own (``step_and_command`` runs the same
 ones, then the controller at the new state)::
@@ -79,13 +84,6 @@ import numpy as np
 
 from carformation_env import actuators, dynamics, geometry, integrators, obstacles
 from carformation_env.control.field import field_acceleration, obstacle_signal
-from carformation_env.control.guards import (
-    obstacle_swirl,
-    path_heading_rate,
-    path_rate_terms,
-    steady_path_rate,
-    wrap_angle,
-)
 from carformation_env.control.formations import (
     FormationTable,
     body_offsets,
@@ -93,6 +91,13 @@ from carformation_env.control.formations import (
     rigid_offsets,
     stack_tables,
     world_offset,
+)
+from carformation_env.control.guards import (
+    obstacle_swirl,
+    path_heading_rate,
+    path_rate_terms,
+    steady_path_rate,
+    wrap_angle,
 )
 from carformation_env.control.paths import path_eval
 from carformation_env.control.switching import (

@@ -7,8 +7,8 @@ acceleration), the outer loop is eq (8)::
 
 (erratum 13: k1, k3 velocity gains, k2, k4 position gains), with the position error clipped to the
 norm ``position_error_bound`` (spec section 7), and V's outward turn faded past the heading
-guard (``heading_guard``, issue 15; :mod:`carformation_env.control.guards`). The inner loop inverts the decoupling matrix E of
-eq (7) in closed form::
+guard (``heading_guard``, issue 15; :mod:`carformation_env.control.guards`). The inner loop
+inverts the decoupling matrix E of eq (7) in closed form::
 
     w_t =  cos(theta) (Vx + yd thd) + sin(theta) (Vy - xd thd)
     w_n = -sin(theta) (Vx + yd thd) + cos(theta) (Vy - xd thd)
