@@ -19,8 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from baselines.evaluate import EVAL_SEED_BASE, SUITES, parse_seeds
+from baselines.evaluate import SUITES, evaluate, parse_seeds
 from baselines.policies import Policy, ZeroResidual
+from baselines.protocol import EVAL_SEED_BASE
 
 __all__ = ["ConstantResidual", "chaos", "main"]
 
@@ -44,8 +45,6 @@ class ConstantResidual(Policy):
 
 def chaos(entry: dict[str, Any], seeds, eps: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """RMS formation errors ``(S,)`` of the zero residual and of the ``eps`` residual."""
-    from baselines.evaluate import evaluate
-
     zero = ZeroResidual()
     zero.env_overrides = ConstantResidual.env_overrides
     out = []

@@ -22,14 +22,15 @@ from pathlib import Path
 
 import numpy as np
 
+import carformation_env
+from baselines import paper_run, plots
+
 FRAME_TIME = 16.0  # [s]
 
 
 def render_frame(out: Path, t: float = FRAME_TIME) -> Path:
     """The PettingZoo env's ``rgb_array`` frame of the paper scenario (scripted) at time ``t``."""
     import imageio.v2 as imageio
-
-    import carformation_env
 
     env = carformation_env.parallel_env(render_mode="rgb_array")
     env.reset(seed=0)
@@ -48,7 +49,6 @@ def main(argv: list[str] | None = None) -> int:
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/figures"))
     args = parser.parse_args(argv)
-    from baselines import paper_run, plots
 
     args.out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:

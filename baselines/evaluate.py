@@ -66,21 +66,18 @@ from typing import Any
 
 import numpy as np
 
+from baselines.policies import make_policy
+from baselines.protocol import EVAL_SEED_BASE, SPLITS, VALIDATION_SEED_BASE
+from carformation_env import world
+from carformation_env.control.paths import path_eval
 from carformation_env.envs.actions import ACTION_MODES
+from carformation_env.envs.vector import BatchedCore
 
 __all__ = ["EVAL_SEED_BASE", "VALIDATION_SEED_BASE", "SPLITS", "SUITES", "FAMILIES", "METRICS",
            "run_batch", "run_episode", "evaluate", "summarize", "markdown_table", "plot",
            "compare", "seeds_to_resolve", "parse_seeds", "select_entries", "set_torch_threads",
            "t_interval", "main"]
 
-EVAL_SEED_BASE = 1_000_000_000
-"""Evaluation (test) seed s resets the env with EVAL_SEED_BASE + s; training seeds stay below
-it."""
-VALIDATION_SEED_BASE = 2_000_000_000
-"""Validation seed s resets the env with VALIDATION_SEED_BASE + s: the seeds on which
-checkpoints are chosen (``baselines.learning_curve``), apart from training and test seeds."""
-SPLITS = {"test": EVAL_SEED_BASE, "validation": VALIDATION_SEED_BASE}
-"""Seed bases of the evaluation splits."""
 
 _PERT = {"position": 0.1, "heading": 0.05}
 _TABLE1 = {"mass": 6.0, "inertia": 0.065}  # what the controller assumes (Table 1)
@@ -194,10 +191,6 @@ def run_batch(policy: Any, env_kwargs: dict[str, Any], seeds: Sequence[int],
     ``BatchedCore.reset``), all stepped together (``policy.act_batch``) on the world
     ``backend`` (None: the default, ``"compiled"``); returns each episode's metrics (the module
     docstring's table), in ``seeds`` order."""
-    from carformation_env import world
-    from carformation_env.control.paths import path_eval
-    from carformation_env.envs.vector import BatchedCore
-
     kw = dict(env_kwargs)
     if max_steps is not None:
         kw["max_episode_steps"] = int(max_steps)
@@ -467,8 +460,6 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.policies import make_policy
-
     ap = argparse.ArgumentParser(prog="python -m baselines.evaluate",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", help="scripted, zero, random, lagcomp:K, lowpass:ALPHA or a "

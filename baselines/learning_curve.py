@@ -34,6 +34,9 @@ import re
 from pathlib import Path
 from typing import Any
 
+from baselines.evaluate import SUITES, evaluate, parse_seeds, select_entries, set_torch_threads
+from baselines.policies import SB3Policy, make_policy
+
 __all__ = ["checkpoints", "training_return", "curve", "plot", "main"]
 
 _STEPS = re.compile(r"model_(\d+)_steps\.zip$")
@@ -81,9 +84,6 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
           max_steps: int | None = None, progress: bool = True, stride: int = 1,
           split: str = "validation") -> dict[str, Any]:
     """Evaluate the scripted controller and every checkpoint not yet in ``out/curve.json``."""
-    from baselines.evaluate import SUITES, evaluate
-    from baselines.policies import SB3Policy, make_policy
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cache_path = out / "curve.json"
@@ -170,8 +170,6 @@ def plot(data: dict[str, Any], path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.evaluate import SUITES, parse_seeds, select_entries, set_torch_threads
-
     ap = argparse.ArgumentParser(prog="python -m baselines.learning_curve",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", type=Path, help="the trainer's --out directory")

@@ -51,6 +51,10 @@ from typing import Any
 
 import numpy as np
 
+from carformation_env.obstacles import CIRCLE, outline
+from carformation_env.params import ActuatorParams
+from carformation_env.render import Renderer, RenderFrame, obstacle_drawing
+
 __all__ = [
     "REQUIRED_KEYS",
     "FIGURE_NAMES",
@@ -161,8 +165,6 @@ def load_trajectory(npz_path: str | Path) -> dict[str, Any]:
 
 
 def _limits(log: Mapping[str, Any]) -> dict[str, float]:
-    from carformation_env.params import ActuatorParams
-
     p = ActuatorParams()
     return {
         "tau1_max": float(log.get("tau1_max", p.tau1_max)),
@@ -624,8 +626,6 @@ def make_figures(npz_path: str | Path, out_dir: str | Path) -> list[Path]:
 
 # ---------------------------------------------------------------------------- video
 def _frames(log: Mapping[str, Any], every: int, trail_seconds: float) -> Any:
-    from carformation_env.render import RenderFrame
-
     t, robots = log["t"], log["robots"]
     dt = float(np.median(np.diff(t)))
     trail_n = max(2, int(round(trail_seconds / dt)))
@@ -657,8 +657,6 @@ def _frame_obstacles(log: Mapping[str, Any], k: int) -> dict[str, Any]:
     geo = _geometry(log)
     if geo is None:
         return {"obstacles": log["obstacles"][k]}
-    from carformation_env.render import obstacle_drawing
-
     circles, outlines = obstacle_drawing(log["obstacles"][k, :, :2], *geo)
     return {"obstacles": circles, "obstacle_outlines": outlines}
 
@@ -667,8 +665,6 @@ def _obstacle_patch(log: Mapping[str, Any], k: int, at, **style) -> Any:
     """A matplotlib patch of obstacle k at ``at`` = (x, y, bounding radius): its circle, or
     the outline polygon of another kind."""
     from matplotlib.patches import Circle, Polygon
-
-    from carformation_env.obstacles import CIRCLE, outline
 
     geo = _geometry(log)
     if geo is None or int(geo[0][k]) == CIRCLE:
@@ -710,7 +706,6 @@ def make_video(
         import imageio.v3 as iio3
     except ImportError as err:
         raise ImportError(PLOT_HINT) from err
-    from carformation_env.render import Renderer
 
     dt = float(np.median(np.diff(log["t"])))
     if every is None:

@@ -35,18 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from baselines.protocol import INTERFACE_KEYS, algo_class, stats_path_for
 from carformation_env.envs.actions import ACTIONS, ActionScales, residual_base
 
 __all__ = ["INTERFACE_KEYS", "Policy", "ScriptedPolicy", "ZeroResidual", "LagCompensation",
            "LowPass", "RandomPolicy", "SB3Policy", "make_policy"]
-
-
-INTERFACE_KEYS = ("residual_scale", "residual_base", "lagcomp_gain", "acceleration_scale",
-                  "leader_is_agent", "n_obstacles_observed", "n_robots_observed",
-                  "obstacle_sensing_range", "robot_sensing_range", "observe_plant",
-                  "history_length")
-"""Env fields that define what an agent sees and does (not the world): a trained policy is
-evaluated with the values it was trained with."""
 
 
 class Policy:
@@ -216,9 +209,7 @@ class SB3Policy(Policy):
         self.env_overrides = {k: v for k, v in train_env.items() if k in INTERFACE_KEYS}
         algo = algo or (cfg.get("algo") if cfg else None)
         if algo is not None:
-            from training.train import _algo_class
-
-            self.model = _algo_class(algo).load(str(self.path), device="cpu")
+            self.model = algo_class(algo).load(str(self.path), device="cpu")
         else:
             last: Exception | None = None
             for cls in (PPO, SAC):
@@ -235,8 +226,6 @@ class SB3Policy(Policy):
         self.obs_rms = None
         self.clip_obs = 10.0
         self.epsilon = 1e-8
-        from training.train import stats_path_for
-
         stats = stats_path_for(self.path)
         if stats.exists():
             with open(stats, "rb") as f:

@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.evaluate import EVAL_SEED_BASE, SUITES, parse_seeds, scenario_kwargs, t_interval
+from baselines.evaluate import SUITES, parse_seeds, scenario_kwargs, t_interval
+from baselines.protocol import EVAL_SEED_BASE
 from carformation_env.envs.rewards import REWARD_TERMS
 from carformation_env.envs.vector import BatchedCore
 

@@ -48,6 +48,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import carformation_env
 from carformation_env.envs.actions import ACTION_MODES
 
 __all__ = ["build_config", "env_config", "main", "parse_args", "zero_init_action_head"]
@@ -119,8 +120,6 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def env_config(args: argparse.Namespace) -> dict[str, Any]:
     """The ``parallel_env`` keyword arguments of this run (validated by building one env)."""
-    import carformation_env
-
     cfg = _parse_env_items(args.env)
     if "action_mode" in cfg:
         raise ValueError("set the action mode with --mode, not --env action_mode=...")
@@ -229,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
     from ray.tune.registry import register_env
 
-    from carformation_env.envs.rllib import make_rllib_env
+    from carformation_env.envs.rllib import make_rllib_env  # needs the rllib extra
 
     if args.address is None:
         ray.init(include_dashboard=False, num_cpus=args.num_cpus or args.num_env_runners + 1,

@@ -44,6 +44,7 @@ from typing import Any
 
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
+import carformation_env
 from carformation_env.envs.actions import ACTION_MODES
 
 __all__ = ["INFO_KEYS", "BOOL_INFO_KEYS", "FLOAT_INFO_KEYS", "NumericInfos", "make_torchrl_env",
@@ -111,8 +112,6 @@ def make_torchrl_env(env_kwargs: Mapping[str, Any] | None = None, *, seed: int |
             'the TorchRL recipe needs torchrl: pip install torch==2.13.0 && '
             'pip install -e ".[torchrl]"'
         ) from e
-    import carformation_env
-
     base = carformation_env.parallel_env(**dict(env_kwargs or {}))
     wrapper_kwargs.setdefault("use_mask", bool(base.config.terminate_on_collision))
     return PettingZooWrapper(NumericInfos(base, info_keys), return_state=return_state,

@@ -41,22 +41,13 @@ import time
 from pathlib import Path
 from typing import Any
 
+from baselines.protocol import ALGOS, EVAL_SEED_BASE, INTERFACE_KEYS, algo_class, stats_path_for
+from carformation_env import compiled
 from carformation_env.envs.actions import ACTION_MODES
 from training import console
 
 __all__ = ["DEFAULTS", "load_config", "build_model", "zero_init_action_head", "main"]
 
-ALGOS: dict[str, tuple[str, str, str]] = {
-    "ppo": ("stable_baselines3", "PPO", "MlpPolicy"),
-    "sac": ("stable_baselines3", "SAC", "MlpPolicy"),
-    "td3": ("stable_baselines3", "TD3", "MlpPolicy"),
-    "ars": ("sb3_contrib", "ARS", "LinearPolicy"),
-    "recurrentppo": ("sb3_contrib", "RecurrentPPO", "MlpLstmPolicy"),
-    "tqc": ("sb3_contrib", "TQC", "MlpPolicy"),
-}
-"""The algorithms the trainer takes by name: (module, class, default policy). ``sb3_contrib``
-(ARS, RecurrentPPO, TQC) is part of the ``training`` extra. The config's section of the same
-name holds the constructor's keyword arguments."""
 ON_POLICY = ("ppo", "recurrentppo")
 """Algorithms whose actor can be frozen for a critic warm-up (``critic_warmup_updates``)."""
 MODES = ACTION_MODES
@@ -124,8 +115,6 @@ def _check(cfg: dict[str, Any]) -> None:
         raise ValueError(f"critic_warmup_updates needs an on-policy algorithm {ON_POLICY}, "
                          f"got algo {cfg['algo']!r}")
     if cfg["env_backend"] is not None:
-        from carformation_env import compiled
-
         try:
             compiled.check_backend(cfg["env_backend"])
         except ValueError as e:
@@ -149,8 +138,6 @@ def _check(cfg: dict[str, Any]) -> None:
         if any("action_mode" in v for v in variants):
             raise ValueError("set the action mode with the top-level 'mode' key, not in "
                              "env_variants")
-        from baselines.policies import INTERFACE_KEYS
-
         iface = sorted({k for v in variants for k in v if k in INTERFACE_KEYS})
         if iface:
             raise ValueError(f"env_variants may change the world, not the agent interface "
@@ -165,8 +152,6 @@ def total_envs(cfg: dict[str, Any]) -> int:
 
 def _check_seed(seed: Any, n_envs: int) -> None:
     """Training envs are seeded seed + k (k < n_envs): keep them below the evaluation seeds."""
-    from baselines.evaluate import EVAL_SEED_BASE
-
     if not isinstance(seed, int) or seed < 0 or seed + n_envs > EVAL_SEED_BASE:
         raise ValueError(f"seed must be an int with 0 <= seed and seed + n_envs <= "
                          f"{EVAL_SEED_BASE} (evaluation seeds start there), got {seed!r}")
@@ -220,18 +205,11 @@ def zero_init_action_head(model: Any) -> None:
             raise TypeError(f"don't know the action head of {type(pol).__name__}")
 
 
-def _algo_class(name: str):
-    import importlib
-
-    module, cls, _ = ALGOS[name]
-    return getattr(importlib.import_module(module), cls)
-
-
 def build_model(cfg: dict[str, Any], venv: Any, tensorboard_log: str | None = None) -> Any:
     """A fresh SB3 model for ``cfg`` on ``venv`` (zero-initialised head if ``zero_init``)."""
     kwargs = copy.deepcopy(cfg[cfg["algo"]] or {})
     policy = cfg["policy"] or ALGOS[cfg["algo"]][2]
-    model = _algo_class(cfg["algo"])(policy, venv, seed=cfg["seed"],
+    model = algo_class(cfg["algo"])(policy, venv, seed=cfg["seed"],
                                      tensorboard_log=tensorboard_log, verbose=cfg["verbose"],
                                      **kwargs)
     if cfg["zero_init"]:
@@ -281,16 +259,6 @@ def critic_warmup_callback(updates: int):
                 p.requires_grad_(flag)
 
     return CriticWarmup()
-
-
-def stats_path_for(checkpoint: str | Path) -> Path:
-    """The VecNormalize statistics saved with a model: ``X_vecnormalize_N_steps.pkl`` beside a
-    checkpoint ``X_N_steps.zip``, else ``vecnormalize.pkl`` in the model's directory."""
-    p = Path(checkpoint)
-    m = re.fullmatch(r"(.*)_(\d+)_steps", p.stem)
-    if m:
-        return p.with_name(f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl")
-    return p.with_name("vecnormalize.pkl")
 
 
 def _replay_path_for(checkpoint: str | Path) -> Path:
@@ -350,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
           f"writing to {out}", flush=True)
 
     venv = make_env(cfg, seed=cfg["seed"])
-    algo_cls = _algo_class(cfg["algo"])
+    algo_cls = algo_class(cfg["algo"])
     tb = str(out / "tb")
     if args.resume is not None:
         stats = stats_path_for(args.resume)

@@ -54,12 +54,34 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
+import carformation_env
 from carformation_env.envs.vector import BatchedCore
 
 __all__ = ["ParallelVecEnv", "BatchedVecEnv", "ConcatVecEnv", "make_vec_env", "BACKENDS",
-           "register_backend", "first_episode_lengths"]
+           "register_backend", "first_episode_lengths", "end_of_episode", "writes_monitor"]
+
+
+def end_of_episode(info: dict[str, Any], terminated: bool, last_obs: np.ndarray,
+                   ep_return, ep_length, now: float, monitor: bool) -> dict[str, Any]:
+    """A done slot's ``info`` (updated in place and returned): ``TimeLimit.truncated`` (not
+    terminated: the episode was cut short, by the time limit or another agent of its
+    environment terminating, so SB3 bootstraps), ``terminal_observation`` (a copy of
+    ``last_obs``) and, with ``monitor``, SB3 ``Monitor``'s ``episode`` = {r, l, t}. Shared by
+    :class:`ParallelVecEnv` and :class:`BatchedVecEnv`."""
+    info["TimeLimit.truncated"] = not terminated
+    info["terminal_observation"] = last_obs.copy()
+    if monitor:
+        info["episode"] = {"r": float(ep_return), "l": int(ep_length), "t": now}
+    return info
+
+
+def writes_monitor(monitor: bool, wrapper_class: type) -> bool:
+    """``env_is_wrapped``'s answer for one slot: True for SB3's ``Monitor`` (or a subclass)
+    when the adapter writes its statistics (``monitor``)."""
+    return monitor and issubclass(wrapper_class, Monitor)
 
 
 def _slot_indices(indices: VecEnvIndices, num_envs: int) -> Iterable[int]:
@@ -211,13 +233,8 @@ class ParallelVecEnv(VecEnv):
                 for j in range(self.agents_per_env):
                     s = base + j
                     dones[s] = True
-                    # Not terminated -> the episode was cut short (time limit, or another
-                    # agent of this env terminated): flag it so SB3 bootstraps.
-                    infos[s]["TimeLimit.truncated"] = not terminated[j]
-                    infos[s]["terminal_observation"] = self._obs[s].copy()
-                    if self.monitor:
-                        infos[s]["episode"] = {"r": float(self._ep_return[s]),
-                                               "l": int(self._ep_length[s]), "t": now}
+                    end_of_episode(infos[s], bool(terminated[j]), self._obs[s],
+                                   self._ep_return[s], self._ep_length[s], now, self.monitor)
                 reset_infos = self._reset_env(k, None)
                 self.reset_infos[sl] = reset_infos
         return self._obs.copy(), rewards, dones, infos
@@ -246,9 +263,7 @@ class ParallelVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         """True for SB3's ``Monitor`` when the adapter writes its statistics; else False (the
         environments are PettingZoo envs, never Gymnasium wrappers)."""
-        from stable_baselines3.common.monitor import Monitor
-
-        wrapped = self.monitor and issubclass(wrapper_class, Monitor)
+        wrapped = writes_monitor(self.monitor, wrapper_class)
         return [wrapped for _ in self._get_indices(indices)]
 
     def get_images(self) -> list[np.ndarray | None]:
@@ -469,13 +484,10 @@ class BatchedVecEnv(VecEnv):
             for b in ended.tolist():
                 for j in range(A):
                     s = b * A + j
-                    info = infos[s] or self.core.agent_info(ainfo, b, j)
-                    info["TimeLimit.truncated"] = not bool(term[b, j])
-                    info["terminal_observation"] = obs[b, j].copy()
-                    if self.monitor:
-                        info["episode"] = {"r": float(self._ep_return[b, j]),
-                                           "l": int(self._ep_length[b]), "t": now}
-                    infos[s] = info
+                    infos[s] = end_of_episode(infos[s] or self.core.agent_info(ainfo, b, j),
+                                              bool(term[b, j]), obs[b, j],
+                                              self._ep_return[b, j], self._ep_length[b], now,
+                                              self.monitor)
             r_obs, _ = self.core.reset(None, ended)
             obs = obs.copy()
             obs[ended] = r_obs
@@ -502,9 +514,7 @@ class BatchedVecEnv(VecEnv):
     def env_is_wrapped(self, wrapper_class: type, indices=None) -> list[bool]:
         """True for SB3's ``Monitor`` when episode statistics are written (as the
         adapter)."""
-        from stable_baselines3.common.monitor import Monitor
-
-        wrapped = self.monitor and issubclass(wrapper_class, Monitor)
+        wrapped = writes_monitor(self.monitor, wrapper_class)
         return [wrapped for _ in self._get_indices(indices)]
 
     def get_images(self) -> list[np.ndarray | None]:
@@ -535,8 +545,6 @@ def first_episode_lengths(seeds: Sequence[int | None], episode_steps: int) -> np
 def _python_backend(n_envs: int, env_kwargs: dict[str, Any], seed: int | None,
                     render_mode: str | None, monitor: bool, stagger: bool = False
                     ) -> ParallelVecEnv:
-    import carformation_env
-
     kwargs = dict(env_kwargs)
 
     def make() -> Any:
