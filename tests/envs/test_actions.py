@@ -3,6 +3,8 @@ inverse (round trips), the scripted command as each mode's action, the residual 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -17,6 +19,7 @@ from carformation_env.envs.actions import (
     residual_base,
 )
 from carformation_env.envs.config import EnvConfig
+from carformation_env.vehicles import VEHICLE_MODELS
 
 
 def test_one_list_of_mode_names_used_by_the_config_trainer_and_evaluator(tmp_path, capsys):
@@ -41,11 +44,12 @@ def _scales(sc, acceleration_scale=0.7):
                         acceleration_scale, sc.assumed_vehicle, 0.1)
 
 
+@pytest.mark.parametrize("vehicle", VEHICLE_MODELS)
 @pytest.mark.parametrize("name", ACTION_MODES)
-def test_every_mode_round_trips_between_action_and_command(name):
+def test_every_mode_round_trips_between_action_and_command(name, vehicle):
     mode = ACTIONS[name]
     sc = carformation_env.envs.config.EnvConfig().scenario
-    s = _scales(sc)
+    s = _scales(sc)._replace(vehicle=dataclasses.replace(sc.assumed_vehicle, model=vehicle))
     rng = np.random.default_rng(4)
     shape = (3, 6)
     robots = np.concatenate([rng.normal(0.0, 3.0, shape + (2,)),
