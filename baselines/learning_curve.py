@@ -34,7 +34,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from baselines.evaluate import SUITES, evaluate, parse_seeds, select_entries, set_torch_threads
+from baselines import evaluate as ev  # ev.evaluate looked up at call time (tests replace it)
+from baselines.evaluate import SUITES, parse_seeds, select_entries, set_torch_threads
 from baselines.policies import SB3Policy, make_policy
 
 __all__ = ["checkpoints", "training_return", "curve", "plot", "main"]
@@ -94,7 +95,7 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
     if data.get("key") != key:
         data = {"key": key, "scripted": None, "points": {}}
     if data["scripted"] is None:
-        res = evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps,
+        res = ev.evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps,
                        split=split)
         data["scripted"] = _summary(res)
         cache_path.write_text(json.dumps(data, indent=2))
@@ -104,14 +105,14 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
         # residual_base: lagcomp the lead compensation, else the scripted controller)
         zero = make_policy("zero")
         zero.env_overrides = SB3Policy(found[0][1]).env_overrides
-        data["base"] = _summary(evaluate(zero, entries, seeds, max_steps=max_steps,
+        data["base"] = _summary(ev.evaluate(zero, entries, seeds, max_steps=max_steps,
                                          split=split))
         data["base_interface"] = zero.env_overrides
         cache_path.write_text(json.dumps(data, indent=2))
     for steps, path in found:
         if str(steps) in data["points"]:
             continue
-        res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps, split=split)
+        res = ev.evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps, split=split)
         data["points"][str(steps)] = {"path": str(path), **_summary(res)}
         cache_path.write_text(json.dumps(data, indent=2))
         if progress:
