@@ -34,6 +34,10 @@ import re
 from pathlib import Path
 from typing import Any
 
+from baselines import evaluate as ev  # ev.evaluate looked up at call time (tests replace it)
+from baselines.evaluate import SUITES, parse_seeds, select_entries, set_torch_threads
+from baselines.policies import SB3Policy, make_policy
+
 __all__ = ["checkpoints", "training_return", "curve", "plot", "main"]
 
 _STEPS = re.compile(r"model_(\d+)_steps\.zip$")
@@ -81,9 +85,6 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
           max_steps: int | None = None, progress: bool = True, stride: int = 1,
           split: str = "validation") -> dict[str, Any]:
     """Evaluate the scripted controller and every checkpoint not yet in ``out/curve.json``."""
-    from baselines.evaluate import SUITES, evaluate
-    from baselines.policies import SB3Policy, make_policy
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     cache_path = out / "curve.json"
@@ -94,7 +95,7 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
     if data.get("key") != key:
         data = {"key": key, "scripted": None, "points": {}}
     if data["scripted"] is None:
-        res = evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps,
+        res = ev.evaluate(make_policy("scripted"), entries, seeds, max_steps=max_steps,
                        split=split)
         data["scripted"] = _summary(res)
         cache_path.write_text(json.dumps(data, indent=2))
@@ -104,14 +105,14 @@ def curve(run: Path, out: Path, seeds, entries=None, suite: str = "default",
         # residual_base: lagcomp the lead compensation, else the scripted controller)
         zero = make_policy("zero")
         zero.env_overrides = SB3Policy(found[0][1]).env_overrides
-        data["base"] = _summary(evaluate(zero, entries, seeds, max_steps=max_steps,
+        data["base"] = _summary(ev.evaluate(zero, entries, seeds, max_steps=max_steps,
                                          split=split))
         data["base_interface"] = zero.env_overrides
         cache_path.write_text(json.dumps(data, indent=2))
     for steps, path in found:
         if str(steps) in data["points"]:
             continue
-        res = evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps, split=split)
+        res = ev.evaluate(SB3Policy(path), entries, seeds, max_steps=max_steps, split=split)
         data["points"][str(steps)] = {"path": str(path), **_summary(res)}
         cache_path.write_text(json.dumps(data, indent=2))
         if progress:
@@ -170,8 +171,6 @@ def plot(data: dict[str, Any], path: Path) -> Path:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from baselines.evaluate import SUITES, parse_seeds, select_entries, set_torch_threads
-
     ap = argparse.ArgumentParser(prog="python -m baselines.learning_curve",
                                  description=__doc__.split("\n\n")[0])
     ap.add_argument("--run", type=Path, help="the trainer's --out directory")
