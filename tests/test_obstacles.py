@@ -196,3 +196,8 @@ def test_the_walls_scenario_is_passed_without_a_collision():
     inside = (log["robots"][:, 0, 0] > 17.0) & (log["robots"][:, 0, 0] < 23.0)
     assert np.all(modes[inside] == 2)
     assert np.degrees(np.abs(log["robots"][..., 2]).max()) < 90  # everyone drives forward
+    # the compiled backend (the environments' default) switches at the same steps
+    comp = rollout(sc, 0, backend="compiled")
+    assert np.array_equal(comp["mode"], modes) and not comp["obstacle_collision"].any()
+    np.testing.assert_allclose(comp["nearest_obstacle_clearance"],
+                               log["nearest_obstacle_clearance"], rtol=1e-6, atol=1e-6)

@@ -143,3 +143,22 @@ def test_falls_back_to_gif_with_a_warning_without_ffmpeg(log_path, tmp_path, mon
     with pytest.warns(RuntimeWarning, match="GIF"):
         out = plots.make_video(log_path, tmp_path / "run.mp4", every=20, width=64, height=48)
     assert out == tmp_path / "run.gif" and out.is_file()
+
+
+def test_rectangle_obstacles_drawn_as_their_outline():
+    """With the log's obstacle geometry (``baselines.scripted`` logs it), a rectangle is its
+    outline polygon in figure 4 and in the video frames; a circle stays a circle."""
+    from matplotlib.patches import Circle, Polygon
+
+    from carformation_env.obstacles import outline
+
+    log = synthetic_log()
+    log["obstacle_kind"] = np.array([1, 0])
+    log["obstacle_shape"] = np.array([[1.0, 0.1], [0.4, 0.0]])
+    log["obstacle_angle"] = np.array([0.3, 0.0])
+    wall = plots._obstacle_patch(log, 0, log["obstacles"][0, 0])
+    assert isinstance(wall, Polygon)
+    np.testing.assert_allclose(wall.get_xy()[:4], outline(1, (1.0, 0.1), 0.3, (3.0, 0.5)))
+    assert isinstance(plots._obstacle_patch(log, 1, log["obstacles"][0, 1]), Circle)
+    frame = next(plots._frames(log, every=1, trail_seconds=1.0))
+    assert frame.obstacles.tolist() == [[2.0, -2.0, 0.4]] and len(frame.obstacle_outlines) == 1
