@@ -99,7 +99,7 @@ from carformation_env.control.switching import (
 from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
 from carformation_env.presets import Preset, get_preset
-from carformation_env.scenario import Scenario
+from carformation_env.scenario import ObstacleSpec, Scenario
 
 __all__ = [
     "WorldState",
@@ -408,13 +408,9 @@ def reset(scenario: Scenario, rng: np.random.Generator,
         robots[1:, :2] += rng.uniform(-pert.position, pert.position, size=(n - 1, 2))
     if pert.heading > 0:
         robots[1:, 2] += rng.uniform(-pert.heading, pert.heading, size=n - 1)
-    origin = [ob.position for ob in scenario.obstacles]
-    vels = [ob.velocity for ob in scenario.obstacles]
-    kind, shape, angle = obstacles.geometry_rows(scenario.obstacles)
-    radii = [float(r) for r in obstacles.bounding_radius(kind, shape)]
-    opath = [k if ob.path is not None else -1 for k, ob in enumerate(scenario.obstacles)]
+    specs = list(scenario.obstacles)
     ro = scenario.random_obstacles
-    if ro is not None:
+    if ro is not None:  # circles, drawn by rejection sampling
         for _ in range(ro.count):
             for _attempt in range(1000):
                 ctr = (rng.uniform(ro.region[0], ro.region[1]), rng.uniform(ro.region[2],
@@ -428,27 +424,23 @@ def reset(scenario: Scenario, rng: np.random.Generator,
                                  f"min_start_clearance={ro.min_start_clearance} in 1000 draws")
             sp = rng.uniform(*ro.speed_range)
             a = rng.uniform(0.0, 2.0 * math.pi)
-            origin.append(ctr)
-            vels.append((sp * math.cos(a), sp * math.sin(a)))
-            radii.append(r)
-            opath.append(-1)
-    k = len(origin)
-    n_random = k - kind.shape[0]  # random obstacles are circles
-    kind = np.concatenate((kind, np.full(n_random, obstacles.CIRCLE, dtype=np.intp)))
-    shape = np.concatenate((shape, np.stack((radii[k - n_random:], np.zeros(n_random)),
-                                            axis=-1).reshape(n_random, 2)))
-    angle = np.concatenate((angle, np.zeros(n_random)))
+            specs.append(ObstacleSpec(ctr, r, (sp * math.cos(a), sp * math.sin(a))))
+    k = len(specs)
+    origin = np.array([ob.position for ob in specs], dtype=np.float64).reshape(k, 2)
+    kind, shape, angle = obstacles.geometry_rows(specs)
     zero2 = np.zeros((n, 2))
     mode = c.init_mode
     proto = WorldState(
         t=0.0, step_count=0, robots=robots, lag=actuators.lag_init(zero2),
         command=zero2.copy(), applied=zero2.copy(),
-        obstacle_positions=np.asarray(origin, dtype=np.float64).reshape(k, 2),
-        obstacle_velocities=np.asarray(vels, dtype=np.float64).reshape(k, 2),
-        obstacle_radii=np.asarray(radii, dtype=np.float64).reshape(k),
+        obstacle_positions=origin,
+        obstacle_velocities=np.array([ob.velocity for ob in specs],
+                                     dtype=np.float64).reshape(k, 2),
+        obstacle_radii=obstacles.bounding_radius(kind, shape),
         obstacle_kind=kind, obstacle_shape=shape, obstacle_angle=angle,
-        obstacle_origin=np.asarray(origin, dtype=np.float64).reshape(k, 2),
-        obstacle_path=np.asarray(opath, dtype=np.intp).reshape(k),
+        obstacle_origin=origin.copy(),
+        obstacle_path=np.array([j if ob.path is not None else -1 for j, ob in enumerate(specs)],
+                               dtype=np.intp).reshape(k),
         mode=mode, mode_time=0.0, blend_offset=_world_offsets(c, robots, mode),
         blend_elapsed=math.inf,
         switch_signal=0.0,
