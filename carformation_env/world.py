@@ -100,6 +100,7 @@ from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
 from carformation_env.presets import Preset, get_preset
 from carformation_env.scenario import ObstacleSpec, Scenario
+from carformation_env.vehicles import get_model
 
 __all__ = [
     "WorldState",
@@ -461,12 +462,10 @@ def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
 
 def _measured_acceleration(robots: np.ndarray, applied: np.ndarray, vehicle, tr=None
                            ) -> np.ndarray:
-    """[x_ddot, y_ddot] = R(theta) [a_t, a_n] (spec section 2) on the world's own float arrays
-    (``tr``: ``dynamics.trig(robots)``, if at hand)."""
-    tr = dynamics.trig(robots) if tr is None else tr
-    a_t, a_n, _ = dynamics.body_accelerations_unchecked(robots, applied, vehicle, tr)
-    ct, st = tr.cos_theta, tr.sin_theta
-    return np.stack((ct * a_t - st * a_n, st * a_t + ct * a_n), axis=-1)
+    """[x_ddot, y_ddot] of the vehicle model ``vehicle.model`` (for the dynamic car
+    R(theta) [a_t, a_n], spec section 2) on the world's own float arrays (``tr``:
+    ``dynamics.trig(robots)``, if at hand)."""
+    return get_model(vehicle.model).acceleration(robots, applied, vehicle, tr)
 
 
 def _switch_state(state: WorldState) -> SwitchState:
@@ -711,10 +710,11 @@ def actuate(state: WorldState, command, scenario: Scenario) -> Actuation:
 
 def integrate(robots: np.ndarray, applied: np.ndarray, scenario: Scenario) -> np.ndarray:
     """Phase 2 of :func:`step`: the world's ``robots (..., N, 5)`` after ``scenario.dt`` with
-    ``applied`` held (``scenario.integrator``, RK4 default, ``scenario.substeps``), phi clamped
+    ``applied`` held, by the derivative of the vehicle model ``scenario.vehicle.model``
+    (``scenario.integrator``, RK4 default, ``scenario.substeps``), phi clamped
     to +-phi_max (``actuators.clamp_steering``, removing integrator rounding)."""
-    new_robots = integrators.integrate(dynamics.reduced_derivative_unchecked, robots, applied,
-                                       scenario.dt, scenario.vehicle,
+    new_robots = integrators.integrate(get_model(scenario.vehicle.model).derivative, robots,
+                                       applied, scenario.dt, scenario.vehicle,
                                        method=scenario.integrator, substeps=scenario.substeps)
     return actuators.clamp_steering_unchecked(new_robots, scenario.actuator.phi_max)
 

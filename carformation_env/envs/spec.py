@@ -27,6 +27,7 @@ from gymnasium import spaces
 
 from carformation_env import compiled, world
 from carformation_env.envs import checks
+from carformation_env.envs.actions import ACTIONS
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import ObservationLayout, make_layout
 from carformation_env.presets import get_preset
@@ -145,7 +146,7 @@ def build_spec(cfg: EnvConfig, backend: str = compiled.DEFAULT_BACKEND) -> EnvSp
     rows = _read_only(np.arange(first, sc.n_robots, dtype=np.int64))
     mode_names = tuple(world.mode_names(sc))
     layout = make_layout(cfg.n_obstacles_observed, cfg.n_robots_observed, len(mode_names),
-                         cfg.action_mode == "residual", plant=cfg.observe_plant,
+                         ACTIONS[cfg.action_mode].base_observed, plant=cfg.observe_plant,
                          history=cfg.history_length)
     v = sc.vehicle
     n_obstacles = len(sc.obstacles) + (
