@@ -34,9 +34,13 @@ distance D = |p - o|: ``D - r`` and ``(p - o) / D`` (``(1, 0)`` at the centre it
 Besides :func:`surface`, each kind gives its bounding radius (:func:`bounding_radius`, the
 farthest boundary point from the centre), an outline polygon for drawing (:func:`outline`) and
 an exact overlap test with a robot's body rectangle (:func:`overlaps_box`, for the start
-check). Adding a kind means: its row in :data:`KINDS` and :data:`PARAMETERS`, its branch in
-:func:`_local_surface`, :func:`_outline_local` and :func:`overlaps_box` here, and its branch of
-``compiled.equations.obstacle_surface`` (the compiled kernel's copy of this seam).
+check). Adding a kind touches three modules: here, its row in :data:`KINDS` and
+:data:`PARAMETERS` and its branch in :func:`shape_parameters`, :func:`bounding_radius`,
+:func:`_local_surface`, :func:`_outline_local` and :func:`overlaps_box`; its branch of
+``compiled.equations.obstacle_surface`` (the compiled kernel's copy of the seam); and, if it
+has parameters no kind had before, their fields in ``scenario.ObstacleSpec`` (validated from
+:data:`PARAMETERS`). The field, the world, the observations, the renderer, the logs and the
+plots need no change.
 """
 
 from __future__ import annotations

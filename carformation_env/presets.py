@@ -78,9 +78,10 @@ class FieldParams:
         F = k_p (1/max(R - R_R, delta) - 1/(robot_cutoff - R_R)) (p_i - p_j)/R
             + k_d w(R) (v_j - v_i),     w(R) = clip((robot_cutoff - R)/(robot_cutoff - R_R), 0, 1)^2
 
-    Obstacle term from obstacle k (radius r_k) at clearance c = |p_i - o_k| - r_k < obstacle_cutoff,
-    the same with k_po, k_do, R_o. The acceleration is F / M (the paper's "1/m" is the obstacle
-    count, erratum 21).
+    Obstacle term from obstacle k at clearance c < obstacle_cutoff (the signed distance from p_i
+    to its boundary, ``obstacles.surface``; a circle's |p_i - o_k| - r_k), the same with k_po,
+    k_do, R_o, along the boundary's outward normal n instead of (p_i - p_j)/R. The acceleration
+    is F / M (the paper's "1/m" is the obstacle count, erratum 21).
     """
 
     k_p: float = 3.0

@@ -15,7 +15,8 @@ SHIPPED = sorted((Path(carformation_env.__file__).parent / "scenarios").glob("*.
 
 
 def test_there_are_shipped_scenarios():
-    assert {p.stem for p in SHIPPED} >= {"paper", "open_field", "random_obstacles", "crossing"}
+    assert {p.stem for p in SHIPPED} >= {"paper", "open_field", "random_obstacles", "crossing",
+                                      "walls"}
 
 
 def test_paper_file_is_the_paper_scenario():
