@@ -57,7 +57,7 @@ def _run_group(scs: Sequence[Scenario], backend: str) -> list[dict[str, Any]]:
         log["mode"][:, i] = st.mode
         log["formation_error"][:, i] = np.hypot(*np.moveaxis(st.robots[..., :2] - ctl.slot,
                                                              -1, 0))
-        log["switch_signal"][:, i] = ctl.obstacle_force_sum
+        log["switch_signal"][:, i] = ctl.switch_signal
         st, si, base, ctl = compiled.step_world(st, base, sc0, prep, ctl, constants=const)
         for k in flags + dists:
             log[k][:, i] = getattr(si, k)

@@ -112,7 +112,7 @@ def rollout(scenario: Scenario, seed: int = 0, policy=None,
         log["dist_error"][i] = de
         log["angle_error"][i] = ae
         log["formation_error"][i] = np.hypot(*(st.robots[:, :2] - ci.slot).T)
-        log["switch_signal"][i] = ci.obstacle_force_sum
+        log["switch_signal"][i] = ci.switch_signal
         if prep is None:
             st, si = world.step(st, cmd, scenario, ci if policy is None else None,
                                 constants=const)

@@ -24,7 +24,7 @@ import time
 import numpy as np
 
 
-def _rate(fn, seconds: float, clock) -> float:
+def call_rate(fn, seconds: float, clock) -> float:
     for _ in range(3):
         fn()
     n = 0
@@ -50,14 +50,14 @@ def main(argv: list[str] | None = None) -> int:
         env = carformation_env.parallel_env(n_robots=size, max_episode_steps=10**9)
         env.reset(seed=0)
         zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
-        rate = _rate(lambda: env.step(zeros), args.seconds, clock)
+        rate = call_rate(lambda: env.step(zeros), args.seconds, clock)
     elif kind == "b":
         from carformation_env.envs.vector import BatchedCore
 
         core = BatchedCore(size, n_robots=7, max_episode_steps=10**9)
         core.reset(list(range(size)))
         a = np.zeros((size, core.n_agents, 2))
-        rate = _rate(lambda: core.step(a), args.seconds, clock)
+        rate = call_rate(lambda: core.step(a), args.seconds, clock)
     else:
         parser.error(f"unknown case {args.case!r}")
     print(f"{rate:.3f}")

@@ -33,7 +33,7 @@ import tracemalloc
 
 import numpy as np
 
-from benchmarks.bench_env import _rate, bench_bare_rk4, bench_mpe2, bench_ours, bench_vmas
+from benchmarks.bench_env import bench_bare_rk4, bench_mpe2, bench_ours, bench_vmas, call_rate
 
 
 def bench_core(seconds: float, batch: int, n_robots: int = 7) -> float:
@@ -43,7 +43,7 @@ def bench_core(seconds: float, batch: int, n_robots: int = 7) -> float:
     core = BatchedCore(batch, n_robots=n_robots, max_episode_steps=10**9)
     core.reset(list(range(batch)))
     a = np.zeros((batch, core.n_agents, 2))
-    return _rate(lambda: core.step(a), seconds, warmup=2)
+    return call_rate(lambda: core.step(a), seconds, warmup=2)
 
 
 def bench_bare_rk4_batch(seconds: float, batch: int) -> float:
@@ -52,7 +52,7 @@ def bench_bare_rk4_batch(seconds: float, batch: int) -> float:
     state = np.zeros((batch, 7, 5))
     state[..., 4] = 0.5
     control = np.full((batch, 7, 2), 0.1)
-    return _rate(lambda: integrators.step(state, control, 0.05), seconds)
+    return call_rate(lambda: integrators.step(state, control, 0.05), seconds)
 
 
 def peak_memory_mb(n_robots: int) -> float:

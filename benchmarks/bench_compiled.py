@@ -6,7 +6,7 @@ Usage::
         [--sizes 1000,10000,100000] [--no-compile-time]
 
 Prints one markdown table of rates (each the fastest window of ``--seconds`` of wall clock,
-``benchmarks.bench_env._rate``; read the ratios on a shared machine):
+``benchmarks.bench_env.call_rate``; read the ratios on a shared machine):
 
 * the ParallelEnv with 7 robots (zero residual, full pipeline): env steps/s, and the world
   step alone (``world.step_and_command`` / ``compiled.step_and_command``) in us per call;
@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-from benchmarks.bench_env import _rate
+from benchmarks.bench_env import call_rate
 
 
 def _env_rate(backend: str, seconds: float) -> float:
@@ -39,7 +39,7 @@ def _env_rate(backend: str, seconds: float) -> float:
     env = carformation_env.parallel_env(backend=backend, max_episode_steps=10**9)
     env.reset(seed=0)
     zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
-    return _rate(lambda: env.step(zeros), seconds)
+    return call_rate(lambda: env.step(zeros), seconds)
 
 
 def _world_call(backend: str, sc, W, seconds: float, once: bool = False) -> float:
@@ -60,7 +60,7 @@ def _world_call(backend: str, sc, W, seconds: float, once: bool = False) -> floa
         t0 = time.perf_counter()
         call()
         return 1.0 / (time.perf_counter() - t0)
-    return _rate(call, seconds, warmup=1)
+    return call_rate(call, seconds, warmup=1)
 
 
 def _core_rate(backend: str, batch: int, seconds: float) -> float:
@@ -69,7 +69,7 @@ def _core_rate(backend: str, batch: int, seconds: float) -> float:
     core = BatchedCore(batch, backend=backend, max_episode_steps=10**9)
     core.reset(list(range(batch)))
     a = np.zeros((batch, core.n_agents, 2))
-    return _rate(lambda: core.step(a), seconds, warmup=2)
+    return call_rate(lambda: core.step(a), seconds, warmup=2)
 
 
 def _driver(cells: int) -> str:

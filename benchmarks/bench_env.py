@@ -27,15 +27,15 @@ from collections.abc import Callable
 import numpy as np
 
 CLOCK: Callable[[], float] = time.perf_counter
-"""The clock of :func:`_rate`: wall time (default); ``time.process_time`` counts this process's
+"""The clock of :func:`call_rate`: wall time (default); ``time.process_time`` counts this process's
 CPU time only, which other jobs on a shared machine disturb less."""
 
 
 WINDOW = 0.1
-"""Seconds of :data:`CLOCK` per timing window of :func:`_rate`."""
+"""Seconds of :data:`CLOCK` per timing window of :func:`call_rate`."""
 
 
-def _rate(fn: Callable[[], object], seconds: float, warmup: int = 5) -> float:
+def call_rate(fn: Callable[[], object], seconds: float, warmup: int = 5) -> float:
     """Calls per second of ``fn``: the fastest of the windows of about :data:`WINDOW` seconds
     (at least 5) that together take about ``seconds`` of :data:`CLOCK` (after ``warmup`` calls).
 
@@ -66,7 +66,7 @@ def bench_bare_rk4(seconds: float) -> float:
     state = np.zeros((7, 5))
     state[:, 4] = 0.5
     control = np.full((7, 2), 0.1)
-    return _rate(lambda: integrators.step(state, control, 0.05), seconds)
+    return call_rate(lambda: integrators.step(state, control, 0.05), seconds)
 
 
 def bench_ours(seconds: float, n_robots: int = 7, mode: str = "residual",
@@ -83,7 +83,7 @@ def bench_ours(seconds: float, n_robots: int = 7, mode: str = "residual",
         acts = ({a: rng.uniform(-1, 1, 2) for a in env.agents} if random_actions else zeros)
         env.step(acts)
 
-    return _rate(step, seconds)
+    return call_rate(step, seconds)
 
 
 def bench_mpe2(seconds: float) -> float | None:
@@ -97,7 +97,7 @@ def bench_mpe2(seconds: float) -> float | None:
     env = simple_spread.parallel_env(N=7, max_cycles=10**9, continuous_actions=True)
     env.reset(seed=0)
     acts = {a: env.action_space(a).sample() for a in env.agents}
-    return _rate(lambda: env.step(acts), seconds)
+    return call_rate(lambda: env.step(acts), seconds)
 
 
 def _vmas_bicycle_env(batch: int):
@@ -143,7 +143,7 @@ def bench_vmas(seconds: float, batch: int) -> float | None:
         env, acts = _vmas_bicycle_env(batch)
     except ImportError:
         return None
-    return _rate(lambda: env.step(acts), seconds)
+    return call_rate(lambda: env.step(acts), seconds)
 
 
 def main(argv: list[str] | None = None) -> int:

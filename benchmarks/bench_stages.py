@@ -37,7 +37,7 @@ import time
 import numpy as np
 
 from benchmarks import bench_env
-from benchmarks.bench_env import _rate
+from benchmarks.bench_env import call_rate
 
 
 def calls_per_step(fn, n: int = 20) -> float:
@@ -53,7 +53,8 @@ def calls_per_step(fn, n: int = 20) -> float:
 def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
     """ms per call of each stage at ``batch`` environments (see the module docstring)."""
     from carformation_env import integrators, world
-    from carformation_env.envs.pipeline import actions_to_command, observe_world
+    from carformation_env.envs.actions import actions_to_command
+    from carformation_env.envs.pipeline import observe_world
     from carformation_env.envs.vector import BatchedCore
 
     core = BatchedCore(batch, n_robots=7, max_episode_steps=10**9, backend="numpy")
@@ -78,18 +79,18 @@ def stages(seconds: float, batch: int, vmas: bool) -> dict[str, float]:
     state = np.array(W.robots)
     u = np.full(state.shape[:-1] + (2,), 0.1)
     ms = {
-        "bare RK4 (dynamics only)": 1e3 / _rate(lambda: integrators.step(state, u, sc.dt),
+        "bare RK4 (dynamics only)": 1e3 / call_rate(lambda: integrators.step(state, u, sc.dt),
                                                 seconds),
         "world.step (actuators, RK4, switching, reports)":
-            1e3 / _rate(lambda: world.step(W, command, sc, ctl, constants=const), seconds),
+            1e3 / call_rate(lambda: world.step(W, command, sc, ctl, constants=const), seconds),
         "world.scripted_command (controller, field)":
-            1e3 / _rate(lambda: world.scripted_command(W1, sc, sinfo.neighbors, rng=core.rngs,
+            1e3 / call_rate(lambda: world.scripted_command(W1, sc, sinfo.neighbors, rng=core.rngs,
                                                        constants=const), seconds),
         "world.step_and_command (both)":
-            1e3 / _rate(lambda: world.step_and_command(W, command, sc, ctl, rng=core.rngs,
+            1e3 / call_rate(lambda: world.step_and_command(W, command, sc, ctl, rng=core.rngs,
                                                        constants=const), seconds),
-        "observe_world (observations)": 1e3 / _rate(obs, seconds),
-        "core.step (everything)": 1e3 / _rate(lambda: core.step(a), seconds),
+        "observe_world (observations)": 1e3 / call_rate(obs, seconds),
+        "core.step (everything)": 1e3 / call_rate(lambda: core.step(a), seconds),
     }
     ms["calls per core.step"] = calls_per_step(lambda: core.step(a))
     if vmas:

@@ -221,7 +221,7 @@ class ControlInfo(NamedTuple):
     """``(N,)`` int, predecessor in the current formation (-1 for the leader)."""
     obstacle_force: np.ndarray
     """``(N,)`` [1/m], per robot sum over obstacles of |spring force| / k_po."""
-    obstacle_force_sum: float
+    switch_signal: float
     """[1/m], the switching signal (section 7), shared by all robots."""
     velocity: np.ndarray
     """``(N, 2)`` [m/s], measured centre velocities."""
@@ -613,7 +613,7 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
         slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=field, desired_acc=total,
         V=V, predecessor=c.tables.predecessor[state.mode],
         obstacle_force=fr.obstacle_force,
-        obstacle_force_sum=_scalar(fr.obstacle_force_sum, batched),
+        switch_signal=_scalar(fr.switch_signal, batched),
         velocity=vel, acceleration=acc, blend=blend, command=command,
         measured_predecessor=meas,
     )
@@ -765,7 +765,7 @@ def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
     dt = scenario.dt
     t_new = (state.step_count + 1) * dt
     if control_info is not None:
-        signal = _scalar(control_info.obstacle_force_sum, batched)
+        signal = _scalar(control_info.switch_signal, batched)
     else:
         clear = obstacles.surface_of(state, robots[..., :2]).clearance
         signal = _scalar(obstacle_signal(clear, c.preset.field), batched)

@@ -9,7 +9,7 @@ from typing import NamedTuple
 import numpy as np
 
 from carformation_env import world
-from carformation_env.actuators import LagState as _LagState
+from carformation_env.actuators import LagState
 from carformation_env.compiled import kernel
 from carformation_env.compiled.equations import (
     LAG_EXACT,
@@ -22,7 +22,7 @@ from carformation_env.compiled.equations import (
     VEHICLE_KINDS,
 )
 from carformation_env.control.formations import stack_tables
-from carformation_env.control.paths import PathSpec, _compile_polyline
+from carformation_env.control.paths import PathSpec, compile_polyline
 from carformation_env.dynamics import check_array
 from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
@@ -103,7 +103,7 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                                          axis=-1))
     specs = [scenario.leader_path] + [ob.path for ob in scenario.obstacles
                                       if ob.path is not None]
-    segs = [_compile_polyline(s.waypoints, s.corner_radius) if s.kind == "polyline"
+    segs = [compile_polyline(s.waypoints, s.corner_radius) if s.kind == "polyline"
             else np.zeros((1, 12)) for s in specs]
     n_seg = max(len(s) for s in segs)
     path_seg = np.zeros((len(specs), n_seg, 12))
@@ -264,7 +264,7 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
         env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
                             state.blend_elapsed, 0.0]])
     if control_info is not None:
-        env_in[:, K.V_SIGNAL] = control_info.obstacle_force_sum
+        env_in[:, K.V_SIGNAL] = control_info.switch_signal
     else:
         signal = np.empty(B)
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
@@ -322,7 +322,7 @@ def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bo
     applied = pair(K.R_APPLIED)
     new_state = world.WorldState(
         t=t, step_count=step, robots=robots_out,
-        lag=_LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
+        lag=LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
         applied=applied, obstacle_positions=ob[..., 0:2], obstacle_velocities=ob[..., 2:4],
         obstacle_radii=state.obstacle_radii, obstacle_kind=state.obstacle_kind,
         obstacle_shape=state.obstacle_shape, obstacle_angle=state.obstacle_angle,
@@ -341,6 +341,6 @@ def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bo
         slot=pair(K.R_SLOT), desired_vel=pair(K.R_VD), feedforward_acc=pair(K.R_AFF),
         field_acc=pair(K.R_FIELD), desired_acc=pair(K.R_ADES), V=pair(K.R_V),
         predecessor=prep.tables[0][mode], obstacle_force=f[K.R_OFORCE],
-        obstacle_force_sum=fsum, velocity=pair(K.R_VEL), acceleration=pair(K.R_ACC),
+        switch_signal=fsum, velocity=pair(K.R_VEL), acceleration=pair(K.R_ACC),
         blend=blend, command=base, measured_predecessor=rf[..., K.R_MEAS:K.R_MEAS + 7])
     return new_state, sinfo, base, cinfo

@@ -396,7 +396,7 @@ def path_eval(par, seg, n_seg, t):
 
     ``par``: the path's row [kind, x0, y0, cos heading, sin heading, speed, amplitude,
     2 pi / period, cx, cy, radius, start_angle]; ``seg``: a polyline's filleted segments
-    (``paths._compile_polyline``'s rows), ``n_seg`` of them."""
+    (``paths.compile_polyline``'s rows), ``n_seg`` of them."""
     kind = int(par[0])
     v = par[5]
     if kind == PATH_CIRCLE:

@@ -58,7 +58,7 @@ class FieldResult(NamedTuple):
     """``(..., N, 2)`` [m/s^2], the obstacle part."""
     obstacle_force: np.ndarray
     """``(..., N)`` [1/m], per robot sum over obstacles of |spring force| / k_po."""
-    obstacle_force_sum: np.ndarray
+    switch_signal: np.ndarray
     """``(...)`` [1/m], the switching signal: ``obstacle_force`` summed over robots."""
 
 
@@ -134,7 +134,7 @@ def _obstacle_forces(v, surface: Surface, params: FieldParams):
 def obstacle_signal(clearance, params: FieldParams):
     """The switching signal ``(...)`` [1/m] alone, from the clearances ``(..., N, K)`` of the
     robots from the obstacles: sum over robots and obstacles of |F|/k_po
-    (``field_acceleration(...).obstacle_force_sum`` on the same state)."""
+    (``field_acceleration(...).switch_signal`` on the same state)."""
     g = _obstacle_profile(clearance, params)[-1]
     return g.sum(-1).sum(-1)
 

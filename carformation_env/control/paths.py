@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["PathSpec", "PATH_KINDS", "path_eval"]
+__all__ = ["PathSpec", "PATH_KINDS", "path_eval", "compile_polyline"]
 
 PATH_KINDS = ("line", "sinusoid", "circle", "polyline")
 
@@ -124,7 +124,7 @@ class PathSpec:
 
 
 @functools.lru_cache(maxsize=128)
-def _compile_polyline(waypoints: tuple, corner_radius: float):
+def compile_polyline(waypoints: tuple, corner_radius: float):
     """Segments of a filleted polyline as arrays (kind 0 line, 1 arc), by arc length."""
     P = np.asarray(waypoints, dtype=np.float64)
     d = np.diff(P, axis=0)
@@ -172,7 +172,7 @@ def _compile_polyline(waypoints: tuple, corner_radius: float):
 
 
 def _polyline_eval(spec: PathSpec, t):
-    tab = _compile_polyline(spec.waypoints, spec.corner_radius)
+    tab = compile_polyline(spec.waypoints, spec.corner_radius)
     v = spec.speed
     s = v * t
     idx = np.clip(np.searchsorted(tab[:, 1], s, side="right") - 1, 0, len(tab) - 1)

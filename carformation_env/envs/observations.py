@@ -56,11 +56,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from carformation_env import world
 from carformation_env.dynamics import PHI, THETA, U, center_velocity, trig
 from carformation_env.neighbors import radius_pairs
 from carformation_env.obstacles import Surface
 
-__all__ = ["DENSE_LIMIT", "ObservationLayout", "make_layout", "observe"]
+__all__ = ["ObservationLayout", "make_layout", "observe"]
 
 _POS = 10.0
 _VEL = 5.0
@@ -333,10 +334,6 @@ def _triangle(n: int):
     return hit
 
 
-DENSE_LIMIT = 64
-"""Above this many robots per env, robot neighbours are found by cell lists, not all pairs."""
-
-
 def observe(
     layout: ObservationLayout,
     robots: np.ndarray,
@@ -375,7 +372,7 @@ def observe(
         mode: ``(...)`` formation mode index.
         pairs: optional ordered robot pairs ``(i, j)`` over the flattened ``(..., N)`` robots
             containing every pair within ``robot_range`` (e.g. ``world.StepInfo.neighbors``);
-            used above :data:`DENSE_LIMIT` robots instead of a new search.
+            used above :data:`carformation_env.world.SPARSE_ABOVE` robots instead of a new search.
         velocity: optional ``(..., N, 2)`` centre velocities of ``robots``
             (``center_velocity(robots)``, e.g. ``ControlInfo.velocity``), to save recomputing.
         measured_predecessor: optional ``(..., N, 7)`` each robot's measurement of its
@@ -438,7 +435,7 @@ def observe(
         rows = E[sl["obstacles"]].reshape((layout.n_obstacles, 6) + lead + (n,))
         _nearest_obstacles_into(rows, obstacle_surface, vx, vy, ct, st, obstacle_range)
     if layout.n_robots:
-        if n > DENSE_LIMIT:
+        if n > world.SPARSE_ABOVE:
             rows = _nearest_robots_sparse(robots[..., :2], vel, ct, st, body_radius,
                                           layout.n_robots, robot_range, pairs)
             E[sl["robots"]] = _front(rows.reshape(lead + (n, -1)))

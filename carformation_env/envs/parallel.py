@@ -180,19 +180,17 @@ from carformation_env import compiled, world
 from carformation_env.envs import checks, pipeline
 from carformation_env.envs.pipeline import (
     INFO_KEYS,
-    actions_to_command,
     info_arrays,
     merge_saturation,
     observe_world,
     push_history,
-    residual_base,
     step_reward_terms,
 )
 from carformation_env.envs.spec import STATE_BOUND, EnvSpec, build_spec, lag_pole, make_config
 
-__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "residual_base",
-           "actions_to_command", "merge_saturation", "step_reward_terms", "lag_pole",
-           "push_history", "observe_world", "info_arrays", "INFO_KEYS"]
+__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "merge_saturation",
+           "step_reward_terms", "lag_pole", "push_history", "observe_world", "info_arrays",
+           "INFO_KEYS"]
 
 _TRAIL = 200
 

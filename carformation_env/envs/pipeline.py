@@ -37,9 +37,8 @@ from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import observe
 from carformation_env.envs.spec import EnvSpec
 
-__all__ = ["INFO_KEYS", "StepState", "StepOutput", "reset", "step", "residual_base",
-           "actions_to_command", "merge_saturation", "step_reward_terms", "info_arrays",
-           "push_history", "observe_world", "clip_actions"]
+__all__ = ["INFO_KEYS", "StepState", "StepOutput", "reset", "step", "merge_saturation",
+           "step_reward_terms", "info_arrays", "push_history", "observe_world", "clip_actions"]
 
 INFO_KEYS: tuple[str, ...] = (
     "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance", "collision",

@@ -75,8 +75,8 @@ def test_obstacle_repulsion_and_signal():
     g = 1 / (clear - FP.R_o) - 1 / (FP.obstacle_cutoff - FP.R_o)
     assert r.obstacle_acc[0] == pytest.approx([-FP.k_po * g / M, 0.0])
     assert np.all(r.obstacle_acc[1] == 0)
-    assert r.obstacle_force_sum == pytest.approx(g)
-    assert obstacle_signal(circles(p, *obs).clearance, FP) == r.obstacle_force_sum
+    assert r.switch_signal == pytest.approx(g)
+    assert obstacle_signal(circles(p, *obs).clearance, FP) == r.switch_signal
 
 
 def test_batch_equals_single():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from carformation_env import obstacles as obst
+from carformation_env import world
 from carformation_env.envs import observations as ob
 
 
@@ -52,9 +53,9 @@ def test_sparse_robot_neighbours_equal_dense(monkeypatch):
     layout = ob.make_layout(2, 5, 3, False)
     inp = _inputs(rng, 2, 300, 3)
     inp.pop("base_command_norm")
-    monkeypatch.setattr(ob, "DENSE_LIMIT", 10**6)
+    monkeypatch.setattr(world, "SPARSE_ABOVE", 10**6)
     dense, _ = ob.observe(layout, **inp, **KW)
-    monkeypatch.setattr(ob, "DENSE_LIMIT", 8)
+    monkeypatch.setattr(world, "SPARSE_ABOVE", 8)
     sparse, _ = ob.observe(layout, **inp, **KW)
     sl = layout.slices()["robots"]
     # equal up to the order of exactly tied distances (none in random data)
