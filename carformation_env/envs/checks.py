@@ -128,8 +128,8 @@ def _check_obstacle_starts(sc: Any) -> None:
                                                     0.5 * sc.vehicle.width))
         if hit.size:
             i = int(hit[0])
-            what = (f"radius {ob.radius} m" if ob.shape == "circle"
-                    else f"{ob.shape} {list(ob.size)} m at {ob.angle} rad")
+            what = ", ".join([ob.shape] + [f"{p} {getattr(ob, p)}"
+                                           for p in obstacles.PARAMETERS[ob.shape]])
             raise ValueError(
                 f"obstacles[{k}] (centre {tuple(np.round(centre, 3).tolist())}, {what}) "
                 f"overlaps robot_{i}'s body at its start "
