@@ -2,7 +2,7 @@
 # to 2.4 m over x = 8...16 m, then an 8 m corridor 2.4 m wide (inner faces at y = +-1.2 m).
 # The walls' repulsion (eq 21, from their surfaces: obstacles.surface) tightens the arrowhead to
 # the double line at the funnel and to the convoy before the corridor, and the group loosens back
-# after it. With the scripted controller (seed 0) no robot collides (closest clearance 0.88 m).
+# after it. With the scripted controller (seed 0) no robot collides (closest clearance 0.89 m).
 scenario:
   name: walls
   n_robots: 7
