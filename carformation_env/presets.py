@@ -194,6 +194,13 @@ class SwitchingParams:
     """[s], loosen only after the signal has stayed below the loosening threshold for this long
     (issue 15: a signal that dips while the formation is still passing the obstacle loosened it
     into the obstacle, and the group chattered). 0: as soon as the dwell is over."""
+    predict_loosening: bool = False
+    """Loosen only if the looser formation, placed rigidly around the leader on the path's
+    heading, would have a signal below the loosening threshold too, now and
+    ``loosen_lookahead`` ahead (issue 15; ``world.loosen_signal``). False: the paper's rule."""
+    loosen_lookahead: float = 6.0
+    """[s], how far ahead (the leader along its path velocity, obstacles along theirs) the
+    looser formation's signal is also predicted."""
     blend_time: float = 12.0
     """[s], after a switch each slot moves from the old formation's to the new one along a smooth
     step (C2 quintic) in the world frame over this time (spec section 7: jumping slots, or a 2 s
@@ -227,6 +234,10 @@ class SwitchingParams:
             )
         check_nonnegative("SwitchingParams", "dwell_time", self.dwell_time)
         check_nonnegative("SwitchingParams", "release_time", self.release_time)
+        check_nonnegative("SwitchingParams", "loosen_lookahead", self.loosen_lookahead)
+        if not isinstance(self.predict_loosening, bool):
+            raise TypeError("SwitchingParams.predict_loosening must be a bool, "
+                            f"got {self.predict_loosening!r}")
         check_nonnegative("SwitchingParams", "blend_time", self.blend_time)
         if self.blend_clock not in ("time", "leader_progress"):
             raise ValueError("SwitchingParams.blend_clock must be 'time' or 'leader_progress', "
@@ -301,7 +312,7 @@ PRESETS: dict[str, Preset] = {
                                     heading_guard_lookahead=1.0,
                                     path_rate_feedforward=1.0, path_rate_window=15.0),
         field=FieldParams(obstacle_swirl=1.0),
-        switching=SwitchingParams(release_time=3.0),
+        switching=SwitchingParams(release_time=3.0, predict_loosening=True),
     ),
     "prototype": Preset("prototype"),
     "paper-literal": Preset(

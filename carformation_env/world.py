@@ -133,6 +133,7 @@ __all__ = [
     "advance",
     "report",
     "formation_slots",
+    "loosen_signal",
     "relative_errors",
     "measured_acceleration",
     "sensor_noise",
@@ -304,6 +305,9 @@ class ScenarioConstants(NamedTuple):
     """[m], the neighbour search radius (:func:`pair_radius`)."""
     sparse_field: bool
     """The field may use the neighbour pairs (finite robot cut-off)."""
+    rigid: np.ndarray
+    """``(M, N, 2)`` [m], each formation's slots relative to the leader, in the leader's frame
+    with every robot on its heading (for :func:`loosen_signal`)."""
 
 
 def prepare(scenario: Scenario) -> ScenarioConstants:
@@ -321,10 +325,13 @@ def prepare(scenario: Scenario) -> ScenarioConstants:
     offs = body_offsets(tables)
     for a in (st, sm, offs):
         a.setflags(write=False)
+    rigid = np.stack([rigid_offsets(formation_table(nm, scenario.n_robots, preset.formation), 0.0)
+                      for nm in scenario.formations])
+    rigid.setflags(write=False)
     return ScenarioConstants(scenario, preset, tables, offs, st, sm, paths,
                              scenario.formations.index(scenario.initial_formation),
                              _search_radius(scenario, preset),
-                             math.isfinite(preset.field.robot_cutoff))
+                             math.isfinite(preset.field.robot_cutoff), rigid)
 
 
 def _constants(scenario: Scenario, constants: ScenarioConstants | None) -> ScenarioConstants:
@@ -759,6 +766,33 @@ def move_obstacles(state: WorldState, t, scenario: Scenario, *,
     return _obstacles_at(_constants(scenario, constants), state, t)
 
 
+def loosen_signal(state: WorldState, scenario: Scenario, *,
+                  constants: ScenarioConstants | None = None):
+    """The switching signal ``(...)`` [1/m] the next looser formation would have (issue 15,
+    ``SwitchingParams.predict_loosening``): its slots placed rigidly around the leader's centre
+    on the leader path's heading, now and ``loosen_lookahead`` seconds ahead (the leader moved by
+    its path velocity, every obstacle by its own), the larger of the two; 0 at level 0. The
+    formation loosens only if this, too, is below the loosening threshold, so it does not loosen
+    into an obstacle it is still passing (or about to meet)."""
+    c = _constants(scenario, constants)
+    sw = c.preset.switching
+    mode = np.asarray(state.mode)
+    robots = state.robots
+    _, lv, _ = path_eval(scenario.leader_path, state.t)
+    psi = np.arctan2(lv[..., 1], lv[..., 0])
+    heading = np.broadcast_to(np.asarray(psi)[..., None], robots.shape[:-1])
+    pts = robots[..., :1, :2] + world_offset(heading, c.rigid[np.maximum(mode - 1, 0)])
+    out = None
+    for T in (0.0, sw.loosen_lookahead):
+        clear = obstacles.surface(pts + np.asarray(lv)[..., None, :] * T, state.obstacle_kind,
+                                  state.obstacle_shape, state.obstacle_angle,
+                                  state.obstacle_positions + state.obstacle_velocities * T,
+                                  state.obstacle_velocities).clearance
+        sig = obstacle_signal(clear, c.preset.field)
+        out = sig if out is None else np.maximum(out, sig)
+    return np.where(mode > 0, out, 0.0)
+
+
 def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
            control_info: ControlInfo | None = None, *,
            constants: ScenarioConstants | None = None) -> SwitchDecision:
@@ -784,8 +818,11 @@ def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
     rate = _scalar(blend_rate(dynamics.center_velocity_unchecked(robots[..., 0, :]),
                               path_eval(scenario.leader_path, state.t)[1],
                               c.preset.switching), batched)
+    loosen = None
+    if c.preset.switching.predict_loosening and forced is None:
+        loosen = loosen_signal(state, scenario, constants=c)
     sw, changed = switch_update(_switch_state(state), signal, dt, c.preset.switching,
-                                len(scenario.formations), forced, rate)
+                                len(scenario.formations), forced, rate, loosen)
     new_mode = sw.mode if batched else int(sw.mode)
     blend_offset = state.blend_offset
     if np.any(changed):

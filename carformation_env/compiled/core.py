@@ -56,6 +56,9 @@ class CompiledScenario(NamedTuple):
     None without noise."""
     sparse: bool
     """Neighbours from cell lists (N > ``world.SPARSE_ABOVE`` and a finite robot cut-off)."""
+    constants: world.ScenarioConstants
+    """``world.prepare(scenario)``: for the looser formation's predicted signal
+    (``world.loosen_signal``, evaluated in numpy before the kernel call)."""
 
 
 def _path_row(spec: PathSpec) -> np.ndarray:
@@ -140,7 +143,7 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_GUARD_LOOKAHEAD, ctl.heading_guard_lookahead),
                  (K.P_PATH_RATE, ctl.path_rate_feedforward),
                  (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
-                 (K.P_RELEASE, sw.release_time)):
+                 (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening)):
         par[i] = float(v)
     tables = (
         np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,
@@ -155,7 +158,7 @@ def prepare(scenario: Scenario) -> CompiledScenario:
         sn = scenario.sensor_noise
         std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
                         sn.acceleration, sn.acceleration])
-    return CompiledScenario(scenario, par, tables, std, sparse)
+    return CompiledScenario(scenario, par, tables, std, sparse, world.prepare(scenario))
 
 
 def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.ndarray:
@@ -243,12 +246,12 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
                              state.obstacle_shape, np.cos(ang), np.sin(ang)), axis=-1)
     if batched:
         env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
-                           state.blend_elapsed, state.switch_signal), axis=-1).astype(np.float64,
-                                                                    copy=False)
+                           state.blend_elapsed, state.switch_signal, np.zeros(B)),
+                          axis=-1).astype(np.float64, copy=False)
     else:
         rin, obs_in = rin[None], obs_in[None]
         env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
-                            state.blend_elapsed, 0.0]])
+                            state.blend_elapsed, 0.0, 0.0]])
     if control_info is not None:
         env_in[:, K.V_SIGNAL] = control_info.obstacle_force_sum
     else:
@@ -256,6 +259,9 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
                   np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
+    if prep.par[K.P_PREDICT] != 0:  # the looser formation's predicted signal (numpy)
+        env_in[:, K.V_LOOSEN] = world.loosen_signal(state, prep.scenario,
+                                                    constants=prep.constants)
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
     robots_out = np.empty((B, n, 5))

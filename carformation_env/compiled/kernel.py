@@ -76,11 +76,11 @@ from carformation_env.compiled.equations import (
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
  P_MIN_RATE, P_SPARSE, P_CELL,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
- N_PAR) = range(52)
+ P_PREDICT, N_PAR) = range(53)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
-(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, N_ENV_IN) = range(7)
+(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, V_LOOSEN, N_ENV_IN) = range(8)
 # obs_in (B, K, 9): origin (x, y), velocity (x, y), kind, shape parameters (p0, p1), cos and
 # sin of the orientation (the geometry of ``obstacles.surface``); obs_out (B, K, 4): centre,
 # velocity
@@ -159,7 +159,7 @@ def obstacle_signal(par, robots, obs_pos, obs_in, b):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def next_mode(par, thresholds, mode, mode_time, signal):
+def next_mode(par, thresholds, mode, mode_time, signal, loosen):
     """Tighten at once to the highest level whose threshold the signal exceeds; loosen one
     level below ``hysteresis`` x the threshold after ``max(dwell_time, release_time)``
     (deviation 26; ``mode_time`` restarts where the signal is at or above that threshold, with
@@ -174,7 +174,8 @@ def next_mode(par, thresholds, mode, mode_time, signal):
     lower = thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]
     if level > mode:
         return level
-    if mode > 0 and signal < lower and mode_time >= max(par[P_DWELL], par[P_RELEASE]):
+    if mode > 0 and signal < lower and mode_time >= max(par[P_DWELL], par[P_RELEASE]) and \
+            (par[P_PREDICT] == 0 or loosen < lower):  # loosen: world.loosen_signal
         return mode - 1
     return mode
 
@@ -204,7 +205,7 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
         if par[P_RELEASE] > 0 and n_th > 0:  # the quiet timer (release_time)
             if signal >= thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]:
                 mode_time = 0.0
-        new = next_mode(par, thresholds, mode, mode_time, signal)
+        new = next_mode(par, thresholds, mode, mode_time, signal, env_in[b, V_LOOSEN])
     changed = new != mode
     e[E_MODE] = new
     e[E_SWITCHED] = 1.0 if changed else 0.0

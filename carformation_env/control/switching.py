@@ -111,8 +111,11 @@ def reanchor(slot, pred_position):
     return np.asarray(slot, dtype=np.float64) - pred_position
 
 
-def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
-    """The level after observing ``signal`` (tighten at once; loosen with hysteresis and dwell)."""
+def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int,
+              loosen_signal=None):
+    """The level after observing ``signal`` (tighten at once; loosen with hysteresis and dwell;
+    with ``loosen_signal``, the looser formation's predicted signal, only if it is below the
+    loosening threshold too)."""
     mode = np.asarray(mode, dtype=np.intp)
     th = np.asarray(params.thresholds[: n_modes - 1], dtype=np.float64)
     if th.size == 0:
@@ -122,6 +125,8 @@ def next_mode(mode, mode_time, signal, params: SwitchingParams, n_modes: int):
     lower = loosen_threshold(mode, params, n_modes)
     wait = max(params.dwell_time, params.release_time)
     loosen = (mode > 0) & (signal < lower) & (np.asarray(mode_time) >= wait)
+    if loosen_signal is not None:
+        loosen = loosen & (np.asarray(loosen_signal, dtype=np.float64) < lower)
     return np.where(level > mode, level, np.where(loosen, mode - 1, mode)).astype(np.intp)
 
 
@@ -150,12 +155,14 @@ def blend_rate(leader_velocity, path_velocity, params: SwitchingParams):
 
 
 def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n_modes: int,
-                  forced_mode=None, rate=1.0) -> tuple[SwitchState, np.ndarray]:
+                  forced_mode=None, rate=1.0, loosen_signal=None
+                  ) -> tuple[SwitchState, np.ndarray]:
     """Advance the timers by ``dt`` and decide the level for ``signal`` (the timer restarts
     where ``signal`` is at or above the loosening threshold, with ``release_time`` > 0).
 
     ``forced_mode`` (int array or None) overrides the decision (a scripted schedule); the blend
-    clock advances by ``rate * dt`` (:func:`blend_rate`).
+    clock advances by ``rate * dt`` (:func:`blend_rate`); ``loosen_signal``: see
+    :func:`next_mode`.
     Returns ``(new_state, changed)``; where ``changed``, the timers restart at 0 and the caller
     must set ``blend_offset`` with :func:`reanchor` on the new predecessors (it needs the robots'
     poses, which this module does not see).
@@ -166,7 +173,7 @@ def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n
         if params.release_time > 0 and n_modes > 1:  # the quiet timer (release_time)
             mt = np.where(np.asarray(signal) >= loosen_threshold(sw.mode, params, n_modes),
                           0.0, mt)
-        new = next_mode(sw.mode, mt, signal, params, n_modes)
+        new = next_mode(sw.mode, mt, signal, params, n_modes, loosen_signal)
     else:
         new = np.asarray(forced_mode, dtype=np.intp)
     changed = new != np.asarray(sw.mode)
