@@ -10,9 +10,10 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     (erratum 21), a 0.5 m bound on the position error fed to eq (8), slots blended over 12 s
     after a switch, hysteresis and a 3 s dwell; and issue 15's robustness terms
     (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead), a 3 s
-    release time on loosening, the obstacle term's braking part turned sideways (swirl 1) and the
-    path's steady turning rate fed forward (15 s window). With them the paper's claims hold in
-    113 of 140 placements of ``baselines.placement_family`` (docs/paper-reproduction.md).
+    release time on loosening and a prediction of the looser formation's signal, the obstacle
+    term's braking part turned sideways (swirl 1) and the path's steady turning rate fed forward
+    (15 s window). With them the paper's claims hold in 118 of 140 placements of
+    ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
     Spec section 7's calibration alone (the project's previous default): the same without the
     issue-15 terms (36 of 140 placements).

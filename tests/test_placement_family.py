@@ -114,3 +114,21 @@ def test_batch_rollout_matches_the_single_rollout():
     assert np.array_equal(batch[0]["mode"], single["mode"])
     assert compute_metrics(batch[0], sc)["mode_sequence"] == \
         compute_metrics(single, sc)["mode_sequence"]
+
+
+def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_be():
+    from carformation_env import world
+    from carformation_env.scenario import ObstacleSpec
+
+    # in convoy, an obstacle 1.8 m to the side of the leader: out of the convoy's range, but
+    # where the double line's columns and the arrowhead's wings would pass
+    sc = paper_scenario(obstacles=(ObstacleSpec((-1.0, 1.8), 0.25),),
+                        initial_formation="convoy")
+    st = world.reset(sc, np.random.default_rng(0))
+    assert world.scripted_command(st, sc)[1].obstacle_force_sum == 0.0
+    assert world.loosen_signal(st, sc) > 0.5 * 1.0  # the double line would fire: stay
+    far = sc.replace(obstacles=(ObstacleSpec((-1.0, 6.0), 0.25),))
+    assert world.loosen_signal(world.reset(far, np.random.default_rng(0)), far) == 0.0
+    # level 0 has nothing looser
+    arrow = sc.replace(initial_formation="arrowhead")
+    assert world.loosen_signal(world.reset(arrow, np.random.default_rng(0)), arrow) == 0.0

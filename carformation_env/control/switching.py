@@ -8,7 +8,9 @@ double line, convoy). The switching signal ``S`` is the summed obstacle repulsio
 - loosen from m to m - 1 when ``S < hysteresis * thresholds[m-1]`` and the group has been in m for
   at least ``dwell_time`` (spec sections 6-7: without hysteresis and dwell the formation chatters)
   and, with ``release_time`` > 0, the signal has stayed below that loosening threshold for at
-  least ``release_time`` (issue 15: the signal dips between two robots passing the obstacle).
+  least ``release_time`` (issue 15: the signal dips between two robots passing the obstacle),
+  and, with ``predict_loosening``, the looser formation's predicted signal
+  (``world.loosen_signal``, passed as ``loosen_signal``) is below that threshold too.
 
 The timer ``mode_time`` restarts at a switch and, with ``release_time`` > 0, at every step whose
 signal is at or above the current level's loosening threshold, so it is the shorter of the time

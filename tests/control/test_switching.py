@@ -163,3 +163,15 @@ def test_release_timer_restarts_while_the_signal_is_high():
     assert times[1] == pytest.approx(0.05 * 110 + 3.0 - 0.05, abs=0.051)
     with pytest.raises(ValueError, match="release_time"):
         SwitchingParams(release_time=-1.0)
+
+
+def test_loosening_waits_for_the_looser_formations_predicted_signal():
+    params = SwitchingParams(release_time=3.0, predict_loosening=True)
+    # quiet for 10 s in level 2: loosens, unless the looser formation would be in range
+    assert next_mode(2, 10.0, 0.0, params, 3, loosen_signal=0.0) == 1
+    assert next_mode(2, 10.0, 0.0, params, 3, loosen_signal=0.6) == 2  # 0.6 > 0.5 * 1.0
+    assert next_mode(1, 10.0, 0.0, params, 3, loosen_signal=0.2) == 1  # 0.2 > 0.5 * 0.25
+    assert next_mode(1, 10.0, 0.0, params, 3, loosen_signal=0.1) == 0
+    assert next_mode(0, 0.0, 0.3, params, 3, loosen_signal=5.0) == 1  # tightening unaffected
+    with pytest.raises(TypeError, match="predict_loosening"):
+        SwitchingParams(predict_loosening=1)
