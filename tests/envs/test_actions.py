@@ -3,6 +3,8 @@ inverse (round trips), the scripted command as each mode's action, the residual 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -17,6 +19,7 @@ from carformation_env.envs.actions import (
     residual_base,
 )
 from carformation_env.envs.config import EnvConfig
+from carformation_env.vehicles import VEHICLE_MODELS
 
 
 def test_one_list_of_mode_names_used_by_the_config_trainer_and_evaluator(tmp_path, capsys):
@@ -41,11 +44,12 @@ def _scales(sc, acceleration_scale=0.7):
                         acceleration_scale, sc.assumed_vehicle, 0.1)
 
 
+@pytest.mark.parametrize("vehicle", VEHICLE_MODELS)
 @pytest.mark.parametrize("name", ACTION_MODES)
-def test_every_mode_round_trips_between_action_and_command(name):
+def test_every_mode_round_trips_between_action_and_command(name, vehicle):
     mode = ACTIONS[name]
     sc = carformation_env.envs.config.EnvConfig().scenario
-    s = _scales(sc)
+    s = _scales(sc)._replace(vehicle=dataclasses.replace(sc.assumed_vehicle, model=vehicle))
     rng = np.random.default_rng(4)
     shape = (3, 6)
     robots = np.concatenate([rng.normal(0.0, 3.0, shape + (2,)),
@@ -64,8 +68,10 @@ def test_every_mode_round_trips_between_action_and_command(name):
                                             robots, s), c, rtol=1e-9, atol=1e-12)
 
 
-def test_the_scripted_command_as_each_modes_action():
-    cfg = EnvConfig()
+@pytest.mark.parametrize("vehicle", ["dynamic_car", "kinematic_bicycle"])
+def test_the_scripted_command_as_each_modes_action(vehicle):
+    cfg = EnvConfig.from_kwargs(vehicle={"model": vehicle})
+    assert cfg.scenario.assumed_vehicle.model == vehicle
     sc = cfg.scenario
     st = world.reset(sc, np.random.default_rng(2))
     for _ in range(30):  # moving, with some lag state
