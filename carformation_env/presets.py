@@ -10,9 +10,10 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     (erratum 21), a 0.5 m bound on the position error fed to eq (8), slots blended over 12 s
     after a switch, hysteresis and a 3 s dwell; and issue 15's robustness terms
     (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead), a 3 s
-    release time on loosening, the obstacle term's braking part turned sideways (swirl 1) and the
-    path's steady turning rate fed forward (15 s window). With them the paper's claims hold in
-    113 of 140 placements of ``baselines.placement_family`` (docs/paper-reproduction.md).
+    release time on loosening and a prediction of the looser formation's signal, the obstacle
+    term's braking part turned sideways (swirl 1) and the path's steady turning rate fed forward
+    (15 s window). With them the paper's claims hold in 118 of 140 placements of
+    ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
     Spec section 7's calibration alone (the project's previous default): the same without the
     issue-15 terms (36 of 140 placements).
@@ -195,6 +196,13 @@ class SwitchingParams:
     """[s], loosen only after the signal has stayed below the loosening threshold for this long
     (issue 15: a signal that dips while the formation is still passing the obstacle loosened it
     into the obstacle, and the group chattered). 0: as soon as the dwell is over."""
+    predict_loosening: bool = False
+    """Loosen only if the looser formation, placed rigidly around the leader on the path's
+    heading, would have a signal below the loosening threshold too, now and
+    ``loosen_lookahead`` ahead (issue 15; ``world.loosen_signal``). False: the paper's rule."""
+    loosen_lookahead: float = 6.0
+    """[s], how far ahead (the leader along its path velocity, obstacles along theirs) the
+    looser formation's signal is also predicted."""
     blend_time: float = 12.0
     """[s], after a switch each slot moves from the old formation's to the new one along a smooth
     step (C2 quintic) in the world frame over this time (spec section 7: jumping slots, or a 2 s
@@ -228,6 +236,10 @@ class SwitchingParams:
             )
         check_nonnegative("SwitchingParams", "dwell_time", self.dwell_time)
         check_nonnegative("SwitchingParams", "release_time", self.release_time)
+        check_nonnegative("SwitchingParams", "loosen_lookahead", self.loosen_lookahead)
+        if not isinstance(self.predict_loosening, bool):
+            raise TypeError("SwitchingParams.predict_loosening must be a bool, "
+                            f"got {self.predict_loosening!r}")
         check_nonnegative("SwitchingParams", "blend_time", self.blend_time)
         if self.blend_clock not in ("time", "leader_progress"):
             raise ValueError("SwitchingParams.blend_clock must be 'time' or 'leader_progress', "
@@ -302,7 +314,7 @@ PRESETS: dict[str, Preset] = {
                                     heading_guard_lookahead=1.0,
                                     path_rate_feedforward=1.0, path_rate_window=15.0),
         field=FieldParams(obstacle_swirl=1.0),
-        switching=SwitchingParams(release_time=3.0),
+        switching=SwitchingParams(release_time=3.0, predict_loosening=True),
     ),
     "prototype": Preset("prototype"),
     "paper-literal": Preset(
