@@ -13,8 +13,12 @@ stays the readable definition): the actuator chain (eq 13, the lag of eq 14-15, 
 limit of erratum 16), RK4 (or Euler) of the reduced model, obstacle motion, formation switching
 and slot blending, and the scripted command at the new state (tracking eq 8-10, the corrected
 field of eq 21), with the ``StepInfo`` and ``ControlInfo`` reports; it takes and returns the same
-``WorldState``/``StepInfo``/``ControlInfo`` NamedTuples. Rewards, the environments' action modes
-and the observations stay in ``carformation_env.envs``. The sensor noise of
+``WorldState``/``StepInfo``/``ControlInfo`` NamedTuples. :mod:`.pipeline` runs the whole
+environment step around it in the same call (``compiled.pipeline.env_step``, what the
+environments' default ``backend="compiled"`` calls through ``envs.pipeline.step``): the action
+modes (residual, torque, acceleration), the actuator history, the reward terms, the residual
+base, the observations (nearest obstacles and robots, dense or from the kernel's cell lists)
+and the info arrays, into arrays allocated once per call. The sensor noise of
 ``scenario.sensor_noise`` is drawn in Python from the environment's generator, in the numpy
 core's order, and passed to the kernel.
 
@@ -22,7 +26,9 @@ Layout: :mod:`.equations` holds the per-robot equations as scalar functions (flo
 of floats out; no allocation, no Python objects, so ``numba.cuda.jit(device=True)`` could compile
 them), :mod:`.kernel` the loops over environments and robots that call them (``prange`` over
 environments for a batch, over robot chunks for one large environment; cell lists for large
-formations) and :mod:`.core` the packing of the scenario (:func:`prepare`) and of the state.
+formations), :mod:`.core` the packing of the scenario (:func:`prepare`) and of the state, and
+:mod:`.pipeline` the environment step's parts (``actions_and_history``,
+``rewards_and_base``, ``observation``) and its drivers.
 The results equal the numpy core's to about 1e-12 relative, not bit for bit (other summation
 orders, libm instead of numpy's vector sin/cos; ``tests/compiled``).
 
@@ -37,6 +43,7 @@ debugging and coverage).
 
 from __future__ import annotations
 
+from carformation_env.compiled import pipeline
 from carformation_env.compiled.core import (
     CHUNK,
     PARALLEL_FROM,
@@ -47,7 +54,7 @@ from carformation_env.compiled.core import (
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALLEL_FROM",
            "CHUNK", "BACKENDS", "DEFAULT_BACKEND", "check_backend", "prepare_backend",
-           "step_world"]
+           "step_world", "pipeline"]
 
 BACKENDS = ("numpy", "compiled")
 """The world-step backends of the environments (``backend=`` of ``parallel_env``,

@@ -26,7 +26,8 @@ from carformation_env.dynamics import check_array
 from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
 
-__all__ = ["CompiledScenario", "prepare", "step_and_command", "PARALLEL_FROM", "CHUNK"]
+__all__ = ["CompiledScenario", "prepare", "step_and_command", "pack_step", "run_step",
+           "PARALLEL_FROM", "CHUNK"]
 
 PARALLEL_FROM = 16384
 """Robots in a call (B x N) from which the step runs on numba's threads (below: one thread, no
@@ -217,6 +218,34 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
     The arrays returned are views into a few per-call buffers (rows of named columns).
     ``StepInfo.neighbors`` is None (the kernel's cell lists stay inside it).
     """
+    batched, cmd, args = pack_step(state, command, prep, control_info, rng)
+    run_step(args)
+    return _results(state, cmd, prep, *args[STEP_OUTPUTS], batched)
+
+
+STEP_OUTPUTS = slice(-7, -2)
+"""The drivers' output arrays among :func:`pack_step`'s ``args``: robots_out, rf, rb, obs_out,
+env_out."""
+
+
+def run_step(args: tuple) -> None:
+    """The world step's driver for ``args`` (:func:`pack_step`): serial below
+    :data:`PARALLEL_FROM` robots, else on threads (over robot chunks for one environment)."""
+    B, n = args[kernel.ROBOTS_ARG].shape[:2]
+    if B * n < PARALLEL_FROM:
+        kernel.step_serial(*args)
+    elif B == 1:
+        kernel.step_env_parallel(*args, CHUNK)
+    else:
+        kernel.step_batch_parallel(*args)
+
+
+def pack_step(state: world.WorldState, command, prep: CompiledScenario,
+              control_info: world.ControlInfo | None = None, rng=None
+              ) -> tuple[bool, np.ndarray, tuple]:
+    """The kernel's inputs and fresh output buffers for one step (:func:`step_and_command`'s
+    arguments, checked): ``(batched, command (B, N, 2) or (N, 2), args)``, ``args`` those of
+    ``kernel.env_step`` without b."""
     if not isinstance(prep, CompiledScenario):
         raise TypeError(f"prep must be a CompiledScenario (compiled.prepare(scenario)), got "
                         f"{type(prep).__name__}")
@@ -260,13 +289,7 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
     order = np.empty((B, cells), dtype=np.int64)
     args = (prep.par, *prep.tables, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
             rb, obs_out, env_out, keys, order)
-    if B * n < PARALLEL_FROM:
-        K.step_serial(*args)
-    elif B == 1:
-        K.step_env_parallel(*args, CHUNK)
-    else:
-        K.step_batch_parallel(*args)
-    return _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched)
+    return batched, cmd, args
 
 
 def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bool):

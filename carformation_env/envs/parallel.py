@@ -116,15 +116,21 @@ unknown agent raise `UnknownAgentError` (a KeyError and ValueError) listing the 
 
 ## Backends (`backend`)
 
-`backend="compiled"` (the default) steps the world with
-`carformation_env.compiled.step_and_command`, the physics and the scripted controller as numba
-kernels; `backend="numpy"` with `world.step_and_command`, the readable reference. The compiled
-step (equal to the numpy core to about 1e-12
-relative, `tests/compiled`; its first call in a fresh install compiles, about a minute, then the
-machine code is cached on disk). Observations, rewards and infos are computed the same way for
-both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
-`BatchedCore(B, backend=...)` and the vector envs on it accept it; another value raises
-`ValueError`.
+`backend="compiled"` (the default) runs the whole step in one numba call
+(`carformation_env.compiled.pipeline`): the action mode, the actuators and the world step, the
+scripted controller at the new state, the reward terms, the residual base, the observations
+and every info array. `backend="numpy"` runs the same parts one numpy function after the other
+(`carformation_env.envs.pipeline`, the readable reference). The two agree to 1e-9 relative per
+step from the same state (`tests/envs/test_pipeline.py`; not bit for bit: other summation
+orders, libm sin/cos); each is bit-identical with itself for the same seed and actions. The
+sensor noise is drawn from the env's generator in the same order by both. The first compiled
+call in a fresh install compiles the kernels (a few minutes), then the machine code is cached
+on disk (`compiled.warm_up()` pays it up front; `docs/performance.md` has the times).
+`parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
+`gymnasium.make_vec(..., backend=...)`, `BatchedCore(B, backend=...)`, the SB3 VecEnvs (as an
+env keyword argument) and the trainer's config (`env_backend`) accept it; another value raises
+`ValueError`. `env.env_spec` holds the env's constants (agents, layout, limits, spaces, the
+backend's tables), shared with `BatchedCore`.
 
 ## Version history
 

@@ -242,13 +242,28 @@ def step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
     """One step of every environment from ``state``: ``actions`` ``(..., A, 2)`` finite floats
     (unclipped) of the agents at robot ``rows`` (an index array or slice into N), ``rng`` as in
     :func:`reset`. Returns the next state and the :class:`StepOutput`."""
+    if spec.pipeline is not None:
+        return compiled_step(spec, state, actions, rows, rng)
     return numpy_step(spec, state, actions, rows, rng)
+
+
+def compiled_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
+                  ) -> tuple[StepState, StepOutput]:
+    """:func:`step` in one kernel call (``compiled.pipeline.env_step``)."""
+    cp = compiled.pipeline
+    act_idx = cp.action_index(spec.n_robots, rows)
+    W, sinfo, base, ctl, base_used, pre_sat, history, obs, n_clipped, pf, pb = cp.env_step(
+        spec.pipeline, state, actions, act_idx, rng)
+    terms = rewards.RewardTerms(*(pf[..., c] for c in range(len(rewards.REWARD_TERMS))))
+    infos = info_arrays(sinfo, state.base, pb[..., cp.PB_ACTION_CLIPPED], pb[..., cp.PB_RES_SAT],
+                        terms, n_clipped, W.mode, W.t)
+    out = StepOutput(obs, n_clipped, pf[..., cp.PF_TOTAL], infos, sinfo.collision)
+    return StepState(W, ctl, base, base_used, pre_sat, history), out
 
 
 def numpy_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
                ) -> tuple[StepState, StepOutput]:
-    """:func:`step` by the numpy reference, part by part (the module docstring's order); the
-    world step by ``spec.prep``'s backend."""
+    """:func:`step` by the numpy reference, part by part (the module docstring's order)."""
     cfg, limits = spec.config, spec.limits
     W = state.world
     clipped_a, action_clipped = clip_actions(actions)
@@ -256,8 +271,8 @@ def numpy_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
                                  limits, spec.residual_scale, spec.scenario.assumed_vehicle,
                                  spec.u_min)
     history = push_history(state.history, W, limits)
-    W2, sinfo, base, ctl = compiled.step_world(W, command, spec.scenario, spec.prep, state.ctl,
-                                               rng=rng, constants=spec.constants)
+    W2, sinfo, base, ctl = world.step_and_command(W, command, spec.scenario, state.ctl, rng=rng,
+                                                  constants=spec.constants)
     terms, res_sat = step_reward_terms(cfg, sinfo, rows, clipped_a, state.base_used, limits)
     sinfo = merge_saturation(sinfo, state.pre_sat)
     base_used, pre_sat = residual_base(base, W2.applied, cfg, limits)
@@ -271,3 +286,28 @@ def numpy_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
                         W2.t)
     out = StepOutput(obs, n_clipped, terms.total, infos, sinfo.collision)
     return StepState(W2, ctl, base, base_used, pre_sat, history), out
+
+
+def warm_up(parallel: bool = True) -> None:
+    """Compile (or load from the cache) the compiled env step's kernels: ``compiled.warm_up``'s
+    world-step drivers, then one env step of a small config with the serial driver and, if
+    ``parallel``, with both threaded ones (``compiled.core.PARALLEL_FROM`` lowered for the
+    call)."""
+    from carformation_env import batched
+    from carformation_env.envs.spec import make_spec
+
+    compiled.warm_up(parallel)
+    spec = make_spec(n_robots=3, backend="compiled")
+    sc = spec.scenario
+    threshold = compiled.core.PARALLEL_FROM
+    try:
+        for lowered, B in ((False, None), (True, None), (True, 2))[:3 if parallel else 1]:
+            compiled.core.PARALLEL_FROM = 1 if lowered else threshold
+            rngs = [np.random.default_rng(b) for b in range(B or 1)]
+            W = world.reset(sc, rngs[0]) if B is None else batched.reset(sc, rngs)
+            rng = rngs[0] if B is None else rngs
+            state, _, _ = reset(spec, W, rng)
+            step(spec, state, np.zeros(((B,) if B else ()) + (spec.n_agents, 2)), spec.rows,
+                 rng)
+    finally:
+        compiled.core.PARALLEL_FROM = threshold

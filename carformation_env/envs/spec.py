@@ -84,6 +84,8 @@ class EnvSpec:
     """``world.prepare(scenario)``: the numpy core's constant tables."""
     prep: compiled.CompiledScenario | None
     """``compiled.prepare(scenario)`` for the compiled backend, else None."""
+    pipeline: compiled.pipeline.CompiledPipeline | None
+    """The env step's constants for the compiled backend (``compiled.pipeline``), else None."""
 
     @property
     def scenario(self):
@@ -148,6 +150,14 @@ def build_spec(cfg: EnvConfig, backend: str = compiled.DEFAULT_BACKEND) -> EnvSp
     n_obstacles = len(sc.obstacles) + (
         sc.random_obstacles.count if sc.random_obstacles is not None else 0)
     state_dim = sc.n_robots * 7 + n_obstacles * 5 + len(mode_names) + 1
+    body_radius = 0.5 * float(np.hypot(v.length, v.width))
+    prep = compiled.prepare_backend(backend, sc)
+    cp = None if prep is None else compiled.pipeline.prepare_pipeline(
+        prep, action_mode=cfg.action_mode, residual_base=cfg.residual_base,
+        lagcomp_gain=cfg.lagcomp_gain, residual_scale=cfg.residual_scale,
+        acceleration_scale=cfg.acceleration_scale, rewards=cfg.rewards, layout=layout,
+        obstacle_range=cfg.obstacle_sensing_range, robot_range=cfg.robot_sensing_range,
+        body_radius=body_radius, plant=lag_pole(sc))
     return EnvSpec(
         config=cfg, backend=backend,
         agent_names=tuple(f"robot_{i}" for i in rows.tolist()), agent_rows=rows,
@@ -155,12 +165,12 @@ def build_spec(cfg: EnvConfig, backend: str = compiled.DEFAULT_BACKEND) -> EnvSp
         limits=_read_only(np.asarray(sc.actuator.limits, dtype=np.float64)),
         residual_scale=_read_only(np.asarray(cfg.residual_scale, dtype=np.float64)),
         u_min=float(get_preset(sc.preset).controller.u_min),
-        body_radius=0.5 * float(np.hypot(v.length, v.width)), plant=lag_pole(sc),
+        body_radius=body_radius, plant=lag_pole(sc),
         n_obstacles=n_obstacles,
         observation_space=spaces.Box(layout.low, layout.high, dtype=np.float32),
         action_space=spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32),
         state_space=spaces.Box(-STATE_BOUND, STATE_BOUND, shape=(state_dim,), dtype=np.float32),
-        constants=world.prepare(sc), prep=compiled.prepare_backend(backend, sc))
+        constants=world.prepare(sc), prep=prep, pipeline=cp)
 
 
 def make_spec(config: Any = None, backend: str = compiled.DEFAULT_BACKEND,

@@ -1,0 +1,567 @@
+"""The whole environment step in one numba call: actions, world, rewards, observations, infos.
+
+``envs.pipeline.step`` with ``backend="compiled"`` calls :func:`env_step`, which runs, for each
+of B environments (``prange`` over environments, or over robot chunks for one large one):
+
+1. per robot (:func:`actions_and_history`): the agent's action clipped to [-1, 1] and flagged,
+   the command before the actuators of the action mode (residual: base + a * scale; torque:
+   a * limits; acceleration: eq (10)'s linearization of V = a * scale at the pre-step state),
+   the actuator history pushed;
+2. the world step and the scripted command at the new state (``kernel.env_step``: every phase
+   of ``world.step_and_command``);
+3. per robot (:func:`rewards_base_and_observation`): the reward terms (``envs/rewards.py``),
+   the residual base at the new state (raw, eq (13), or eq (13) plus the lead compensation),
+   the merged saturation flag, and the observation row (``envs/observations.py``'s table,
+   rounded to float32, clipped into its Box, clipped entries counted, NaN to 0) with the K
+   nearest obstacles by clearance and the K nearest robots within range (all other robots of
+   a small formation; the 3 x 3 ... cells of the kernel's cell lists around it for a large
+   one), nearest first, ties by index, as the numpy reference sorts them (stable);
+4. per environment: the clipped-entry count.
+
+The per-robot parts are small scalar functions of floats (no allocation, no Python objects):
+the obstacle observation is :func:`obstacle_entry` (clearance and the six entries of one
+obstacle), the robot one :func:`robot_entry`. The numpy reference is
+``envs.pipeline.numpy_step``; the two agree to ``tests/tolerance.py`` (``tests/envs/
+test_pipeline.py``). The sensor noise is drawn in Python (``core.pack_step``), as the numpy core
+draws it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import float32, njit, prange
+
+from carformation_env.compiled import core, kernel
+from carformation_env.compiled.equations import (
+    center_velocity,
+    linearizing_command,
+    saturate,
+)
+from carformation_env.compiled.kernel import (
+    E_GRID,
+    E_MODE,
+    F_COLLISION,
+    F_OVERLAP,
+    F_SAT,
+    I_COMMAND,
+    I_LAG_IN,
+    P_C_CN,
+    P_C_MASS,
+    P_C_WHEELBASE,
+    P_CELL,
+    P_LIM1,
+    P_LIM2,
+    P_N_MODES,
+    P_SPARSE,
+    P_U_MIN,
+    P_WHEELBASE,
+    R_ACC,
+    R_APPLIED,
+    R_BASE,
+    R_FERR,
+    R_LAG_IN,
+    R_MEAS,
+    R_SLOT,
+    R_TRIG,
+    R_VD,
+    R_VEL,
+    cell_of,
+    cell_run,
+)
+
+__all__ = ["CompiledPipeline", "prepare_pipeline", "env_step", "ACTION_CODES", "BASE_CODES"]
+
+ACTION_CODES = {"torque": 0, "residual": 1, "acceleration": 2}
+"""The action modes' codes in the kernel (``envs.config.ACTION_MODES`` order)."""
+BASE_CODES = {"raw": 0, "saturated": 1, "lagcomp": 2}
+"""The residual bases' codes in the kernel (``envs.config.RESIDUAL_BASES`` order)."""
+A_TORQUE, A_RESIDUAL, A_ACCELERATION = 0, 1, 2
+B_RAW, B_SATURATED, B_LAGCOMP = 0, 1, 2
+
+# q: the env's scalars (prepare_pipeline)
+(Q_MODE, Q_BASE, Q_LAGCOMP, Q_SCALE1, Q_SCALE2, Q_ACC_SCALE, Q_W_FORMATION, Q_FORMATION_CAP,
+ Q_W_COLLISION, Q_W_OVERLAP, Q_W_EFFORT, Q_W_RES_SAT, Q_OBSTACLE_RANGE, Q_ROBOT_RANGE,
+ Q_BODY_RADIUS, Q_PLANT, Q_RINGS, N_Q) = range(18)
+# lay: the observation's entry offsets (-1: absent), then its size
+(L_SPEED, L_YAW_RATE, L_STEERING, L_LAST, L_PRED_POS, L_PRED_VEL, L_PRED_HEADING, L_SLOT_POS,
+ L_SLOT_VEL, L_OBSTACLES, L_ROBOTS, L_MODE, L_BASE, L_LAG_INPUT, L_ACCELERATION, L_PLANT,
+ L_HISTORY, L_K_OBSTACLES, L_K_ROBOTS, L_SIZE, N_L) = range(21)
+_ENTRIES = ("speed", "yaw_rate", "steering", "last_command", "pred_position", "pred_velocity",
+            "pred_heading", "slot_position", "slot_velocity", "obstacles", "robots", "mode",
+            "base_command", "lag_input", "acceleration", "plant", "history")
+# pin (B, N, N_PIN): per robot inputs besides the world's
+PIN_BASE_USED, PIN_PRE_SAT, PIN_APPLIED, N_PIN = 0, 2, 3, 5
+# pf (B, N, N_PF): per robot float outputs: the reward terms (envs.rewards.REWARD_TERMS
+# order), their sum, the new residual base
+(PF_FORMATION, PF_COLLISION, PF_OVERLAP, PF_EFFORT, PF_RES_SAT, PF_TOTAL, PF_BASE_USED,
+ N_PF) = (0, 1, 2, 3, 4, 5, 6, 8)
+# pb (B, N, N_PB): per robot flags: saturated (eq 13 of the chain or of the base),
+# residual-caused saturation, action clipped, the new base's eq (13) flag
+PB_SATURATED, PB_RES_SAT, PB_ACTION_CLIPPED, PB_PRE_SAT, N_PB = range(5)
+
+
+class CompiledPipeline(NamedTuple):
+    """An env config's constants for :func:`env_step` (:func:`prepare_pipeline`)."""
+
+    prep: core.CompiledScenario
+    q: np.ndarray
+    """The scalars at ``Q_*``."""
+    lay: np.ndarray
+    """The observation's entry offsets at ``L_*`` (int64)."""
+    low: np.ndarray
+    high: np.ndarray
+    """``(D,)`` float32 bounds of the observation Box."""
+    history: int
+    raw_base: bool
+
+
+def prepare_pipeline(prep: core.CompiledScenario, *, action_mode: str, residual_base: str,
+                     lagcomp_gain: float, residual_scale, acceleration_scale: float, rewards,
+                     layout, obstacle_range: float, robot_range: float, body_radius: float,
+                     plant: float) -> CompiledPipeline:
+    """Pack an env config's constants (``envs.spec.build_spec`` calls it): the action mode and
+    residual base by name (:data:`ACTION_CODES`, :data:`BASE_CODES`), the reward weights
+    (``RewardWeights``), the observation layout (``ObservationLayout``) and sensing ranges."""
+    q = np.zeros(N_Q)
+    h = prep.par[P_CELL]
+    rings = math.ceil(robot_range / h) if math.isfinite(robot_range) else -1
+    for i, v in ((Q_MODE, ACTION_CODES[action_mode]), (Q_BASE, BASE_CODES[residual_base]),
+                 (Q_LAGCOMP, lagcomp_gain), (Q_SCALE1, residual_scale[0]),
+                 (Q_SCALE2, residual_scale[1]), (Q_ACC_SCALE, acceleration_scale),
+                 (Q_W_FORMATION, rewards.formation), (Q_FORMATION_CAP, rewards.formation_cap),
+                 (Q_W_COLLISION, rewards.collision), (Q_W_OVERLAP, rewards.overlap),
+                 (Q_W_EFFORT, rewards.effort), (Q_W_RES_SAT, rewards.residual_saturation),
+                 (Q_OBSTACLE_RANGE, obstacle_range), (Q_ROBOT_RANGE, robot_range),
+                 (Q_BODY_RADIUS, body_radius), (Q_PLANT, plant), (Q_RINGS, rings)):
+        q[i] = float(v)
+    lay = np.full(N_L, -1, dtype=np.int64)
+    sl = layout.slices()
+    for i, name in enumerate(_ENTRIES):
+        if name in sl:
+            lay[i] = sl[name].start
+    lay[L_K_OBSTACLES], lay[L_K_ROBOTS] = layout.n_obstacles, layout.n_robots
+    lay[L_SIZE] = layout.size
+    if layout.n_modes != int(prep.par[P_N_MODES]):
+        raise ValueError(f"layout has {layout.n_modes} modes, the scenario "
+                         f"{int(prep.par[P_N_MODES])}")
+    return CompiledPipeline(prep, q, lay, np.asarray(layout.low, dtype=np.float32),
+                            np.asarray(layout.high, dtype=np.float32), layout.history,
+                            residual_base == "raw")
+
+
+# ----------------------------------------------------------------------------- part 1
+@njit(cache=True, error_model="numpy")
+def actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf,
+                        b, i):
+    """Robot i of environment b before the world step: its command (``rin``'s command
+    columns; the scripted base stays for a robot without an action) and its history rows."""
+    lim1, lim2 = par[P_LIM1], par[P_LIM2]
+    H = hist_in.shape[2]
+    for h in range(H - 1, 0, -1):  # push_history: the lag's input and the applied input in front
+        for c in range(4):
+            hist_out[b, i, h, c] = hist_in[b, i, h - 1, c]
+    if H > 0:
+        hist_out[b, i, 0, 0] = rin[b, i, I_LAG_IN] / lim1
+        hist_out[b, i, 0, 1] = rin[b, i, I_LAG_IN + 1] / lim2
+        hist_out[b, i, 0, 2] = pin[b, i, PIN_APPLIED] / lim1
+        hist_out[b, i, 0, 3] = pin[b, i, PIN_APPLIED + 1] / lim2
+    j = act_idx[i]
+    clipped, effort = False, 0.0
+    if j >= 0:
+        a0, a1 = actions[b, j, 0], actions[b, j, 1]
+        c0, c1 = min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0)
+        clipped = c0 != a0 or c1 != a1
+        effort = c0 * c0 + c1 * c1
+        mode = int(q[Q_MODE])
+        if mode == A_RESIDUAL:
+            u0 = pin[b, i, PIN_BASE_USED] + c0 * q[Q_SCALE1]
+            u1 = pin[b, i, PIN_BASE_USED + 1] + c1 * q[Q_SCALE2]
+        elif mode == A_TORQUE:
+            u0, u1 = c0 * lim1, c1 * lim2
+        else:  # eq (10) with V = a * acceleration_scale, the assumed vehicle
+            th, ph, u = robots[b, i, 2], robots[b, i, 3], robots[b, i, 4]
+            ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
+            xd, yd = center_velocity(ct, st, cp, sp, u)
+            u0, u1 = linearizing_command(ct, st, cp, sp, u, xd, yd, c0 * q[Q_ACC_SCALE],
+                                         c1 * q[Q_ACC_SCALE], par[P_C_MASS], par[P_C_CN],
+                                         par[P_C_WHEELBASE], par[P_U_MIN])
+        rin[b, i, I_COMMAND], rin[b, i, I_COMMAND + 1] = u0, u1
+    pb[b, i, PB_ACTION_CLIPPED] = clipped
+    pf[b, i, PF_EFFORT] = effort  # |a|^2 until part 3 weighs it
+
+
+# ----------------------------------------------------------------------------- part 3
+@njit(cache=True, error_model="numpy", inline="always")
+def put(obs, low, high, b, i, d, value):
+    """obs[b, i, d] = the float32 value clipped into [low, high] (NaN: 0); 1 if it changed.
+    (Branch-free, with numba's ``float32``: numpy's float32 constructor of a variable is slow
+    kernel.)"""
+    x = float32(value)
+    y = x if x >= low[d] else low[d]
+    y = y if y <= high[d] else high[d]
+    y = y if x == x else float32(0.0)
+    obs[b, i, d] = y
+    return 0 if y == x else 1
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def put_rotated(obs, low, high, b, i, d, x, y, ct, st):
+    """The world vector (x, y) in the body frame of heading (cos, sin) = (ct, st), at d, d + 1."""
+    return put(obs, low, high, b, i, d, ct * x + st * y) + \
+        put(obs, low, high, b, i, d + 1, -st * x + ct * y)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def obstacle_entry(px, py, ox, oy, radius, sensing_range):
+    """One obstacle as robot (px, py) sees it: its clearance (inf beyond ``sensing_range``) and
+    the world-frame offset of its centre (the rows' position entry before the rotation). The
+    distances here and in :func:`robot_entry` only sort and cut (the numpy reference's
+    ``np.hypot`` may differ in the last bit; ``sqrt`` is several times faster)."""
+    dx, dy = ox - px, oy - py
+    gap = math.sqrt(dx * dx + dy * dy) - radius
+    return (gap if gap <= sensing_range else math.inf), dx, dy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def robot_entry(robots_out, b, i, j, sensing_range):
+    """Robot j as robot i sees it: the centre distance (inf beyond ``sensing_range`` and for
+    j = i) and the world-frame offset p_j - p_i."""
+    dx = robots_out[b, j, 0] - robots_out[b, i, 0]
+    dy = robots_out[b, j, 1] - robots_out[b, i, 1]
+    d = math.sqrt(dx * dx + dy * dy)
+    return (d if d <= sensing_range and j != i else math.inf), dx, dy
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def after(key, idx, prev_key, prev_idx):
+    """(key, idx) comes after (prev_key, prev_idx) in the stable order (by key, then index)."""
+    return key > prev_key or (key == prev_key and idx > prev_idx)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx, vy, ct, st):
+    """The K nearest obstacles by clearance (within range; ties by index), zero-padded."""
+    d0, kk = lay[L_OBSTACLES], lay[L_K_OBSTACLES]
+    rng = q[Q_OBSTACLE_RANGE]
+    m = obs_out.shape[1]
+    prev_key, prev_k = -math.inf, -1
+    n_clip = 0
+    for r in range(kk):
+        best_key, best_k = math.inf, -1
+        for k in range(m):
+            key, _, _ = obstacle_entry(px, py, obs_out[b, k, 0], obs_out[b, k, 1],
+                                       obs_in[b, k, kernel.O_RADIUS], rng)
+            if after(key, k, prev_key, prev_k) and (best_k < 0 or key < best_key):
+                best_key, best_k = key, k
+        d = d0 + 6 * r
+        if best_k < 0 or best_key == math.inf:
+            for c in range(6):
+                obs[b, i, d + c] = float32(0.0)
+            prev_key, prev_k = math.inf, m  # the rest are padding too
+            continue
+        prev_key, prev_k = best_key, best_k
+        _, dx, dy = obstacle_entry(px, py, obs_out[b, best_k, 0], obs_out[b, best_k, 1],
+                                   obs_in[b, best_k, kernel.O_RADIUS], rng)
+        n_clip += put_rotated(obs, low, high, b, i, d, dx, dy, ct, st)
+        n_clip += put_rotated(obs, low, high, b, i, d + 2, obs_out[b, best_k, 2] - vx,
+                              obs_out[b, best_k, 3] - vy, ct, st)
+        n_clip += put(obs, low, high, b, i, d + 4, obs_in[b, best_k, kernel.O_RADIUS])
+        n_clip += put(obs, low, high, b, i, d + 5, 1.0)
+    return n_clip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def nearest_robot_after(q, par, robots_out, env_out, keys, order, b, i, prev_key, prev_j):
+    """The robot after (prev_key, prev_j) in robot i's order (distance, index) within range:
+    ``(key, j)``, j = -1 for none. All robots of a small formation; the cells within range
+    of the kernel's cell lists for a large one."""
+    n = robots_out.shape[1]
+    rng = q[Q_ROBOT_RANGE]
+    best_key, best_j = math.inf, -1
+    rings = int(q[Q_RINGS])
+    if par[P_SPARSE] == 0 or rings < 0:
+        for j in range(n):
+            key, _, _ = robot_entry(robots_out, b, i, j, rng)
+            if key < math.inf and after(key, j, prev_key, prev_j) and \
+                    (best_j < 0 or key < best_key or (key == best_key and j < best_j)):
+                best_key, best_j = key, j
+        return best_key, best_j
+    rows = int(env_out[b, E_GRID + 2])
+    cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+    for ox in range(-rings, rings + 1):
+        for oy in range(-rings, rings + 1):
+            if not 0 <= cy + oy < rows:
+                continue
+            lo, hi = cell_run(keys, b, (cx + ox) * rows + cy + oy)
+            for r in range(lo, hi):
+                j = order[b, r]
+                key, _, _ = robot_entry(robots_out, b, i, j, rng)
+                if key < math.inf and after(key, j, prev_key, prev_j) and \
+                        (best_j < 0 or key < best_key or (key == best_key and j < best_j)):
+                    best_key, best_j = key, j
+    return best_key, best_j
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, obs, b, i,
+                   vx, vy, ct, st):
+    """The K nearest robots within range (ties by index), zero-padded."""
+    d0, kk = lay[L_ROBOTS], lay[L_K_ROBOTS]
+    prev_key, prev_j = -math.inf, -1
+    n_clip = 0
+    for r in range(kk):
+        d = d0 + 6 * r
+        key, j = (math.inf, -1) if prev_j == -2 else nearest_robot_after(
+            q, par, robots_out, env_out, keys, order, b, i, prev_key, prev_j)
+        if j < 0:
+            for c in range(6):
+                obs[b, i, d + c] = float32(0.0)
+            prev_j = -2  # no more robots in range
+            continue
+        prev_key, prev_j = key, j
+        _, dx, dy = robot_entry(robots_out, b, i, j, q[Q_ROBOT_RANGE])
+        n_clip += put_rotated(obs, low, high, b, i, d, dx, dy, ct, st)
+        n_clip += put_rotated(obs, low, high, b, i, d + 2, rf[b, j, R_VEL] - vx,
+                              rf[b, j, R_VEL + 1] - vy, ct, st)
+        n_clip += put(obs, low, high, b, i, d + 4, q[Q_BODY_RADIUS])
+        n_clip += put(obs, low, high, b, i, d + 5, 1.0)
+    return n_clip
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i):
+    """Robot i's reward terms (``envs/rewards.py``), merged saturation flag and the residual
+    base at the new state (``envs.pipeline.residual_base``)."""
+    lim1, lim2 = par[P_LIM1], par[P_LIM2]
+    sat = rb[b, i, F_SAT]
+    kind = int(q[Q_BASE])
+    if int(q[Q_MODE]) == A_RESIDUAL:  # the saturation the residual caused
+        over = abs(pin[b, i, PIN_BASE_USED]) > lim1 or abs(pin[b, i, PIN_BASE_USED + 1]) > lim2
+        res_sat = sat and not over
+    else:
+        res_sat = sat
+    formation = -q[Q_W_FORMATION] * min(rf[b, i, R_FERR], q[Q_FORMATION_CAP])
+    collision = -q[Q_W_COLLISION] * (1.0 if rb[b, i, F_COLLISION] else 0.0)
+    overlap = -q[Q_W_OVERLAP] * (1.0 if rb[b, i, F_OVERLAP] else 0.0)
+    effort = -q[Q_W_EFFORT] * pf[b, i, PF_EFFORT]
+    residual = -q[Q_W_RES_SAT] * (1.0 if res_sat else 0.0)
+    pf[b, i, PF_FORMATION], pf[b, i, PF_COLLISION], pf[b, i, PF_OVERLAP] = \
+        formation, collision, overlap
+    pf[b, i, PF_EFFORT], pf[b, i, PF_RES_SAT] = effort, residual
+    pf[b, i, PF_TOTAL] = formation + collision + overlap + effort + residual
+    pb[b, i, PB_RES_SAT] = res_sat
+    pb[b, i, PB_SATURATED] = sat or (kind != B_RAW and pin[b, i, PIN_PRE_SAT] != 0.0)
+    s1, s2 = rf[b, i, R_BASE], rf[b, i, R_BASE + 1]
+    flag = False
+    if kind != B_RAW:
+        s1, s2, flag = saturate(s1, s2, lim1, lim2)
+        if kind == B_LAGCOMP:
+            k = q[Q_LAGCOMP]
+            s1 = s1 + min(max(k * (s1 - rf[b, i, R_APPLIED]), -lim1), lim1)
+            s2 = s2 + min(max(k * (s2 - rf[b, i, R_APPLIED + 1]), -lim2), lim2)
+    pf[b, i, PF_BASE_USED], pf[b, i, PF_BASE_USED + 1] = s1, s2
+    pb[b, i, PB_PRE_SAT] = flag
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out, env_out, keys,
+                order, pf, hist_out, obs, b, i):
+    """Robot i's observation row (``envs/observations.py``); returns the clipped entries."""
+    lim1, lim2 = par[P_LIM1], par[P_LIM2]
+    px, py, th = robots_out[b, i, 0], robots_out[b, i, 1], robots_out[b, i, 2]
+    u = robots_out[b, i, 4]
+    ct, st, sp = rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 3]
+    vx, vy = rf[b, i, R_VEL], rf[b, i, R_VEL + 1]
+    n = put(obs, low, high, b, i, lay[L_SPEED], u)
+    n += put(obs, low, high, b, i, lay[L_YAW_RATE], u * sp / par[P_WHEELBASE])
+    n += put(obs, low, high, b, i, lay[L_STEERING], robots_out[b, i, 3])
+    n += put(obs, low, high, b, i, lay[L_LAST], rf[b, i, R_APPLIED] / lim1)
+    n += put(obs, low, high, b, i, lay[L_LAST] + 1, rf[b, i, R_APPLIED + 1] / lim2)
+    mode = int(env_out[b, E_MODE])
+    if pred[mode, i] >= 0:  # the predecessor as measured (noisy with sensor noise)
+        M = R_MEAS
+        n += put_rotated(obs, low, high, b, i, lay[L_PRED_POS], rf[b, i, M] - px,
+                         rf[b, i, M + 1] - py, ct, st)
+        n += put_rotated(obs, low, high, b, i, lay[L_PRED_VEL], rf[b, i, M + 3] - vx,
+                         rf[b, i, M + 4] - vy, ct, st)
+        dth = rf[b, i, M + 2] - th
+        n += put(obs, low, high, b, i, lay[L_PRED_HEADING], math.cos(dth))
+        n += put(obs, low, high, b, i, lay[L_PRED_HEADING] + 1, math.sin(dth))
+    else:  # the leader: zeros
+        for c in range(6):
+            obs[b, i, lay[L_PRED_POS] + c] = float32(0.0)
+    n += put_rotated(obs, low, high, b, i, lay[L_SLOT_POS], rf[b, i, R_SLOT] - px,
+                     rf[b, i, R_SLOT + 1] - py, ct, st)
+    n += put_rotated(obs, low, high, b, i, lay[L_SLOT_VEL], rf[b, i, R_VD] - vx,
+                     rf[b, i, R_VD + 1] - vy, ct, st)
+    if lay[L_K_OBSTACLES] > 0:
+        n += observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx, vy,
+                               ct, st)
+    if lay[L_K_ROBOTS] > 0:
+        n += observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, obs,
+                            b, i, vx, vy, ct, st)
+    for m in range(int(par[P_N_MODES])):
+        obs[b, i, lay[L_MODE] + m] = float32(1.0 if m == mode else 0.0)
+    if lay[L_BASE] >= 0:
+        n += put(obs, low, high, b, i, lay[L_BASE], pf[b, i, PF_BASE_USED] / lim1)
+        n += put(obs, low, high, b, i, lay[L_BASE] + 1, pf[b, i, PF_BASE_USED + 1] / lim2)
+    n += put(obs, low, high, b, i, lay[L_LAG_INPUT], rf[b, i, R_LAG_IN] / lim1)
+    n += put(obs, low, high, b, i, lay[L_LAG_INPUT] + 1, rf[b, i, R_LAG_IN + 1] / lim2)
+    n += put_rotated(obs, low, high, b, i, lay[L_ACCELERATION], rf[b, i, R_ACC],
+                     rf[b, i, R_ACC + 1], ct, st)
+    if lay[L_PLANT] >= 0:
+        n += put(obs, low, high, b, i, lay[L_PLANT], q[Q_PLANT])
+    if lay[L_HISTORY] >= 0:
+        for h in range(hist_out.shape[2]):
+            for c in range(4):
+                n += put(obs, low, high, b, i, lay[L_HISTORY] + 4 * h + c, hist_out[b, i, h, c])
+    return n
+
+
+# ----------------------------------------------------------------------------- drivers
+@njit(cache=True, error_model="numpy")
+def after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
+               keys, order, pin, pf, pb, hist_out, obs, nclip, b, i):
+    """Part 3 for robot i of environment b. (This and :func:`actions_and_history` are called,
+    not inlined: compiled once for the three drivers, which keeps the threaded drivers' compile
+    time down.)"""
+    rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i)
+    nclip[b, i] = observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out,
+                              env_out, keys, order, pf, hist_out, obs, b, i)
+
+
+@njit(cache=True, error_model="numpy")
+def pipeline_env(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb, obs,
+                 nclip, par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                 path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
+                 rb, obs_out, env_out, keys, order, b):
+    """Every part of environment b, robot by robot."""
+    n = robots.shape[1]
+    for i in range(n):
+        actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb,
+                            pf, b, i)
+    kernel.env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
+                    path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out,
+                    rf, rb, obs_out, env_out, keys, order, b)
+    for i in range(n):
+        after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
+                   keys, order, pin, pf, pb, hist_out, obs, nclip, b, i)
+
+
+ROBOTS_ARG = 23
+"""Position of ``robots`` among the drivers' arguments (those of :func:`pipeline_env`)."""
+
+
+@njit(cache=True, error_model="numpy")
+def pipeline_serial(*args):
+    """All environments, one after the other."""
+    for b in range(args[ROBOTS_ARG].shape[0]):
+        pipeline_env(*args, b)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def pipeline_batch_parallel(*args):
+    """Environments in parallel (``prange``)."""
+    for b in prange(args[ROBOTS_ARG].shape[0]):
+        pipeline_env(*args, b)
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb,
+                          obs, nclip, par, pred, offs, thresholds, sched_t, sched_mode,
+                          path_par, path_seg, path_nseg, obs_row, robots, rin, noise, noisy,
+                          obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys, order,
+                          chunk):
+    """One large environment (b = 0): parts 1 and 3 in parallel over robot chunks around the
+    world step's robot-chunk driver."""
+    n = robots.shape[1]
+    n_chunks = (n + chunk - 1) // chunk
+    for c in prange(n_chunks):
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out,
+                                pb, pf, 0, i)
+    kernel.step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par,
+                             path_seg, path_nseg, obs_row, robots, rin, noise, noisy, obs_in,
+                             env_in, robots_out, rf, rb, obs_out, env_out, keys, order, chunk)
+    for c in prange(n_chunks):
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out,
+                       env_out, keys, order, pin, pf, pb, hist_out, obs, nclip, 0, i)
+
+
+# ----------------------------------------------------------------------------- Python entry
+_NO_HISTORY = np.zeros((1, 1, 0, 4))
+
+
+def action_index(n: int, rows) -> np.ndarray:
+    """``(N,)`` int64: each robot's row in the actions array (-1: no action, the scripted
+    command), from the agents' robot ``rows`` (an index array or a slice)."""
+    idx = np.full(n, -1, dtype=np.int64)
+    r = np.arange(n)[rows]
+    idx[r] = np.arange(r.size)
+    return idx
+
+
+def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
+    """One env step of every environment in one kernel call (see the module docstring).
+
+    Args:
+        cp: :func:`prepare_pipeline`'s constants.
+        state: ``envs.pipeline.StepState`` (single or batched world).
+        actions: ``(..., A, 2)`` finite float actions (unclipped) of the agents.
+        act_idx: :func:`action_index` of the agents' rows.
+        rng: the generator (a sequence of B for a batch) the sensor noise is drawn from.
+
+    Returns ``(world, sinfo, base, ctl, base_used, pre_sat, history, obs, n_clipped, pf, pb)``:
+    the world's NamedTuples (as ``core.step_and_command``'s, ``sinfo.saturated`` merged with
+    the base's eq (13) flag), the new residual base, its flags (None for the raw base), the
+    history buffer (None without), the observations ``(..., N, D)`` float32, the clipped counts
+    per environment, and the ``pf``/``pb`` rows (reward terms, flags; columns ``PF_*``, ``PB_*``).
+    """
+    prep = cp.prep
+    W = state.world
+    batched, _, args = core.pack_step(W, state.base, prep, state.ctl, rng)
+    B, n = args[kernel.ROBOTS_ARG].shape[:2]
+    a = np.ascontiguousarray(actions, dtype=np.float64)
+    if not batched:
+        a = a[None]
+    pin = np.empty((B, n, N_PIN))
+    pin[..., PIN_BASE_USED:PIN_BASE_USED + 2] = state.base_used
+    pin[..., PIN_PRE_SAT] = 0.0 if state.pre_sat is None else state.pre_sat
+    pin[..., PIN_APPLIED:PIN_APPLIED + 2] = W.applied
+    if cp.history:
+        hist_in = np.ascontiguousarray(state.history, dtype=np.float64).reshape(
+            (B, n, cp.history, 4))
+        hist_out = np.empty_like(hist_in)
+    else:
+        hist_in = hist_out = _NO_HISTORY
+    pf = np.empty((B, n, N_PF))
+    pb = np.empty((B, n, N_PB), dtype=np.bool_)
+    obs = np.empty((B, n, int(cp.lay[L_SIZE])), dtype=np.float32)
+    nclip = np.empty((B, n), dtype=np.int64)
+    full = (cp.q, cp.lay, cp.low, cp.high, act_idx, a, pin, hist_in, hist_out, pf, pb, obs,
+            nclip, *args)
+    if B * n < core.PARALLEL_FROM:
+        pipeline_serial(*full)
+    elif B == 1:
+        pipeline_env_parallel(*full, core.CHUNK)
+    else:
+        pipeline_batch_parallel(*full)
+    rin = args[kernel.ROBOTS_ARG + 1]
+    cmd = rin[..., I_COMMAND:I_COMMAND + 2] if batched else rin[0, :, I_COMMAND:I_COMMAND + 2]
+    W2, sinfo, base, ctl = core._results(W, cmd, prep, *args[core.STEP_OUTPUTS], batched)
+    if not batched:
+        pf, pb, obs, nclip = pf[0], pb[0], obs[0], nclip[0]
+    n_clipped = nclip.sum(axis=-1)
+    if not batched:
+        n_clipped = int(n_clipped)
+    sinfo = sinfo._replace(saturated=pb[..., PB_SATURATED])
+    history = None
+    if cp.history:
+        history = hist_out if batched else hist_out[0]
+    pre_sat = None if cp.raw_base else pb[..., PB_PRE_SAT]
+    return (W2, sinfo, base, ctl, pf[..., PF_BASE_USED:PF_BASE_USED + 2], pre_sat, history, obs,
+            n_clipped, pf, pb)
