@@ -19,6 +19,7 @@ from carformation_env.compiled.equations import (
     PATH_LINE,
     PATH_POLYLINE,
     PATH_SINUSOID,
+    VEHICLE_KINDS,
 )
 from carformation_env.control.formations import stack_tables
 from carformation_env.control.paths import PathSpec, _compile_polyline
@@ -74,10 +75,20 @@ def _path_row(spec: PathSpec) -> np.ndarray:
     return row
 
 
+def _vehicle_kind(vehicle, name: str) -> int:
+    """The kernel's kind code of ``vehicle.model``, or ``ValueError`` naming the model."""
+    if vehicle.model not in VEHICLE_KINDS:
+        raise ValueError(f"scenario.{name}.model {vehicle.model!r}: the compiled backend runs "
+                         f"the vehicle models {list(VEHICLE_KINDS)}; pass backend='numpy'")
+    return VEHICLE_KINDS[vehicle.model]
+
+
 def prepare(scenario: Scenario) -> CompiledScenario:
     """Pack ``scenario``'s constants (formation tables, paths, parameters) for the kernel.
 
-    Every feature of the numpy world is supported: both presets, every formation (registered
+    Every feature of the numpy world is supported: the vehicle models of
+    ``equations.VEHICLE_KINDS`` (another ``VehicleParams.model`` is a ``ValueError`` saying to
+    pass backend="numpy"), both presets, every formation (registered
     ones too), path kinds line / sinusoid / circle / polyline for the leader and for obstacles,
     constant-velocity and random obstacles, a formation schedule, every lag mode, RK4 or Euler
     with substeps, ``controller_vehicle`` and ``sensor_noise``. Raises ``TypeError`` for a
@@ -107,6 +118,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
         obs_row += [-1] * scenario.random_obstacles.count
     idx = {nm: i for i, nm in enumerate(scenario.formations)}
     act, veh, cv = scenario.actuator, scenario.vehicle, scenario.assumed_vehicle
+    kinds = [_vehicle_kind(v, nm) for v, nm in ((veh, "vehicle"),
+                                                 (cv, "assumed_vehicle"))]
     ctl, fp, sw = pre.controller, pre.field, pre.switching
     tf = act.lag_time_constant
     lag_mode = LAG_NONE if tf == 0.0 else _LAG_MODES[act.lag_mode]
@@ -135,7 +148,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_BLEND_TIME, sw.blend_time),
                  (K.P_LEADER_PROGRESS, sw.blend_clock == "leader_progress"),
                  (K.P_MIN_RATE, sw.min_blend_rate), (K.P_SPARSE, sparse),
-                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0)):
+                 (K.P_CELL, max(fp.robot_cutoff, diag) if sparse else 1.0),
+                 (K.P_KIND, kinds[0]), (K.P_C_KIND, kinds[1])):
         par[i] = float(v)
     tables = (
         np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,
@@ -260,8 +274,10 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
     k = radii.shape[-1]
     lag = state.lag
     rin = np.concatenate((lag.output, lag.previous_input, cmd, state.blend_offset), axis=-1)
+    ang = np.asarray(state.obstacle_angle, dtype=np.float64)[..., None]
     obs_in = np.concatenate((state.obstacle_origin, state.obstacle_velocities,
-                             np.asarray(state.obstacle_radii)[..., None]), axis=-1)
+                             np.asarray(state.obstacle_kind, dtype=np.float64)[..., None],
+                             state.obstacle_shape, np.cos(ang), np.sin(ang)), axis=-1)
     if batched:
         env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
                            state.blend_elapsed, state.switch_signal), axis=-1).astype(np.float64,
@@ -275,7 +291,7 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
     else:
         signal = np.empty(B)
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
-                  radii.reshape(B, k), signal)
+                  np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
@@ -325,8 +341,10 @@ def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bo
         t=t, step_count=step, robots=robots_out,
         lag=_LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
         applied=applied, obstacle_positions=ob[..., 0:2], obstacle_velocities=ob[..., 2:4],
-        obstacle_radii=state.obstacle_radii, obstacle_origin=state.obstacle_origin,
-        obstacle_path=state.obstacle_path, mode=mode, mode_time=mode_time,
+        obstacle_radii=state.obstacle_radii, obstacle_kind=state.obstacle_kind,
+        obstacle_shape=state.obstacle_shape, obstacle_angle=state.obstacle_angle,
+        obstacle_origin=state.obstacle_origin, obstacle_path=state.obstacle_path, mode=mode,
+        mode_time=mode_time,
         blend_offset=pair(K.R_OFFSET), blend_elapsed=elapsed, switch_signal=signal)
     sinfo = world.StepInfo(
         command=cmd, applied=applied, saturated=g[K.F_SAT], lagged=g[K.F_LAGGED],

@@ -22,6 +22,12 @@ PATH_LINE, PATH_SINUSOID, PATH_CIRCLE, PATH_POLYLINE = 0, 1, 2, 3
 LAG_NONE, LAG_EXACT, LAG_PAPER = 0, 1, 2
 LAG_TOL = 1e-9
 """Relative tolerance below which the lag did not act (``actuators._LAG_TOL``)."""
+# Vehicle models (``VehicleParams.model``, carformation_env.vehicles) the kernel runs, by the
+# kind code the dispatchers below branch on (``vehicle_derivative_trig``, ``vehicle_command``,
+# ``vehicle_acceleration``).
+VEHICLE_DYNAMIC_CAR, VEHICLE_KINEMATIC_BICYCLE = 0, 1
+VEHICLE_KINDS = {"dynamic_car": VEHICLE_DYNAMIC_CAR,
+                 "kinematic_bicycle": VEHICLE_KINEMATIC_BICYCLE}
 
 
 # ----------------------------------------------------------------------------- actuators
@@ -102,23 +108,48 @@ def reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase):
 
 
 @njit(cache=True, error_model="numpy")
-def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
+def bicycle_u_dot(u, tau1, tau2, cp, sp, mass):
+    """The kinematic bicycle's speed equation (``vehicles.kinematic_bicycle``):
+    u_dot = a / k + 3/4 sin phi cos phi u tau2 / k^2, a = tau1 / M,
+    k = sqrt(1 - 3/4 sin^2 phi)."""
+    k = math.sqrt(1.0 - 0.75 * sp * sp)
+    return tau1 / (mass * k) + 0.75 * sp * cp * u * tau2 / (k * k)
+
+
+@njit(cache=True, error_model="numpy")
+def vehicle_derivative_trig(kind, ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase):
+    """The reduced derivative of the vehicle model ``kind`` (``VEHICLE_KINDS``)."""
+    if kind == VEHICLE_KINEMATIC_BICYCLE:
+        xd, yd = center_velocity(ct, st, cp, sp, u)
+        return xd, yd, u * sp / wheelbase, tau2, bicycle_u_dot(u, tau1, tau2, cp, sp, mass)
+    return reduced_derivative_trig(ct, st, cp, sp, u, tau1, tau2, mass, il2, wheelbase)
+
+
+@njit(cache=True, error_model="numpy")
+def vehicle_derivative(kind, th, ph, u, tau1, tau2, mass, il2, wheelbase):
+    """:func:`vehicle_derivative_trig` at the angles theta, phi."""
+    return vehicle_derivative_trig(kind, math.cos(th), math.sin(th), math.cos(ph),
+                                   math.sin(ph), u, tau1, tau2, mass, il2, wheelbase)
+
+
+@njit(cache=True, error_model="numpy")
+def rk4_step(kind, x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One classical RK4 step of the reduced form with the input held over ``h``
     (``integrators.rk4``; docs/model.md deviation 4: RK4, not the paper's Euler). Since
     phi_dot = tau2 in every stage, stages 2 and 3 have the same phi: its cos and sin are taken
-    once (as the numpy integrator does)."""
-    a1, b1, c1, d1, e1 = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
+    once (as the numpy integrator does). ``kind``: the vehicle model (``VEHICLE_KINDS``)."""
+    a1, b1, c1, d1, e1 = vehicle_derivative(kind, th, ph, u, tau1, tau2, mass, il2, wheelbase)
     hh = 0.5 * h
     ph2 = ph + d1 * hh
     cp2, sp2 = math.cos(ph2), math.sin(ph2)
     th2 = th + c1 * hh
-    a2, b2, c2, d2, e2 = reduced_derivative_trig(math.cos(th2), math.sin(th2), cp2, sp2,
+    a2, b2, c2, d2, e2 = vehicle_derivative_trig(kind, math.cos(th2), math.sin(th2), cp2, sp2,
                                                  u + e1 * hh, tau1, tau2, mass, il2, wheelbase)
     th3 = th + c2 * hh
-    a3, b3, c3, d3, e3 = reduced_derivative_trig(math.cos(th3), math.sin(th3), cp2, sp2,
+    a3, b3, c3, d3, e3 = vehicle_derivative_trig(kind, math.cos(th3), math.sin(th3), cp2, sp2,
                                                  u + e2 * hh, tau1, tau2, mass, il2, wheelbase)
-    a4, b4, c4, d4, e4 = reduced_derivative(th + c3 * h, ph + d3 * h, u + e3 * h, tau1, tau2,
-                                            mass, il2, wheelbase)
+    a4, b4, c4, d4, e4 = vehicle_derivative(kind, th + c3 * h, ph + d3 * h, u + e3 * h, tau1,
+                                            tau2, mass, il2, wheelbase)
     k = h / 6.0
     return (x + k * ((a1 + 2.0 * (a2 + a3)) + a4), y + k * ((b1 + 2.0 * (b2 + b3)) + b4),
             th + k * ((c1 + 2.0 * (c2 + c3)) + c4), ph + k * ((d1 + 2.0 * (d2 + d3)) + d4),
@@ -126,9 +157,9 @@ def rk4_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
 
 
 @njit(cache=True, error_model="numpy")
-def euler_step(x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
+def euler_step(kind, x, y, th, ph, u, tau1, tau2, h, mass, il2, wheelbase):
     """One explicit Euler step of the reduced form (the paper's scheme, ``integrators.euler``)."""
-    a, b, c, d, e = reduced_derivative(th, ph, u, tau1, tau2, mass, il2, wheelbase)
+    a, b, c, d, e = vehicle_derivative(kind, th, ph, u, tau1, tau2, mass, il2, wheelbase)
     return x + h * a, y + h * b, th + h * c, ph + h * d, u + h * e
 
 
@@ -149,6 +180,18 @@ def world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, 
     return ct * a_t - st * a_n, st * a_t + ct * a_n
 
 
+@njit(cache=True, error_model="numpy")
+def vehicle_acceleration(kind, ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2):
+    """The centre's world-frame acceleration of the vehicle model ``kind``
+    (``world.measured_acceleration``)."""
+    if kind == VEHICLE_KINEMATIC_BICYCLE:
+        ud = bicycle_u_dot(u, tau1, tau2, cp, sp, mass)
+        a_t = ud * cp - u * tau2 * sp - u * u * sp * sp / (2.0 * wheelbase)
+        a_n = 0.5 * (ud * sp + u * tau2 * cp) + u * u * sp * cp / wheelbase
+        return ct * a_t - st * a_n, st * a_t + ct * a_n
+    return world_acceleration(ct, st, cp, sp, u, tau1, tau2, mass, inertia, wheelbase, il2)
+
+
 # ----------------------------------------------------------------------------- tracking
 @njit(cache=True, error_model="numpy")
 def outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, adx, ady, k1, k2, k3, k4, bound):
@@ -162,18 +205,36 @@ def outer_loop(px, py, vx, vy, sx, sy, vdx, vdy, adx, ady, k1, k2, k3, k4, bound
 
 
 @njit(cache=True, error_model="numpy")
-def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
-    """Eq (10) in the closed form of spec section 3 (deviation 11):
+def kinematic_inverse(ct, st, cp, sp, u, xd, yd, Vx, Vy, wheelbase, u_min):
+    """The kinematic part of eq (10)'s inverse (``dynamics.kinematic_inverse_unchecked``):
     w_t = cos th (Vx + yd thd) + sin th (Vy - xd thd), w_n = -sin th (...) + cos th (...),
-    tau1 = M cos phi w_t + 2 c_n sin phi w_n, tau2 = (2 cos phi w_n - sin phi w_t) / u_reg,
-    u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1 (erratum 12)."""
+    tau2 = (2 cos phi w_n - sin phi w_t) / u_reg, u_reg = sgn(u) max(|u|, u_min), sgn(0) = +1
+    (erratum 12). Returns ``(w_t, w_n, tau2)``."""
     thd = u * sp / wheelbase
     ax = Vx + yd * thd
     ay = Vy - xd * thd
     w_t = ct * ax + st * ay
     w_n = -st * ax + ct * ay
     u_reg = max(u, u_min) if u >= 0.0 else min(u, -u_min)
-    return mass * cp * w_t + 2.0 * c_n * sp * w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
+    return w_t, w_n, (2.0 * cp * w_n - sp * w_t) / u_reg
+
+
+@njit(cache=True, error_model="numpy")
+def linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
+    """Eq (10) for the dynamic car in the closed form of spec section 3 (deviation 11):
+    tau1 = M cos phi w_t + 2 c_n sin phi w_n and the kinematic tau2 (:func:`kinematic_inverse`).
+    """
+    w_t, w_n, tau2 = kinematic_inverse(ct, st, cp, sp, u, xd, yd, Vx, Vy, wheelbase, u_min)
+    return mass * cp * w_t + 2.0 * c_n * sp * w_n, tau2
+
+
+@njit(cache=True, error_model="numpy")
+def vehicle_command(kind, ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min):
+    """Eq (10) for the vehicle model ``kind`` (``tracking.linearizing_command``)."""
+    if kind == VEHICLE_KINEMATIC_BICYCLE:  # tau1 = M (cos phi w_t + 1/2 sin phi w_n) / k
+        w_t, w_n, tau2 = kinematic_inverse(ct, st, cp, sp, u, xd, yd, Vx, Vy, wheelbase, u_min)
+        return mass * (cp * w_t + 0.5 * sp * w_n) / math.sqrt(1.0 - 0.75 * sp * sp), tau2
+    return linearizing_command(ct, st, cp, sp, u, xd, yd, Vx, Vy, mass, c_n, wheelbase, u_min)
 
 
 # ----------------------------------------------------------------------------- field, eq (21)
@@ -197,13 +258,53 @@ def taper(gap, cutoff_gap):
 
 @njit(cache=True, error_model="numpy")
 def spring_force(dx, dy, R, gap, cutoff_gap, gain, delta):
-    """The spring of eq (21) along (dx, dy) = p_i - p_j (or p_i - o_k) at centre distance R and
-    gap R - R_eq (robots) or clearance - R_o (obstacles), inside the cut-off (erratum 21:
+    """The spring of eq (21) along (dx, dy) = p_i - p_j at centre distance R and gap R - R_eq
+    (robots), or along an obstacle's outward normal (R = 1) at the gap clearance - R_o,
+    inside the cut-off (erratum 21:
     repulsive (x_i - x_j), bounded by 1/delta, zero at the cut-off; deviation 24):
     ``(coef dx, coef dy, g)`` with g = g(gap, cutoff_gap) and coef = k g / R."""
     g = repulsion_profile(gap, cutoff_gap, delta)
     coef = gain * g / (R if R > 1e-12 else 1.0)
     return coef * dx, coef * dy, g
+
+
+# ----------------------------------------------------------------------------- obstacles
+# Obstacle kinds (``carformation_env.obstacles.KINDS``).
+OBSTACLE_CIRCLE, OBSTACLE_RECTANGLE = 0, 1
+
+
+@njit(cache=True, error_model="numpy")
+def obstacle_surface(kind, p0, p1, ca, sa, dx, dy):
+    """The geometry seam (``carformation_env.obstacles.surface``) for one point and one
+    obstacle: ``(clearance, nx, ny)``, the signed distance from the point to the boundary (< 0
+    inside) and the outward unit normal at the nearest boundary point (from the obstacle towards
+    the point). ``(dx, dy)`` = p - o, the offset from the obstacle's centre; ``ca, sa`` cos and
+    sin of its orientation; ``p0, p1`` its kind's shape parameters: circle (r, 0): clearance
+    |(x, y)| - r along (x, y) ((1, 0) at the centre); rectangle (half length a, half width b):
+    outside, the distance to clip((x, y), -(a, b), (a, b)) along the offset to it, inside, minus
+    the distance to the nearest face along its normal; (x, y) = R(-angle)(dx, dy)."""
+    x = ca * dx + sa * dy
+    y = ca * dy - sa * dx
+    if kind == OBSTACLE_RECTANGLE:
+        ex = x - min(max(x, -p0), p0)
+        ey = y - min(max(y, -p1), p1)
+        out = math.sqrt(ex * ex + ey * ey)
+        if out > 0:
+            c, nx, ny = out, ex / out, ey / out
+        else:
+            fx, fy = p0 - abs(x), p1 - abs(y)
+            if fx <= fy:
+                c, nx, ny = -fx, -1.0 if x < 0 else 1.0, 0.0
+            else:
+                c, nx, ny = -fy, 0.0, -1.0 if y < 0 else 1.0
+    else:
+        D = math.sqrt(x * x + y * y)
+        c = D - p0
+        if D > 1e-12:
+            nx, ny = x / D, y / D
+        else:
+            nx, ny = 1.0, 0.0
+    return c, ca * nx - sa * ny, sa * nx + ca * ny
 
 
 # ----------------------------------------------------------------------------- switching

@@ -75,16 +75,17 @@ from carformation_env.compiled.kernel import (
 __all__ = ["CompiledPipeline", "prepare_pipeline", "env_step", "ACTION_CODES", "BASE_CODES"]
 
 ACTION_CODES = {"torque": 0, "residual": 1, "acceleration": 2}
-"""The action modes' codes in the kernel (``envs.config.ACTION_MODES`` order)."""
+"""The kernel's branches by the action mode's code (``envs.actions.ACTIONS[name].code``; a
+test checks they agree)."""
 BASE_CODES = {"raw": 0, "saturated": 1, "lagcomp": 2}
 """The residual bases' codes in the kernel (``envs.config.RESIDUAL_BASES`` order)."""
 A_TORQUE, A_RESIDUAL, A_ACCELERATION = 0, 1, 2
 B_RAW, B_SATURATED, B_LAGCOMP = 0, 1, 2
 
 # q: the env's scalars (prepare_pipeline)
-(Q_MODE, Q_BASE, Q_LAGCOMP, Q_SCALE1, Q_SCALE2, Q_ACC_SCALE, Q_W_FORMATION, Q_FORMATION_CAP,
- Q_W_COLLISION, Q_W_OVERLAP, Q_W_EFFORT, Q_W_RES_SAT, Q_OBSTACLE_RANGE, Q_ROBOT_RANGE,
- Q_BODY_RADIUS, Q_PLANT, Q_RINGS, N_Q) = range(18)
+(Q_MODE, Q_RESIDUAL, Q_BASE, Q_LAGCOMP, Q_SCALE1, Q_SCALE2, Q_ACC_SCALE, Q_W_FORMATION,
+ Q_FORMATION_CAP, Q_W_COLLISION, Q_W_OVERLAP, Q_W_EFFORT, Q_W_RES_SAT, Q_OBSTACLE_RANGE,
+ Q_ROBOT_RANGE, Q_BODY_RADIUS, Q_PLANT, Q_RINGS, N_Q) = range(19)
 # lay: the observation's entry offsets (-1: absent), then its size
 (L_SPEED, L_YAW_RATE, L_STEERING, L_LAST, L_PRED_POS, L_PRED_VEL, L_PRED_HEADING, L_SLOT_POS,
  L_SLOT_VEL, L_OBSTACLES, L_ROBOTS, L_MODE, L_BASE, L_LAG_INPUT, L_ACCELERATION, L_PLANT,
@@ -118,17 +119,24 @@ class CompiledPipeline(NamedTuple):
     raw_base: bool
 
 
-def prepare_pipeline(prep: core.CompiledScenario, *, action_mode: str, residual_base: str,
+def prepare_pipeline(prep: core.CompiledScenario, *, action_code: int, residual: bool,
+                     residual_base: str,
                      lagcomp_gain: float, residual_scale, acceleration_scale: float, rewards,
                      layout, obstacle_range: float, robot_range: float, body_radius: float,
                      plant: float) -> CompiledPipeline:
-    """Pack an env config's constants (``envs.spec.build_spec`` calls it): the action mode and
-    residual base by name (:data:`ACTION_CODES`, :data:`BASE_CODES`), the reward weights
+    """Pack an env config's constants (``envs.spec.build_spec`` calls it): the action mode's
+    code (:data:`ACTION_CODES`) and whether it is a residual (then eq (13) counts against the
+    agent only where the residual caused it), the residual base by name (:data:`BASE_CODES`),
+    the reward weights
     (``RewardWeights``), the observation layout (``ObservationLayout``) and sensing ranges."""
     q = np.zeros(N_Q)
     h = prep.par[P_CELL]
     rings = math.ceil(robot_range / h) if math.isfinite(robot_range) else -1
-    for i, v in ((Q_MODE, ACTION_CODES[action_mode]), (Q_BASE, BASE_CODES[residual_base]),
+    if action_code not in ACTION_CODES.values():
+        raise ValueError(f"action_code must be one of {sorted(ACTION_CODES.values())}, got "
+                         f"{action_code!r}")
+    for i, v in ((Q_MODE, action_code), (Q_RESIDUAL, residual),
+                 (Q_BASE, BASE_CODES[residual_base]),
                  (Q_LAGCOMP, lagcomp_gain), (Q_SCALE1, residual_scale[0]),
                  (Q_SCALE2, residual_scale[1]), (Q_ACC_SCALE, acceleration_scale),
                  (Q_W_FORMATION, rewards.formation), (Q_FORMATION_CAP, rewards.formation_cap),
@@ -338,7 +346,7 @@ def rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i):
     lim1, lim2 = par[P_LIM1], par[P_LIM2]
     sat = rb[b, i, F_SAT]
     kind = int(q[Q_BASE])
-    if int(q[Q_MODE]) == A_RESIDUAL:  # the saturation the residual caused
+    if q[Q_RESIDUAL] != 0:  # the saturation the residual caused
         over = abs(pin[b, i, PIN_BASE_USED]) > lim1 or abs(pin[b, i, PIN_BASE_USED + 1]) > lim2
         res_sat = sat and not over
     else:

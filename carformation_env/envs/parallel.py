@@ -16,7 +16,8 @@ actuator chain (saturation eq (13), first-order lag eq (15), steering limit; see
 ``docs/model.md``), in the potential field of the other robots and the obstacles (eq (21),
 corrected). Formation switching (arrowhead / double line / convoy) follows the summed obstacle
 repulsion as in the paper's section 7, and the slots (desired positions) of the formation are the
-ones the scripted controller tracks.
+ones the scripted controller tracks. (With `vehicle={"model": "kinematic_bicycle"}` the robots
+run the kinematic bicycle instead; see *Arguments*.)
 
 ## Action modes (`action_mode`)
 
@@ -46,8 +47,12 @@ action, a wrong shape, a missing or an unknown agent key raises `ValueError`.
 Per agent, in its body frame (see ``carformation_env.envs.observations`` for the table of
 entries, their units and bounds): own speed, yaw rate, steering angle and last applied command;
 the predecessor's relative position, velocity and heading; the own slot's relative position and
-velocity (the formation error); the K nearest obstacles and K nearest robots within sensing range
-(relative position, velocity, radius, mask; padded); the formation mode (one-hot); in residual
+velocity (the formation error); the K nearest obstacles within sensing range, sorted by
+clearance (each obstacle as the geometry seam `carformation_env.obstacles` gives it: the nearest
+point of its boundary relative to the own centre, its velocity relative to the own, the
+clearance c (signed distance to the boundary, < 0 inside), mask; padded); the K nearest robots
+(relative position, velocity, body radius, mask; padded); the formation mode (one-hot); in
+residual
 mode, the command the residual is added to (`base_command`, divided by the limits; see
 `residual_base`); the actuator state a residual needs (`lag_input`, the lag's input over the
 last step, beside `last_command`, its output) and the own measured acceleration; optionally the
@@ -105,6 +110,10 @@ YAML/JSON path; keyword arguments name `EnvConfig` fields (`action_mode`, `resid
 `leader_is_agent`, `rewards`, `terminate_on_collision`,
 `max_episode_steps`, `n_obstacles_observed`, `n_robots_observed`, `obstacle_sensing_range`,
 `robot_sensing_range`) or `Scenario` fields (`n_robots`, obstacles, leader path, preset, ...).
+`vehicle={"model": "kinematic_bicycle"}` swaps the paper's rigid-body car (`"dynamic_car"`,
+the default) for the kinematic bicycle of highway-env and VMAS, a cheap ablation with the same
+state, command [tau1 N, tau2 rad/s] (tau1 / M is its acceleration), actuators and scripted
+controller (its own eq (10)); both backends run it (``docs/model.md`` section 10).
 Unknown keys raise `ValueError` naming the key. Checked at construction: every formation builder
 runs; a fixed obstacle overlapping a robot's body at its (unperturbed) start is a `ValueError`
 naming both; `dt > duration` is an error, `dt` above 5 actuator-lag time constants a warning;
@@ -151,6 +160,13 @@ backend's tables), shared with `BatchedCore`.
   and `acceleration` entries (observations are 4 entries longer) and the optional `plant` and
   `history`; `residual_base="lagcomp"` and `lagcomp_gain`; the reward terms and
   `residual_saturated` in `info`.
+* v0, change (issue 12): obstacle kinds behind one geometry seam (`carformation_env.obstacles`):
+  circles and oriented rectangles (walls; `ObstacleSpec(shape="rectangle", size=(length,
+  width), angle=...)`, the shipped `walls` scenario). An obstacle row of the observation is now
+  the nearest boundary point, the relative velocity, the clearance and the mask (before: the
+  centre, the relative velocity, the radius and the mask; the committed policy was trained on
+  those), and `state()` has 8 columns per obstacle (before 5: the kind, second shape parameter
+  and orientation added). Circles' field, reports and runs are unchanged to rounding.
 * v0, issue 13: the construction and argument checks of *Arguments* (an obstacle on a start,
   `dt > duration`, bad seeds and complex actions were accepted before); `observation_layout`;
   headless `"human"` rendering raises instead of drawing into an invisible window.
@@ -185,11 +201,6 @@ __all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "residual_b
            "push_history", "observe_world", "info_arrays", "INFO_KEYS"]
 
 _TRAIL = 200
-
-
-def _obstacle_array(W: world.WorldState) -> np.ndarray:
-    """``(K, 3)`` [x, y, radius] of the obstacles at the state's time."""
-    return np.concatenate((W.obstacle_positions, W.obstacle_radii[:, None]), axis=1)
 
 
 class CarFormationParallelEnv(ParallelEnv):
@@ -408,8 +419,11 @@ class CarFormationParallelEnv(ParallelEnv):
         return self._state.ctl
 
     def state(self) -> np.ndarray:
-        """Global state: every robot's [x, y] relative to the leader, cos/sin theta, phi, u,
-        applied tau1/tau1max... see the manual; float32 in the state_space Box."""
+        """Global state, float32 in the state_space Box: per robot [x, y] relative to the
+        leader, cos/sin theta, phi, u, applied tau1/tau1max (7); per obstacle its centre
+        relative to the leader, first shape parameter (a circle's radius), velocity, kind code
+        (``obstacles.KINDS``), second shape parameter and orientation (8, ``OBSTACLE_STATE``:
+        the geometry of ``WorldState``); the formation mode one-hot; t / duration."""
         if self._state is None:
             raise RuntimeError("call reset() before state()")
         W = self._state.world
@@ -418,9 +432,10 @@ class CarFormationParallelEnv(ParallelEnv):
         rob = np.concatenate(
             (r[:, :2] - origin, np.cos(r[:, 2:3]), np.sin(r[:, 2:3]), r[:, 3:5],
              W.applied[:, :1] / self.env_spec.limits[0]), axis=1)
-        obst = _obstacle_array(W)
-        obs_part = np.concatenate((obst[:, :2] - origin, obst[:, 2:3], W.obstacle_velocities),
-                                  axis=1)
+        obs_part = np.concatenate(
+            (W.obstacle_positions - origin, W.obstacle_shape[:, :1], W.obstacle_velocities,
+             W.obstacle_kind[:, None], W.obstacle_shape[:, 1:], W.obstacle_angle[:, None]),
+            axis=1)
         onehot = np.zeros(len(self.env_spec.mode_names))
         onehot[int(W.mode)] = 1.0
         s = np.concatenate((rob.ravel(), obs_part.ravel(), onehot,

@@ -27,14 +27,18 @@ from gymnasium import spaces
 
 from carformation_env import compiled, world
 from carformation_env.envs import checks
+from carformation_env.envs.actions import ACTIONS
 from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import ObservationLayout, make_layout
 from carformation_env.presets import get_preset
 
-__all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STATE_BOUND"]
+__all__ = ["EnvSpec", "build_spec", "make_config", "make_spec", "lag_pole", "STATE_BOUND",
+           "OBSTACLE_STATE"]
 
 STATE_BOUND = 100.0
 """Bound of every entry of the global state vector (``ParallelEnv.state()``)."""
+OBSTACLE_STATE = 8
+"""Columns per obstacle in the global state vector (``ParallelEnv.state()``)."""
 
 
 def lag_pole(sc) -> float:
@@ -144,16 +148,17 @@ def build_spec(cfg: EnvConfig, backend: str = compiled.DEFAULT_BACKEND) -> EnvSp
     rows = _read_only(np.arange(first, sc.n_robots, dtype=np.int64))
     mode_names = tuple(world.mode_names(sc))
     layout = make_layout(cfg.n_obstacles_observed, cfg.n_robots_observed, len(mode_names),
-                         cfg.action_mode == "residual", plant=cfg.observe_plant,
+                         ACTIONS[cfg.action_mode].base_observed, plant=cfg.observe_plant,
                          history=cfg.history_length)
     v = sc.vehicle
     n_obstacles = len(sc.obstacles) + (
         sc.random_obstacles.count if sc.random_obstacles is not None else 0)
-    state_dim = sc.n_robots * 7 + n_obstacles * 5 + len(mode_names) + 1
+    state_dim = sc.n_robots * 7 + n_obstacles * OBSTACLE_STATE + len(mode_names) + 1
     body_radius = 0.5 * float(np.hypot(v.length, v.width))
     prep = compiled.prepare_backend(backend, sc)
     cp = None if prep is None else compiled.pipeline.prepare_pipeline(
-        prep, action_mode=cfg.action_mode, residual_base=cfg.residual_base,
+        prep, action_code=ACTIONS[cfg.action_mode].code,
+        residual=ACTIONS[cfg.action_mode].residual, residual_base=cfg.residual_base,
         lagcomp_gain=cfg.lagcomp_gain, residual_scale=cfg.residual_scale,
         acceleration_scale=cfg.acceleration_scale, rewards=cfg.rewards, layout=layout,
         obstacle_range=cfg.obstacle_sensing_range, robot_range=cfg.robot_sensing_range,

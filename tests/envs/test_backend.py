@@ -37,9 +37,10 @@ def _sync(dst, src, names):
         setattr(dst, name, copy.deepcopy(getattr(src, name)))
 
 
+@pytest.mark.parametrize("vehicle", ["dynamic_car", "kinematic_bicycle"])
 @pytest.mark.parametrize("mode", ["residual", "torque", "acceleration"])
-def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
-    kw = dict(_KW, action_mode=mode)
+def test_parallel_env_compiled_equals_numpy_step_by_step(mode, vehicle):
+    kw = dict(_KW, action_mode=mode, vehicle={"model": vehicle})
     ref = carformation_env.parallel_env(backend="numpy", **kw)
     env = carformation_env.parallel_env(backend="compiled", **kw)
     assert (ref.backend, env.backend) == ("numpy", "compiled")
@@ -59,9 +60,17 @@ def test_parallel_env_compiled_equals_numpy_step_by_step(mode):
                 _close(i2[a][key], i1[a][key], f"step {k} info {a} {key}")
 
 
-def test_batched_core_compiled_equals_numpy_step_by_step():
-    ref = BatchedCore(4, backend="numpy", **_KW, max_episode_steps=60)
-    core = BatchedCore(4, backend="compiled", **_KW, max_episode_steps=60)
+_WALLS = dict(obstacles=[
+    {"shape": "rectangle", "position": [4.0, 1.5], "size": [6.0, 0.2], "angle": -0.2},
+    {"shape": "rectangle", "position": [6.0, -1.7], "size": [3.0, 0.3], "angle": 0.3,
+     "velocity": [0.0, 0.1]},
+    {"position": [9.0, 0.2], "radius": 0.3}])
+
+
+@pytest.mark.parametrize("kw", [_KW, dict(_KW, **_WALLS)], ids=["circles", "rectangles"])
+def test_batched_core_compiled_equals_numpy_step_by_step(kw):
+    ref = BatchedCore(4, backend="numpy", **kw, max_episode_steps=60)
+    core = BatchedCore(4, backend="compiled", **kw, max_episode_steps=60)
     ref.reset(seeds=10)
     core.reset(seeds=10)
     rng = np.random.default_rng(1)

@@ -206,3 +206,9 @@ def test_compiled_pipeline_same_seed_is_bit_identical_and_zero_residual_is_scrip
     for k in range(60):
         state, _ = pipeline.step(spec, state, np.zeros((0, 2)), slice(0, 0), rng)
         assert np.array_equal(state.world.robots, a[3 * k + 3]), k
+
+
+def test_the_kernel_branches_by_the_action_table_codes():
+    from carformation_env.envs.actions import ACTIONS
+
+    assert {name: m.code for name, m in ACTIONS.items()} == compiled.pipeline.ACTION_CODES
