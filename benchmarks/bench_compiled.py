@@ -12,7 +12,10 @@ Prints one markdown table of rates (each the fastest window of ``--seconds`` of 
   step alone (``world.step_and_command`` / ``compiled.step_and_command``) in us per call;
 * ``BatchedCore`` with B environments x 7 robots (full pipeline) and the world step alone on
   the same ``(B, 7, ...)`` state: robot-steps/s, with numba's threads and the driver used;
-* one environment of N robots, the world step alone: ms per step;
+* the compiled env step of that ParallelEnv: ``compiled.pipeline.env_step`` (packing, the one
+  kernel call, the results as NamedTuples) and the kernel call alone, in us;
+* one environment of N robots: the world step alone and the full pipeline (``BatchedCore(1)``,
+  the ParallelEnv's arrays without the per-agent dicts): ms per step;
 
 then the compile time (first call with an empty numba cache, in a subprocess) and the cached
 start-up time (a fresh process loading the cached machine code), unless ``--no-compile-time``.
@@ -72,6 +75,48 @@ def _core_rate(backend: str, batch: int, seconds: float) -> float:
     return _rate(lambda: core.step(a), seconds, warmup=2)
 
 
+def _kernel_us(seconds: float) -> tuple[float, float]:
+    """us per ``compiled.pipeline.env_step`` of the 7-robot ParallelEnv's state, and per call
+    of the kernel alone (its serial driver on the same packed arrays)."""
+    import carformation_env
+    from carformation_env.compiled import core, kernel
+    from carformation_env.compiled import pipeline as cp
+
+    env = carformation_env.parallel_env(backend="compiled", max_episode_steps=10**9)
+    env.reset(seed=0)
+    spec, st, rng = env.env_spec, env._state, env._rng
+    a = np.zeros((spec.n_agents, 2))
+    idx = cp.action_index(spec.n_robots, spec.agent_rows)
+    whole = 1e6 / _rate(lambda: cp.env_step(spec.pipeline, st, a, idx, rng), seconds)
+    _, _, args = core.pack_step(st.world, st.base, spec.prep, st.ctl, rng)
+    n, pl = spec.n_robots, spec.pipeline
+    pin = np.zeros((1, n, cp.N_PIN))
+    pf, pb = np.empty((1, n, cp.N_PF)), np.empty((1, n, cp.N_PB), dtype=np.bool_)
+    obs = np.empty((1, n, int(pl.lay[cp.L_SIZE])), dtype=np.float32)
+    nclip = np.empty((1, n), dtype=np.int64)
+    full = (pl.q, pl.lay, pl.low, pl.high, idx, a[None], pin, cp._NO_HISTORY, cp._NO_HISTORY,
+            pf, pb, obs, nclip, *args)
+    assert args[kernel.ROBOTS_ARG].shape[0] == 1
+    alone = 1e6 / _rate(lambda: cp.pipeline_serial(*full), seconds)
+    return whole, alone
+
+
+def _big_core_ms(backend: str, n: int, seconds: float) -> float:
+    """ms per full-pipeline step of one environment of n robots (``BatchedCore(1)``)."""
+    from carformation_env.envs.vector import BatchedCore
+
+    core = BatchedCore(1, backend=backend, n_robots=n, formations=("arrowhead",),
+                       perturbation={"position": 0.3, "heading": 0.1}, obstacles=[],
+                       max_episode_steps=10**9)
+    core.reset([0])
+    a = np.zeros((1, core.n_agents, 2))
+    if n > 10**4 and backend == "numpy":
+        t0 = time.perf_counter()
+        core.step(a)
+        return 1e3 * (time.perf_counter() - t0)
+    return 1e3 / _rate(lambda: core.step(a), seconds, warmup=1)
+
+
 def _driver(cells: int) -> str:
     from carformation_env import compiled
 
@@ -95,9 +140,10 @@ def main(argv=None) -> None:
     import numba
 
     from carformation_env import batched, compiled, world
+    from carformation_env.envs import pipeline
     from carformation_env.scenario import PerturbationSpec, Scenario, paper_scenario
 
-    compiled.warm_up()
+    pipeline.warm_up()
     threads = numba.get_num_threads()
     s = args.seconds
     rows = []
@@ -107,6 +153,11 @@ def main(argv=None) -> None:
     W = world.reset(sc, np.random.default_rng(0))
     num, com = 1e6 / _world_call("numpy", sc, W, s), 1e6 / _world_call("compiled", sc, W, s)
     rows.append(("world step of that env (serial)", "us per call", num, com))
+    whole, alone = _kernel_us(s)
+    rows.append(("compiled.pipeline.env_step of that env (pack + kernel)", "us per call",
+                 float("nan"), whole))
+    rows.append(("its kernel call alone (pipeline_serial)", "us per call", float("nan"),
+                 alone))
     for b in (int(x) for x in args.batches.split(",")):
         num, com = 7 * b * _core_rate("numpy", b, s), 7 * b * _core_rate("compiled", b, s)
         drv = _driver(7 * b)
@@ -123,6 +174,9 @@ def main(argv=None) -> None:
         num = 1e3 / _world_call("numpy", big, Wn, s, once=n > 10**4)
         com = 1e3 / _world_call("compiled", big, Wn, s)
         rows.append((f"world step, one env of N={n} ({_driver(n)})", "ms per step", num, com))
+        num, com = _big_core_ms("numpy", n, s), _big_core_ms("compiled", n, s)
+        rows.append((f"full pipeline, one env of N={n} ({_driver(n)})", "ms per step", num,
+                     com))
     print(f"numba {numba.__version__}, {threads} threads (the threaded drivers from "
           f"B x N >= {compiled.PARALLEL_FROM}); fastest windows of {s} s\n")
     print("| case | unit | numpy | compiled | compiled / numpy speed |")
@@ -131,12 +185,13 @@ def main(argv=None) -> None:
         speed = com / num if "/s" in unit else num / com
         print(f"| {name} | {unit} | {num:,.1f} | {com:,.1f} | {speed:.2f}x |")
     if not args.no_compile_time:
-        code = "from carformation_env import compiled; compiled.warm_up()"
+        code = "from carformation_env.envs import pipeline; pipeline.warm_up()"
         with tempfile.TemporaryDirectory() as cache:
             first = _subprocess_seconds(code, cache)
             again = _subprocess_seconds(code, cache)
         base = _subprocess_seconds("import carformation_env", tempfile.gettempdir())
-        print(f"\nfirst call, empty cache (compile all three drivers, incl. imports): "
+        print(f"\nfirst call, empty cache (compile the world step's and the env pipeline's "
+              f"three drivers each, incl. imports): "
               f"{first:.1f} s; cached start-up: {again:.1f} s (import alone: {base:.1f} s)")
 
 

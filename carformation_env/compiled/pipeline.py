@@ -19,8 +19,8 @@ of B environments (``prange`` over environments, or over robot chunks for one la
 4. per environment: the clipped-entry count.
 
 The per-robot parts are small scalar functions of floats (no allocation, no Python objects):
-the obstacle observation is :func:`obstacle_entry` (clearance and the six entries of one
-obstacle), the robot one :func:`robot_entry`. The numpy reference is
+the obstacle observation is :func:`obstacle_entry` (one obstacle through the geometry seam,
+``kernel.surface_at``), the robot one :func:`robot_entry`. The numpy reference is
 ``envs.pipeline.numpy_step``; the two agree to ``tests/tolerance.py`` (``tests/envs/
 test_pipeline.py``). The sensor noise is drawn in Python (``core.pack_step``), as the numpy core
 draws it.
@@ -37,8 +37,8 @@ from numba import float32, njit, prange
 from carformation_env.compiled import core, kernel
 from carformation_env.compiled.equations import (
     center_velocity,
-    linearizing_command,
     saturate,
+    vehicle_command,
 )
 from carformation_env.compiled.kernel import (
     E_GRID,
@@ -49,6 +49,7 @@ from carformation_env.compiled.kernel import (
     I_COMMAND,
     I_LAG_IN,
     P_C_CN,
+    P_C_KIND,
     P_C_MASS,
     P_C_WHEELBASE,
     P_CELL,
@@ -70,6 +71,7 @@ from carformation_env.compiled.kernel import (
     R_VEL,
     cell_of,
     cell_run,
+    surface_at,
 )
 
 __all__ = ["CompiledPipeline", "prepare_pipeline", "env_step", "ACTION_CODES", "BASE_CODES"]
@@ -189,13 +191,13 @@ def actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, his
             u1 = pin[b, i, PIN_BASE_USED + 1] + c1 * q[Q_SCALE2]
         elif mode == A_TORQUE:
             u0, u1 = c0 * lim1, c1 * lim2
-        else:  # eq (10) with V = a * acceleration_scale, the assumed vehicle
+        else:  # eq (10) with V = a * acceleration_scale, the assumed vehicle (and its model)
             th, ph, u = robots[b, i, 2], robots[b, i, 3], robots[b, i, 4]
             ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
             xd, yd = center_velocity(ct, st, cp, sp, u)
-            u0, u1 = linearizing_command(ct, st, cp, sp, u, xd, yd, c0 * q[Q_ACC_SCALE],
-                                         c1 * q[Q_ACC_SCALE], par[P_C_MASS], par[P_C_CN],
-                                         par[P_C_WHEELBASE], par[P_U_MIN])
+            u0, u1 = vehicle_command(int(par[P_C_KIND]), ct, st, cp, sp, u, xd, yd,
+                                     c0 * q[Q_ACC_SCALE], c1 * q[Q_ACC_SCALE], par[P_C_MASS],
+                                     par[P_C_CN], par[P_C_WHEELBASE], par[P_U_MIN])
         rin[b, i, I_COMMAND], rin[b, i, I_COMMAND + 1] = u0, u1
     pb[b, i, PB_ACTION_CLIPPED] = clipped
     pf[b, i, PF_EFFORT] = effort  # |a|^2 until part 3 weighs it
@@ -223,20 +225,20 @@ def put_rotated(obs, low, high, b, i, d, x, y, ct, st):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def obstacle_entry(px, py, ox, oy, radius, sensing_range):
-    """One obstacle as robot (px, py) sees it: its clearance (inf beyond ``sensing_range``) and
-    the world-frame offset of its centre (the rows' position entry before the rotation). The
-    distances here and in :func:`robot_entry` only sort and cut (the numpy reference's
-    ``np.hypot`` may differ in the last bit; ``sqrt`` is several times faster)."""
-    dx, dy = ox - px, oy - py
-    gap = math.sqrt(dx * dx + dy * dy) - radius
-    return (gap if gap <= sensing_range else math.inf), dx, dy
+def obstacle_entry(obs_in, obs_out, b, k, px, py, sensing_range):
+    """Obstacle k as robot (px, py) sees it, from the geometry seam (``kernel.surface_at``):
+    its clearance c (inf beyond ``sensing_range``: the sort key), c itself and the nearest
+    boundary point relative to the robot, -c n (world frame)."""
+    c, nx, ny = surface_at(obs_in, obs_out, b, k, px, py)
+    return (c if c <= sensing_range else math.inf), c, -c * nx, -c * ny
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def robot_entry(robots_out, b, i, j, sensing_range):
     """Robot j as robot i sees it: the centre distance (inf beyond ``sensing_range`` and for
-    j = i) and the world-frame offset p_j - p_i."""
+    j = i) and the world-frame offset p_j - p_i. (The distance only sorts and cuts: ``sqrt``,
+    several times faster than ``hypot``, which the numpy reference uses; they may differ in the
+    last bit.)"""
     dx = robots_out[b, j, 0] - robots_out[b, i, 0]
     dy = robots_out[b, j, 1] - robots_out[b, i, 1]
     d = math.sqrt(dx * dx + dy * dy)
@@ -251,7 +253,9 @@ def after(key, idx, prev_key, prev_idx):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx, vy, ct, st):
-    """The K nearest obstacles by clearance (within range; ties by index), zero-padded."""
+    """The K nearest obstacles by clearance (within range; ties by index), zero-padded: the
+    nearest boundary point and the velocity relative to the robot's, in its body frame, the
+    clearance and the mask (``envs/observations.py``)."""
     d0, kk = lay[L_OBSTACLES], lay[L_K_OBSTACLES]
     rng = q[Q_OBSTACLE_RANGE]
     m = obs_out.shape[1]
@@ -260,8 +264,7 @@ def observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx,
     for r in range(kk):
         best_key, best_k = math.inf, -1
         for k in range(m):
-            key, _, _ = obstacle_entry(px, py, obs_out[b, k, 0], obs_out[b, k, 1],
-                                       obs_in[b, k, kernel.O_RADIUS], rng)
+            key, _, _, _ = obstacle_entry(obs_in, obs_out, b, k, px, py, rng)
             if after(key, k, prev_key, prev_k) and (best_k < 0 or key < best_key):
                 best_key, best_k = key, k
         d = d0 + 6 * r
@@ -271,12 +274,11 @@ def observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx,
             prev_key, prev_k = math.inf, m  # the rest are padding too
             continue
         prev_key, prev_k = best_key, best_k
-        _, dx, dy = obstacle_entry(px, py, obs_out[b, best_k, 0], obs_out[b, best_k, 1],
-                                   obs_in[b, best_k, kernel.O_RADIUS], rng)
+        _, clear, dx, dy = obstacle_entry(obs_in, obs_out, b, best_k, px, py, rng)
         n_clip += put_rotated(obs, low, high, b, i, d, dx, dy, ct, st)
         n_clip += put_rotated(obs, low, high, b, i, d + 2, obs_out[b, best_k, 2] - vx,
                               obs_out[b, best_k, 3] - vy, ct, st)
-        n_clip += put(obs, low, high, b, i, d + 4, obs_in[b, best_k, kernel.O_RADIUS])
+        n_clip += put(obs, low, high, b, i, d + 4, clear)
         n_clip += put(obs, low, high, b, i, d + 5, 1.0)
     return n_clip
 
