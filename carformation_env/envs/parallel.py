@@ -251,7 +251,8 @@ class CarFormationParallelEnv(ParallelEnv):
         self._collided: np.ndarray | None = None
         self._renderer: Any = None
         self._rows_of: list[str] | None = None
-        self._live_rows = np.zeros(0, dtype=np.int64)
+        self._live_rows: np.ndarray | slice = np.zeros(0, dtype=np.int64)
+        self._live_rows_list: list[int] = []
 
     # ---------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -298,7 +299,7 @@ class CarFormationParallelEnv(ParallelEnv):
         infos = {a: {"formation_mode": mode, "obs_clipped": n_clipped} for a in self.agents}
         return self._split(obs), infos
 
-    def _check_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _check_actions(self, actions: Any) -> tuple[np.ndarray | slice, np.ndarray]:
         if not isinstance(actions, dict):
             raise ValueError(
                 f"actions must be a dict mapping agent names to arrays of shape (2,), "
@@ -313,10 +314,12 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"actions must have exactly one entry per live agent; missing: {missing}, "
                 f"unknown or not live: {unknown}; live agents: {self.agents}"
             )
-        if self._rows_of is not live or self._live_rows.size != len(live):
+        if self._rows_of is not live or len(self._live_rows_list) != len(live):
             self._rows_of = live
-            self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in live),
-                                          dtype=np.int64, count=len(live))
+            self._live_rows_list = [self.agent_name_mapping[a] for a in live]
+            # every agent live: their rows as the spec's slice (views, no fancy-index copies)
+            self._live_rows = self.env_spec.rows if live == self.possible_agents else \
+                np.asarray(self._live_rows_list, dtype=np.int64)
         values = [actions[k] for k in live]
         checks.check_action_dtypes(live, values)
         try:
