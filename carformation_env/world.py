@@ -34,7 +34,12 @@ findings; every deviation is listed in docs/paper-reproduction.md):
 - the field of eq (21), corrected (erratum 21), is added to the desired acceleration of every
   robot, the leader included;
 - eq (8)-(10) in closed form give the command (before the actuators), with the assumed vehicle
-  parameters (as is the field's 1/M).
+  parameters (as is the field's 1/M);
+- issue 15's robustness terms, each a preset parameter (:mod:`carformation_env.control.guards`):
+  the obstacle term's braking part added sideways (``FieldParams.obstacle_swirl``), the slot
+  velocity and acceleration of a formation turning with the leader path's steady rate
+  (``ControllerParams.path_rate_feedforward``), and the heading guard on V
+  (``ControllerParams.heading_guard``), judged against the leader path's heading.
 
 ``step`` is five named phases, each a function of its own (``step_and_command`` runs the same
 ones, then the controller at the new state)::
@@ -87,6 +92,13 @@ from carformation_env.control.formations import (
     stack_tables,
     world_offset,
 )
+from carformation_env.control.guards import (
+    obstacle_swirl,
+    path_heading_rate,
+    path_rate_terms,
+    steady_path_rate,
+    wrap_angle,
+)
 from carformation_env.control.paths import path_eval
 from carformation_env.control.switching import (
     SwitchState,
@@ -99,7 +111,7 @@ from carformation_env.control.switching import (
 from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
 from carformation_env.presets import Preset, get_preset
-from carformation_env.scenario import Scenario
+from carformation_env.scenario import ObstacleSpec, Scenario
 from carformation_env.vehicles import get_model
 
 __all__ = [
@@ -199,7 +211,8 @@ class ControlInfo(NamedTuple):
     feedforward_acc: np.ndarray
     """``(N, 2)`` [m/s^2], desired acceleration from the chain / path, without the field."""
     field_acc: np.ndarray
-    """``(N, 2)`` [m/s^2], Lambda_dd of eq (21) (agents + obstacles, /M)."""
+    """``(N, 2)`` [m/s^2], Lambda_dd of eq (21) (agents + obstacles, /M), plus the obstacle
+    swirl (``FieldParams.obstacle_swirl``)."""
     desired_acc: np.ndarray
     """``(N, 2)`` [m/s^2], total desired acceleration = feedforward_acc + field_acc."""
     V: np.ndarray
@@ -409,13 +422,9 @@ def reset(scenario: Scenario, rng: np.random.Generator,
         robots[1:, :2] += rng.uniform(-pert.position, pert.position, size=(n - 1, 2))
     if pert.heading > 0:
         robots[1:, 2] += rng.uniform(-pert.heading, pert.heading, size=n - 1)
-    origin = [ob.position for ob in scenario.obstacles]
-    vels = [ob.velocity for ob in scenario.obstacles]
-    kind, shape, angle = obstacles.geometry_rows(scenario.obstacles)
-    radii = [float(r) for r in obstacles.bounding_radius(kind, shape)]
-    opath = [k if ob.path is not None else -1 for k, ob in enumerate(scenario.obstacles)]
+    specs = list(scenario.obstacles)
     ro = scenario.random_obstacles
-    if ro is not None:
+    if ro is not None:  # circles, drawn by rejection sampling
         for _ in range(ro.count):
             for _attempt in range(1000):
                 ctr = (rng.uniform(ro.region[0], ro.region[1]), rng.uniform(ro.region[2],
@@ -429,27 +438,23 @@ def reset(scenario: Scenario, rng: np.random.Generator,
                                  f"min_start_clearance={ro.min_start_clearance} in 1000 draws")
             sp = rng.uniform(*ro.speed_range)
             a = rng.uniform(0.0, 2.0 * math.pi)
-            origin.append(ctr)
-            vels.append((sp * math.cos(a), sp * math.sin(a)))
-            radii.append(r)
-            opath.append(-1)
-    k = len(origin)
-    n_random = k - kind.shape[0]  # random obstacles are circles
-    kind = np.concatenate((kind, np.full(n_random, obstacles.CIRCLE, dtype=np.intp)))
-    shape = np.concatenate((shape, np.stack((radii[k - n_random:], np.zeros(n_random)),
-                                            axis=-1).reshape(n_random, 2)))
-    angle = np.concatenate((angle, np.zeros(n_random)))
+            specs.append(ObstacleSpec(ctr, r, (sp * math.cos(a), sp * math.sin(a))))
+    k = len(specs)
+    origin = np.array([ob.position for ob in specs], dtype=np.float64).reshape(k, 2)
+    kind, shape, angle = obstacles.geometry_rows(specs)
     zero2 = np.zeros((n, 2))
     mode = c.init_mode
     proto = WorldState(
         t=0.0, step_count=0, robots=robots, lag=actuators.lag_init(zero2),
         command=zero2.copy(), applied=zero2.copy(),
-        obstacle_positions=np.asarray(origin, dtype=np.float64).reshape(k, 2),
-        obstacle_velocities=np.asarray(vels, dtype=np.float64).reshape(k, 2),
-        obstacle_radii=np.asarray(radii, dtype=np.float64).reshape(k),
+        obstacle_positions=origin,
+        obstacle_velocities=np.array([ob.velocity for ob in specs],
+                                     dtype=np.float64).reshape(k, 2),
+        obstacle_radii=obstacles.bounding_radius(kind, shape),
         obstacle_kind=kind, obstacle_shape=shape, obstacle_angle=angle,
-        obstacle_origin=np.asarray(origin, dtype=np.float64).reshape(k, 2),
-        obstacle_path=np.asarray(opath, dtype=np.intp).reshape(k),
+        obstacle_origin=origin.copy(),
+        obstacle_path=np.array([j if ob.path is not None else -1 for j, ob in enumerate(specs)],
+                               dtype=np.intp).reshape(k),
         mode=mode, mode_time=0.0, blend_offset=_world_offsets(c, robots, mode),
         blend_elapsed=math.inf,
         switch_signal=0.0,
@@ -573,10 +578,17 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     acc = _measured_acceleration(robots, state.applied, veh, tr)
     # Targets: the leader's path; each follower's (blended) slot on its predecessor.
     lp, lv, la = path_eval(scenario.leader_path, state.t)
+    psi = path_heading_rate(lv, la)[0]
     rate = blend_rate(vel[..., 0, :], lv, pre.switching)
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, rate, vel, acc, noise)
+    if pre.controller.path_rate_feedforward > 0:  # the formation turning with the path
+        steady = steady_path_rate(scenario.leader_path, state.t,
+                                  pre.controller.path_rate_window)
+        dv, da = path_rate_terms(slot - meas[..., :2], steady,
+                                 pre.controller.path_rate_feedforward)
+        vd, ad = vd + dv, ad + da
     slot[..., 0, :] = lp
     vd[..., 0, :] = lv
     ad[..., 0, :] = la
@@ -584,8 +596,13 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     pairs = _pairs_for(c, robots, neighbors) if c.sparse_field else None
     surface = obstacles.surface_of(state, robots[..., :2])
     fr = field_acceleration(robots[..., :2], vel, surface, pre.field, veh.mass, pairs)
-    total = ad + fr.acc
-    command, V = tracking_command(robots, slot, vd, total, pre.controller, veh, tr, vel)
+    field = fr.acc
+    if pre.field.obstacle_swirl > 0:  # an obstacle dead ahead pushes sideways, not only back
+        field = field + obstacle_swirl(fr.obstacle_acc, tr[0], tr[1], pre.field.obstacle_swirl)
+    total = ad + field
+    dev = wrap_angle(robots[..., 2] - np.asarray(psi)[..., None]) \
+        + pre.controller.heading_guard_lookahead * dynamics.yaw_rate_unchecked(robots, veh, tr)
+    command, V = tracking_command(robots, slot, vd, total, pre.controller, veh, tr, vel, dev)
     bt = pre.switching.blend_time
     if bt > 0:
         q = smooth_step(np.asarray(state.blend_elapsed, dtype=np.float64) / bt)[0]
@@ -593,7 +610,7 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     else:
         blend = np.ones(robots.shape[0]) if batched else 1.0
     info = ControlInfo(
-        slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=fr.acc, desired_acc=total,
+        slot=slot, desired_vel=vd, feedforward_acc=ad, field_acc=field, desired_acc=total,
         V=V, predecessor=c.tables.predecessor[state.mode],
         obstacle_force=fr.obstacle_force,
         obstacle_force_sum=_scalar(fr.obstacle_force_sum, batched),
