@@ -474,7 +474,10 @@ def pipeline_serial(*args):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def pipeline_batch_parallel(*args):
-    """Environments in parallel (``prange``)."""
+    """Environments in parallel (``prange``). NOT USED: on a noisy batch of 8 it gave another
+    scripted command (``ControlInfo.V``, ``command``) than :func:`pipeline_serial` from the
+    same state (the world step's own ``kernel.step_batch_parallel`` agrees with its serial
+    driver); until that is found, :func:`env_step` runs batches serially."""
     for b in prange(args[ROBOTS_ARG].shape[0]):
         pipeline_env(*args, b)
 
@@ -554,12 +557,10 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
     nclip = np.empty((B, n), dtype=np.int64)
     full = (cp.q, cp.lay, cp.low, cp.high, act_idx, a, pin, hist_in, hist_out, pf, pb, obs,
             nclip, *args)
-    if B * n < core.PARALLEL_FROM:
-        pipeline_serial(*full)
-    elif B == 1:
+    if B == 1 and n >= core.PARALLEL_FROM:
         pipeline_env_parallel(*full, core.CHUNK)
-    else:
-        pipeline_batch_parallel(*full)
+    else:  # a batch on one thread: see ``pipeline_batch_parallel``
+        pipeline_serial(*full)
     rin = args[kernel.ROBOTS_ARG + 1]
     cmd = rin[..., I_COMMAND:I_COMMAND + 2] if batched else rin[0, :, I_COMMAND:I_COMMAND + 2]
     W2, sinfo, base, ctl = core._results(W, cmd, prep, *args[core.STEP_OUTPUTS], batched)

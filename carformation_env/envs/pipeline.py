@@ -257,7 +257,7 @@ def warm_up(parallel: bool = True) -> None:
     sc = spec.scenario
     threshold = compiled.core.PARALLEL_FROM
     try:
-        for lowered, B in ((False, None), (True, None), (True, 2))[:3 if parallel else 1]:
+        for lowered, B in ((False, None), (True, None), (False, 2))[:3 if parallel else 1]:
             compiled.core.PARALLEL_FROM = 1 if lowered else threshold
             rngs = [np.random.default_rng(b) for b in range(B or 1)]
             W = world.reset(sc, rngs[0]) if B is None else batched.reset(sc, rngs)

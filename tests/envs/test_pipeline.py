@@ -177,10 +177,7 @@ def test_3000_robots_cell_lists(threads, monkeypatch):
              obstacles=[{"position": [3.0, 0.5], "radius": 0.4}], **_PERTURBED)
 
 
-@pytest.mark.parametrize("threads", [False, True], ids=["serial", "env_threads"])
-def test_batch_of_8_with_partial_resets(threads, monkeypatch):
-    if threads:  # prange over environments
-        monkeypatch.setattr(compiled.core, "PARALLEL_FROM", 1)
+def test_batch_of_8_with_partial_resets():
     lockstep(60, seeds=tuple(range(10, 18)), actions=_uniform(0.4), resets={
         15: [1, 6], 30: [0, 2, 3], 45: [7]}, **_NOISE, **_PERTURBED, **_LATE)
 
