@@ -1,7 +1,7 @@
 """The whole environment step in one numba call: actions, world, rewards, observations, infos.
 
 ``envs.pipeline.step`` with ``backend="compiled"`` calls :func:`env_step`, which runs, for each
-of B environments (``prange`` over environments, or over robot chunks for one large one):
+of B environments (one after the other; ``prange`` over robot chunks for one large one):
 
 1. per robot (:func:`actions_and_history`): the agent's action clipped to [-1, 1] and flagged,
    the command before the actuators of the action mode (residual: base + a * scale; torque:
