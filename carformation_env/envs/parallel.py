@@ -125,15 +125,21 @@ unknown agent raise `UnknownAgentError` (a KeyError and ValueError) listing the 
 
 ## Backends (`backend`)
 
-`backend="compiled"` (the default) steps the world with
-`carformation_env.compiled.step_and_command`, the physics and the scripted controller as numba
-kernels; `backend="numpy"` with `world.step_and_command`, the readable reference. The compiled
-step (equal to the numpy core to about 1e-12
-relative, `tests/compiled`; its first call in a fresh install compiles, about a minute, then the
-machine code is cached on disk). Observations, rewards and infos are computed the same way for
-both. `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
-`BatchedCore(B, backend=...)` and the vector envs on it accept it; another value raises
-`ValueError`.
+`backend="compiled"` (the default) runs the whole step in one numba call
+(`carformation_env.compiled.pipeline`): the action mode, the actuators and the world step, the
+scripted controller at the new state, the reward terms, the residual base, the observations
+and every info array. `backend="numpy"` runs the same parts one numpy function after the other
+(`carformation_env.envs.pipeline`, the readable reference). The two agree to 1e-9 relative per
+step from the same state (`tests/envs/test_pipeline.py`; not bit for bit: other summation
+orders, libm sin/cos); each is bit-identical with itself for the same seed and actions. The
+sensor noise is drawn from the env's generator in the same order by both. The first compiled
+call in a fresh install compiles the kernels (a few minutes), then the machine code is cached
+on disk (`compiled.warm_up()` pays it up front; `docs/performance.md` has the times).
+`parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
+`gymnasium.make_vec(..., backend=...)`, `BatchedCore(B, backend=...)`, the SB3 VecEnvs (as an
+env keyword argument) and the trainer's config (`env_backend`) accept it; another value raises
+`ValueError`. `env.env_spec` holds the env's constants (agents, layout, limits, spaces, the
+backend's tables), shared with `BatchedCore`.
 
 ## Version history
 
@@ -243,7 +249,8 @@ class CarFormationParallelEnv(ParallelEnv):
         self._collided: np.ndarray | None = None
         self._renderer: Any = None
         self._rows_of: list[str] | None = None
-        self._live_rows = np.zeros(0, dtype=np.int64)
+        self._live_rows: np.ndarray | slice = np.zeros(0, dtype=np.int64)
+        self._live_rows_list: list[int] = []
 
     # ---------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -290,7 +297,7 @@ class CarFormationParallelEnv(ParallelEnv):
         infos = {a: {"formation_mode": mode, "obs_clipped": n_clipped} for a in self.agents}
         return self._split(obs), infos
 
-    def _check_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+    def _check_actions(self, actions: Any) -> tuple[np.ndarray | slice, np.ndarray]:
         if not isinstance(actions, dict):
             raise ValueError(
                 f"actions must be a dict mapping agent names to arrays of shape (2,), "
@@ -305,10 +312,12 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"actions must have exactly one entry per live agent; missing: {missing}, "
                 f"unknown or not live: {unknown}; live agents: {self.agents}"
             )
-        if self._rows_of is not live or self._live_rows.size != len(live):
+        if self._rows_of is not live or len(self._live_rows_list) != len(live):
             self._rows_of = live
-            self._live_rows = np.fromiter((self.agent_name_mapping[a] for a in live),
-                                          dtype=np.int64, count=len(live))
+            self._live_rows_list = [self.agent_name_mapping[a] for a in live]
+            # every agent live: their rows as the spec's slice (views, no fancy-index copies)
+            self._live_rows = self.env_spec.rows if live == self.possible_agents else \
+                np.asarray(self._live_rows_list, dtype=np.int64)
         values = [actions[k] for k in live]
         checks.check_action_dtypes(live, values)
         try:
