@@ -87,7 +87,7 @@ def _kernel_us(seconds: float) -> tuple[float, float]:
     spec, st, rng = env.env_spec, env._state, env._rng
     a = np.zeros((spec.n_agents, 2))
     idx = cp.action_index(spec.n_robots, spec.agent_rows)
-    whole = 1e6 / _rate(lambda: cp.env_step(spec.pipeline, st, a, idx, rng), seconds)
+    whole = 1e6 / call_rate(lambda: cp.env_step(spec.pipeline, st, a, idx, rng), seconds)
     _, _, args = core.pack_step(st.world, st.base, spec.prep, st.ctl, rng)
     n, pl = spec.n_robots, spec.pipeline
     pin = np.zeros((1, n, cp.N_PIN))
@@ -97,7 +97,7 @@ def _kernel_us(seconds: float) -> tuple[float, float]:
     full = (pl.q, pl.lay, pl.low, pl.high, idx, a[None], pin, cp._NO_HISTORY, cp._NO_HISTORY,
             pf, pb, obs, nclip, *args)
     assert args[kernel.ROBOTS_ARG].shape[0] == 1
-    alone = 1e6 / _rate(lambda: cp.pipeline_serial(*full), seconds)
+    alone = 1e6 / call_rate(lambda: cp.pipeline_serial(*full), seconds)
     return whole, alone
 
 
@@ -114,7 +114,7 @@ def _big_core_ms(backend: str, n: int, seconds: float) -> float:
         t0 = time.perf_counter()
         core.step(a)
         return 1e3 * (time.perf_counter() - t0)
-    return 1e3 / _rate(lambda: core.step(a), seconds, warmup=1)
+    return 1e3 / call_rate(lambda: core.step(a), seconds, warmup=1)
 
 
 def _driver(cells: int) -> str:
