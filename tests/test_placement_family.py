@@ -125,7 +125,7 @@ def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_
     sc = paper_scenario(obstacles=(ObstacleSpec((-1.0, 1.8), 0.25),),
                         initial_formation="convoy")
     st = world.reset(sc, np.random.default_rng(0))
-    assert world.scripted_command(st, sc)[1].obstacle_force_sum == 0.0
+    assert world.scripted_command(st, sc)[1].switch_signal == 0.0
     assert world.loosen_signal(st, sc) > 0.5 * 1.0  # the double line would fire: stay
     far = sc.replace(obstacles=(ObstacleSpec((-1.0, 6.0), 0.25),))
     assert world.loosen_signal(world.reset(far, np.random.default_rng(0)), far) == 0.0
