@@ -280,6 +280,15 @@ class CarFormationParallelEnv(ParallelEnv):
             self._rng = np.random.default_rng()
         return self._rng
 
+    @np_random.setter
+    def np_random(self, generator: np.random.Generator) -> None:
+        """Use ``generator`` from the next ``reset(seed=None)`` on (as Gymnasium's
+        ``Env.np_random``; the single-agent wrapper hands its own generator in)."""
+        if not isinstance(generator, np.random.Generator):
+            raise ValueError(f"np_random must be a numpy.random.Generator, got "
+                             f"{type(generator).__name__}")
+        self._rng = generator
+
     # ---------------------------------------------------------------- reset / step
     def reset(self, seed: int | None = None, options: dict | None = None):
         seed = checks.validate_seed(seed)
@@ -393,6 +402,11 @@ class CarFormationParallelEnv(ParallelEnv):
     @property
     def _base(self) -> np.ndarray | None:
         return None if self._state is None else self._state.base
+
+    @property
+    def started(self) -> bool:
+        """True once ``reset()`` has run (the env has a state to step from)."""
+        return self._state is not None
 
     @property
     def world_state(self) -> world.WorldState:

@@ -71,7 +71,7 @@ class CarFormationEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=validate_seed(seed))
-        self.par._rng = self.np_random  # one RNG per env: the Gymnasium one
+        self.par.np_random = self.np_random  # one RNG per env: the Gymnasium one
         obs, infos = self.par.reset(seed=None, options=options)
         return self._join(obs), {"agents": infos}
 
@@ -79,7 +79,7 @@ class CarFormationEnv(gym.Env):
         return np.concatenate([obs[a] for a in self.agent_names])
 
     def step(self, action):
-        if self.par._world is None:
+        if not self.par.started:
             raise RuntimeError("call reset() first (step() before the first reset())")
         check_action_dtypes(["the joint action of " + ", ".join(self.agent_names)], [action])
         a = np.asarray(action, dtype=np.float64)

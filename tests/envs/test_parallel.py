@@ -284,3 +284,17 @@ def test_one_badly_shaped_action_names_its_agent():
 def test_config_of_a_wrong_type_is_a_clear_error(config):
     with pytest.raises(ValueError, match="config must be"):
         carformation_env.parallel_env(config=config)
+
+
+def test_np_random_setter_takes_a_generator_and_reset_uses_it():
+    env = carformation_env.parallel_env(random_obstacles={"count": 2}, backend="numpy")
+    with pytest.raises(ValueError, match="np_random must be a numpy.random.Generator"):
+        env.np_random = 123
+    assert not env.started
+    env.np_random = np.random.default_rng(7)
+    obs_a, _ = env.reset()  # seed None: the generator handed in
+    other = carformation_env.parallel_env(random_obstacles={"count": 2}, backend="numpy")
+    obs_b, _ = other.reset(seed=7)
+    assert env.started
+    for k in obs_a:
+        np.testing.assert_array_equal(obs_a[k], obs_b[k])
