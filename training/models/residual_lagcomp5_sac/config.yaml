@@ -4,6 +4,7 @@ seed: 0
 timesteps: 1000000
 n_envs: 1
 backend: batched
+env_backend: null
 torch_threads: 1
 zero_init: true
 progress_bar: false
