@@ -166,7 +166,8 @@ backend's tables), shared with `BatchedCore`.
   the nearest boundary point, the relative velocity, the clearance and the mask (before: the
   centre, the relative velocity, the radius and the mask; session 5's policy was trained on
   those, the committed one was retrained on the new rows), and `state()` has 8 columns per
-  obstacle (before 5: the kind, second shape parameter and orientation added). Circles' field, reports and runs are unchanged to rounding.
+  obstacle (before 5: the kind, second shape parameter and orientation added). Circles'
+  field, reports and runs are unchanged to rounding.
 * v0, issue 13: the construction and argument checks of *Arguments* (an obstacle on a start,
   `dt > duration`, bad seeds and complex actions were accepted before); `observation_layout`;
   headless `"human"` rendering raises instead of drawing into an invisible window.
