@@ -185,19 +185,10 @@ from pettingzoo import ParallelEnv
 
 from carformation_env import compiled, world
 from carformation_env.envs import checks, pipeline
-from carformation_env.envs.pipeline import (
-    INFO_KEYS,
-    info_arrays,
-    merge_saturation,
-    observe_world,
-    push_history,
-    step_reward_terms,
-)
-from carformation_env.envs.spec import STATE_BOUND, EnvSpec, build_spec, lag_pole, make_config
+from carformation_env.envs.pipeline import INFO_KEYS
+from carformation_env.envs.spec import STATE_BOUND, EnvSpec, build_spec, make_config
 
-__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "merge_saturation",
-           "step_reward_terms", "lag_pole", "push_history", "observe_world", "info_arrays",
-           "INFO_KEYS"]
+__all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "INFO_KEYS"]
 
 _TRAIL = 200
 
