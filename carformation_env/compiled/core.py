@@ -52,15 +52,15 @@ class CompiledScenario(NamedTuple):
     tables: tuple
     """(pred (M, N) int64, offs (M, N, 2), thresholds, schedule times, schedule modes,
     path rows (P, 12), polyline segments (P, S, 12), segment counts (P,), obstacle path rows
-    (K,)): the formations, the switching schedule and the paths (row 0: the leader's)."""
+    (K,), rigid offsets (M, N, 2)): the formations, the switching schedule, the paths (row 0:
+    the leader's), and each formation's slots relative to the leader with every robot on
+    heading 0 (``world.ScenarioConstants.rigid``, for the looser formation's predicted signal,
+    ``kernel.loosen_signal``)."""
     noise_std: np.ndarray | None
     """``(7,)`` std of the measurement noise (columns of ``ControlInfo.measured_predecessor``),
     None without noise."""
     sparse: bool
     """Neighbours from cell lists (N > ``world.SPARSE_ABOVE`` and a finite robot cut-off)."""
-    constants: world.ScenarioConstants
-    """``world.prepare(scenario)``: for the looser formation's predicted signal
-    (``world.loosen_signal``, evaluated in numpy before the kernel call)."""
 
 
 def _path_row(spec: PathSpec) -> np.ndarray:
@@ -158,7 +158,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_GUARD_LOOKAHEAD, ctl.heading_guard_lookahead),
                  (K.P_PATH_RATE, ctl.path_rate_feedforward),
                  (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
-                 (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening)):
+                 (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening),
+                 (K.P_LOOKAHEAD, sw.loosen_lookahead)):
         par[i] = float(v)
     tables = (
         np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,
@@ -167,13 +168,14 @@ def prepare(scenario: Scenario) -> CompiledScenario:
         np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.int64),
         np.stack([_path_row(s) for s in specs]), path_seg,
         np.array([len(s) for s in segs], dtype=np.int64), np.array(obs_row, dtype=np.int64),
+        np.ascontiguousarray(world.prepare(scenario).rigid),
     )
     std = None
     if scenario.noisy:
         sn = scenario.sensor_noise
         std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
                         sn.acceleration, sn.acceleration])
-    return CompiledScenario(scenario, par, tables, std, sparse, world.prepare(scenario))
+    return CompiledScenario(scenario, par, tables, std, sparse)
 
 
 def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.ndarray:
@@ -206,7 +208,7 @@ def _check_state(W: world.WorldState, prep: CompiledScenario) -> bool:
     if r.ndim not in (2, 3) or r.shape[-2:] != (n, 5):
         raise ValueError(f"state.robots must have shape (N, 5) or (B, N, 5) with N = {n} (the "
                          f"scenario's n_robots), got {r.shape}")
-    k = prep.tables[-1].shape[0]
+    k = prep.tables[_OBS_ROW].shape[0]
     if np.shape(W.obstacle_radii)[-1] != k:
         raise ValueError(f"state has {np.shape(W.obstacle_radii)[-1]} obstacles, the scenario "
                          f"{k}: was the state reset with another scenario?")
@@ -222,6 +224,8 @@ def _check_command(command, shape) -> np.ndarray:
 
 
 _NO_NOISE = np.zeros((1, 1, 7))
+_OBS_ROW = 8
+"""Position of the obstacles' path rows among ``CompiledScenario.tables``."""
 
 
 def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
@@ -286,15 +290,16 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
     ang = np.asarray(state.obstacle_angle, dtype=np.float64)[..., None]
     obs_in = np.concatenate((state.obstacle_origin, state.obstacle_velocities,
                              np.asarray(state.obstacle_kind, dtype=np.float64)[..., None],
-                             state.obstacle_shape, np.cos(ang), np.sin(ang)), axis=-1)
+                             state.obstacle_shape, np.cos(ang), np.sin(ang),
+                             state.obstacle_positions), axis=-1)
     if batched:
         env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
-                           state.blend_elapsed, state.switch_signal, np.zeros(B)),
+                           state.blend_elapsed, state.switch_signal),
                           axis=-1).astype(np.float64, copy=False)
     else:
         rin, obs_in = rin[None], obs_in[None]
         env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
-                            state.blend_elapsed, 0.0, 0.0]])
+                            state.blend_elapsed, 0.0]])
     if control_info is not None:
         env_in[:, K.V_SIGNAL] = control_info.switch_signal
     else:
@@ -302,9 +307,6 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
                   np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
-    if prep.par[K.P_PREDICT] != 0:  # the looser formation's predicted signal (numpy)
-        env_in[:, K.V_LOOSEN] = world.loosen_signal(state, prep.scenario,
-                                                    constants=prep.constants)
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
     robots_out = np.empty((B, n, 5))

@@ -76,15 +76,15 @@ from carformation_env.compiled.equations import (
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
- P_PREDICT, N_PAR) = range(55)
+ P_PREDICT, P_LOOKAHEAD, N_PAR) = range(56)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
-(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, V_LOOSEN, N_ENV_IN) = range(8)
-# obs_in (B, K, 9): origin (x, y), velocity (x, y), kind, shape parameters (p0, p1), cos and
-# sin of the orientation (the geometry of ``obstacles.surface``); obs_out (B, K, 4): centre,
-# velocity
-O_ORIGIN, O_VEL, O_KIND, O_P0, O_P1, O_COS, O_SIN, N_OBS_IN = 0, 2, 4, 5, 6, 7, 8, 9
+(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, N_ENV_IN) = range(7)
+# obs_in (B, K, 11): origin (x, y), velocity (x, y), kind, shape parameters (p0, p1), cos and
+# sin of the orientation (the geometry of ``obstacles.surface``), centre (x, y) at t;
+# obs_out (B, K, 4): centre, velocity at t + dt
+O_ORIGIN, O_VEL, O_KIND, O_P0, O_P1, O_COS, O_SIN, O_POS, N_OBS_IN = 0, 2, 4, 5, 6, 7, 8, 9, 11
 # rf (B, N, N_RF): per robot float outputs (pairs: x, y)
 (R_LAG_OUT, R_LAG_IN, R_APPLIED, R_OFFSET, R_NEAR, R_CLEAR, R_FERR, R_RSLOT, R_SLOT, R_VD,
  R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, N_RF) = (
@@ -159,11 +159,20 @@ def obstacle_signal(par, robots, obs_pos, obs_in, b):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def next_mode(par, thresholds, mode, mode_time, signal, loosen):
+def loosening_threshold(par, thresholds, mode):
+    """``hysteresis`` x the threshold that tightened into ``mode`` (deviation 26; for mode 0
+    the first one's)."""
+    n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
+    return thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def next_mode(par, thresholds, mode, mode_time, signal):
     """Tighten at once to the highest level whose threshold the signal exceeds; loosen one
     level below ``hysteresis`` x the threshold after ``max(dwell_time, release_time)``
     (deviation 26; ``mode_time`` restarts where the signal is at or above that threshold, with
-    ``release_time`` > 0: see :func:`switch_env`)."""
+    ``release_time`` > 0, and ``predict_loosening`` may still veto a loosening: see
+    :func:`switch_env`)."""
     n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
     if n_th == 0:
         return mode
@@ -171,18 +180,49 @@ def next_mode(par, thresholds, mode, mode_time, signal, loosen):
     for k in range(n_th):
         if signal > thresholds[k]:
             level += 1
-    lower = thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]
     if level > mode:
         return level
-    if mode > 0 and signal < lower and mode_time >= max(par[P_DWELL], par[P_RELEASE]) and \
-            (par[P_PREDICT] == 0 or loosen < lower):  # loosen: world.loosen_signal
+    if mode > 0 and signal < loosening_threshold(par, thresholds, mode) and \
+            mode_time >= max(par[P_DWELL], par[P_RELEASE]):
         return mode - 1
     return mode
 
 
+@njit(cache=True, error_model="numpy")
+def loosen_signal(par, rigid, robots, obs_in, b, mode, lvx, lvy):
+    """``world.loosen_signal`` of environment b at level ``mode`` > 0 (issue 15,
+    ``predict_loosening``): the switching signal of formation ``mode - 1``'s slots placed
+    rigidly (``rigid``, heading 0) around the leader's centre, turned to the leader path's
+    heading atan2(lvy, lvx), now and ``loosen_lookahead`` ahead (the leader moved by its path
+    velocity (lvx, lvy), every obstacle by its own), the larger of the two. (Called, not
+    inlined: only where a loosening is otherwise due.)"""
+    psi = math.atan2(lvy, lvx)
+    c, s = math.cos(psi), math.sin(psi)
+    cut, R_o, delta = par[P_OBSTACLE_CUTOFF], par[P_R_O], par[P_DELTA]
+    out = 0.0
+    for T in (0.0, par[P_LOOKAHEAD]):
+        total = 0.0
+        for i in range(robots.shape[1]):
+            ox, oy = rotate(c, s, rigid[mode - 1, i, 0], rigid[mode - 1, i, 1])
+            px = robots[b, 0, 0] + ox + lvx * T
+            py = robots[b, 0, 1] + oy + lvy * T
+            per = 0.0
+            for k in range(obs_in.shape[1]):
+                clear = obstacle_surface(
+                    int(obs_in[b, k, O_KIND]), obs_in[b, k, O_P0], obs_in[b, k, O_P1],
+                    obs_in[b, k, O_COS], obs_in[b, k, O_SIN],
+                    px - (obs_in[b, k, O_POS] + obs_in[b, k, O_VEL] * T),
+                    py - (obs_in[b, k, O_POS + 1] + obs_in[b, k, O_VEL + 1] * T))[0]
+                if clear < cut:
+                    per += repulsion_profile(clear - R_o, cut - R_o, delta)
+            total += per
+        out = total if T == 0.0 else max(out, total)
+    return out
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
-               env_in, env_out, b):
+def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
+               robots, obs_in, env_in, env_out, b):
     """The formation at t + dt (section 7, or the schedule) and the advanced timers."""
     e, dt = env_out[b], par[P_DT]
     signal = env_in[b, V_SIGNAL]
@@ -203,9 +243,13 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
     else:
         n_th = min(thresholds.shape[0], int(par[P_N_MODES]) - 1)
         if par[P_RELEASE] > 0 and n_th > 0:  # the quiet timer (release_time)
-            if signal >= thresholds[min(max(mode - 1, 0), n_th - 1)] * par[P_HYSTERESIS]:
+            if signal >= loosening_threshold(par, thresholds, mode):
                 mode_time = 0.0
-        new = next_mode(par, thresholds, mode, mode_time, signal, env_in[b, V_LOOSEN])
+        new = next_mode(par, thresholds, mode, mode_time, signal)
+        if new < mode and par[P_PREDICT] != 0:  # would the looser formation meet an obstacle?
+            ahead = loosen_signal(par, rigid, robots, obs_in, b, mode, p[2], p[3])
+            if not ahead < loosening_threshold(par, thresholds, mode):
+                new = mode
     changed = new != mode
     e[E_MODE] = new
     e[E_SWITCHED] = 1.0 if changed else 0.0
@@ -566,14 +610,14 @@ def signal_sum(rf, env_out, b):
 # ----------------------------------------------------------------------------- drivers
 @njit(cache=True, error_model="numpy")
 def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg,
-             obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb, obs_out,
-             env_out, keys, order, b):
+             obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb,
+             obs_out, env_out, keys, order, b):
     """Every phase of environment b, robot by robot."""
     n = robots.shape[1]
     for i in range(n):
         actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i)
-    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
-               env_in, env_out, b)
+    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
+               robots, obs_in, env_in, env_out, b)
     for i in range(n):
         reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i)
         kinematics(par, robots_out, rf, b, i)
@@ -587,7 +631,7 @@ def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_se
     signal_sum(rf, env_out, b)
 
 
-ROBOTS_ARG = 10
+ROBOTS_ARG = 11
 """Position of ``robots`` among the drivers' arguments (those of :func:`env_step` but b)."""
 
 
@@ -608,7 +652,7 @@ def step_batch_parallel(*args):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                      path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in,
+                      path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
                       robots_out, rf, rb, obs_out, env_out, keys, order, chunk):
     """One large environment (b = 0): every per-robot phase in parallel over robot chunks."""
     n = robots.shape[1]
@@ -616,8 +660,8 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
     for c in prange(n_chunks):
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
             actuate_and_integrate(par, robots, rin, robots_out, rf, rb, 0, i)
-    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, robots,
-               env_in, env_out, 0)
+    switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
+               robots, obs_in, env_in, env_out, 0)
     for c in prange(n_chunks):
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
             reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, i)

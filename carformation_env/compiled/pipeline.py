@@ -446,22 +446,22 @@ def after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out
 @njit(cache=True, error_model="numpy")
 def pipeline_env(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb, obs,
                  nclip, par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                 path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
-                 rb, obs_out, env_out, keys, order, b):
+                 path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
+                 robots_out, rf, rb, obs_out, env_out, keys, order, b):
     """Every part of environment b, robot by robot."""
     n = robots.shape[1]
     for i in range(n):
         actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb,
                             pf, b, i)
     kernel.env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                    path_nseg, obs_row, robots, rin, noise, noisy, obs_in, env_in, robots_out,
-                    rf, rb, obs_out, env_out, keys, order, b)
+                    path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
+                    robots_out, rf, rb, obs_out, env_out, keys, order, b)
     for i in range(n):
         after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
                    keys, order, pin, pf, pb, hist_out, obs, nclip, b, i)
 
 
-ROBOTS_ARG = 23
+ROBOTS_ARG = 24
 """Position of ``robots`` among the drivers' arguments (those of :func:`pipeline_env`)."""
 
 
@@ -485,9 +485,9 @@ def pipeline_batch_parallel(*args):
 @njit(cache=True, error_model="numpy", parallel=True)
 def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb,
                           obs, nclip, par, pred, offs, thresholds, sched_t, sched_mode,
-                          path_par, path_seg, path_nseg, obs_row, robots, rin, noise, noisy,
-                          obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys, order,
-                          chunk):
+                          path_par, path_seg, path_nseg, obs_row, rigid, robots, rin, noise,
+                          noisy, obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys,
+                          order, chunk):
     """One large environment (b = 0): parts 1 and 3 in parallel over robot chunks around the
     world step's robot-chunk driver."""
     n = robots.shape[1]
@@ -497,8 +497,9 @@ def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, his
             actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out,
                                 pb, pf, 0, i)
     kernel.step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par,
-                             path_seg, path_nseg, obs_row, robots, rin, noise, noisy, obs_in,
-                             env_in, robots_out, rf, rb, obs_out, env_out, keys, order, chunk)
+                             path_seg, path_nseg, obs_row, rigid, robots, rin, noise, noisy,
+                             obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys, order,
+                             chunk)
     for c in prange(n_chunks):
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
             after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out,

@@ -15,9 +15,11 @@ import numpy as np
 import pytest
 
 from carformation_env import batched, compiled, world
+from carformation_env.control import switching
 from carformation_env.control.paths import PathSpec
 from carformation_env.envs.parallel import make_config
 from carformation_env.params import ActuatorParams, VehicleParams
+from carformation_env.presets import get_preset
 from carformation_env.scenario import (
     ObstacleSpec,
     PerturbationSpec,
@@ -63,12 +65,27 @@ def assert_same(c, n, where: str) -> None:
     np.testing.assert_allclose(_as_float(a), _as_float(b), rtol=RTOL, atol=ATOL, err_msg=where)
 
 
-def run_lockstep(sc: Scenario, steps: int, *, seeds=(0,), commands=None, reset_at=None):
+def vetoed_loosenings(W, ctl, sc: Scenario) -> int:
+    """Environments of ``W`` where ``world.loosen_signal`` (``predict_loosening``) holds back a
+    loosening that the switching rule would otherwise make at this step (numpy's rule, with and
+    without the predicted signal)."""
+    sw = get_preset(sc.preset).switching
+    state = switching.SwitchState(np.asarray(W.mode), np.asarray(W.mode_time), W.blend_offset,
+                                  np.asarray(W.blend_elapsed))
+    args = (state, ctl.switch_signal, sc.dt, sw, len(sc.formations), None, 1.0)
+    free = switching.switch_update(*args)[0].mode
+    held = switching.switch_update(*args, world.loosen_signal(W, sc))[0].mode
+    return int(np.sum(free < held))
+
+
+def run_lockstep(sc: Scenario, steps: int, *, seeds=(0,), commands=None, reset_at=None,
+                 count_vetoes=False):
     """Step numpy and compiled side by side from numpy's states; returns what happened.
 
     ``seeds``: one environment (a single state) for one seed, a batch for several.
     ``commands(k, base)``: the command of step k (default: the scripted ``base``).
-    ``reset_at``: ``{step: [env, ...]}`` partial resets of a batch."""
+    ``reset_at``: ``{step: [env, ...]}`` partial resets of a batch. ``count_vetoes``: count
+    the loosenings the predicted signal held back (:func:`vetoed_loosenings`)."""
     prep = compiled.prepare(sc)
     single = len(seeds) == 1
     rng_n = [np.random.default_rng(s) for s in seeds]
@@ -84,7 +101,8 @@ def run_lockstep(sc: Scenario, steps: int, *, seeds=(0,), commands=None, reset_a
     base, ctl = world.scripted_command(W, sc, rng=arg_n)
     if sc.noisy:  # the compiled generators draw the reset's noise too, to stay in step
         world.scripted_command(W, sc, rng=arg_c)
-    seen = {"switched": 0, "saturated": 0, "collision": 0, "lagged": 0, "limited": 0}
+    seen = {"switched": 0, "saturated": 0, "collision": 0, "lagged": 0, "limited": 0,
+            "vetoed": 0}
     for k in range(steps):
         if reset_at and k in reset_at:
             idx = reset_at[k]
@@ -94,6 +112,8 @@ def run_lockstep(sc: Scenario, steps: int, *, seeds=(0,), commands=None, reset_a
             if sc.noisy:
                 world.scripted_command(W, sc, rng=arg_c)
         cmd = base if commands is None else commands(k, base)
+        if count_vetoes:
+            seen["vetoed"] += vetoed_loosenings(W, ctl, sc)
         got = compiled.step_and_command(W, cmd, prep, ctl, rng=arg_c)
         W, sinfo, base, ctl = world.step_and_command(W, cmd, sc, ctl, rng=arg_n)
         for what, c, n in zip(("state", "sinfo", "base", "cinfo"), got, (W, sinfo, base, ctl),
@@ -120,6 +140,19 @@ def test_paper_run_through_the_obstacles():
 
 def test_paper_run_from_the_start():
     run_lockstep(paper_scenario(), 200)
+
+
+def test_predicted_loosening_holds_the_formation():
+    """``predict_loosening`` (the default preset): a convoy past its dwell and release time on a
+    quiet signal (from step 60) would loosen, but the double line's slots placed around the
+    leader would meet the obstacle beside its path (``world.loosen_signal``): the prediction
+    holds the convoy until the obstacle is behind them, then it loosens once; the kernel's own
+    prediction (``kernel.loosen_signal``) decides the same at every step."""
+    sc = paper_scenario(initial_formation="convoy",
+                        obstacles=(ObstacleSpec(position=(1.0, 1.2), radius=0.3),))
+    assert get_preset(sc.preset).switching.predict_loosening
+    W, seen = run_lockstep(sc, 250, count_vetoes=True)
+    assert seen["vetoed"] >= 100 and seen["switched"] == 1 and W.mode == 1
 
 
 @pytest.mark.parametrize("mode,tf", [("paper", 0.2), ("exact", 0.3), ("none", 0.1)])
