@@ -1,52 +1,95 @@
-"""Batched throughput and large-formation scaling, side by side in one process with peers.
+"""Issue 14's speed targets: both backends, our own physical limit and the peers, in one process.
 
 Usage::
 
-    python -m benchmarks.bench_batched [--seconds 1] [--rounds 1] [--batches 1,16,256,1024,4096]
-        [--sizes 7,100,1000,3000,10000] [--no-peers] [--clock wall|cpu] [--json out.json]
-        [--plot out.png]
+    python -m benchmarks.bench_batched [--seconds 1] [--rounds 1] [--batches 1,4,16,64,256,1024,4096]
+        [--sizes 7,100,1000,10000,100000] [--no-peers] [--no-numpy] [--no-startup]
+        [--clock wall|cpu] [--json out.json] [--plot out.png]
     python -m benchmarks.bench_batched --replot out.json --plot out.png
 
-Prints three markdown tables (wall-clock rates, measured in this process one after another, so
-read the ratios rather than the absolute numbers on a shared machine; each rate is the fastest
-0.1 s window of its measurement, and with ``--rounds R`` the fastest of R rounds):
+Measures, one after another in this process (each rate the fastest 0.1 s window of
+``--seconds``, ``bench_env.call_rate``; with ``--rounds R`` the fastest of R rounds), and prints
+as markdown tables:
 
-1. **one environment, 7 robots**: the bare numpy RK4 step of 7 cars (``integrators.step``, the
-   dynamics alone), our PettingZoo ParallelEnv (zero residual, full pipeline), MPE2
-   ``simple_spread`` (N = 7) and VMAS with 7 ``KinematicBicycle`` agents at batch 1;
-2. **B environments x 7 robots**: our batched core (:class:`carformation_env.envs.vector.
-   BatchedCore`: dynamics, actuators, controller, field, switching, observations, rewards, infos)
-   against the bare RK4 step on ``(B, 7, 5)`` and VMAS at the same batch size;
-3. **one environment, N robots**: ms per ParallelEnv step and peak memory of a reset plus three
-   steps (``tracemalloc``; numpy reports its buffers to it).
+1. **one environment, 7 robots**: our PettingZoo ``ParallelEnv`` (zero residual, the full
+   pipeline: actions, actuators, RK4, switching, controller, field, observations, rewards, the
+   per-agent dicts) on the compiled (default) and the numpy backend, ``BatchedCore`` with B = 1,
+   MPE2 ``simple_spread`` with 7 agents and VMAS with 7 ``KinematicBicycle`` agents at batch 1;
+2. **B environments x 7 robots**: ``BatchedCore`` (the arrays of the same pipeline, no dicts) on
+   both backends, the bare RK4 step of the same robots (the dynamics alone: compiled,
+   ``compiled.equations.rk4_step`` in a numba loop over B x 7 robots on one thread, and numpy,
+   ``integrators.step``) and VMAS at the same batch size;
+3. **one environment, N robots**: ms per step of ``BatchedCore(1)`` (the array pipeline; a
+   ParallelEnv adds N entries to each of its per-agent dicts) on both backends, and peak
+   ``tracemalloc`` memory of making, resetting and stepping it three times;
+4. the start-up: the first ``envs.pipeline.warm_up()`` with an empty numba cache (compiling
+   every driver), a cached start-up and ``import carformation_env`` alone (subprocesses);
+5. issue 14's targets (item 6) against these numbers, met or not.
 
-``--json`` writes the numbers; ``--plot`` draws cost against B and N (matplotlib, Agg).
-Timings never go into tests.
+Threads: numba's (``numba.get_num_threads()``, printed; the compiled drivers choose threads from
+``compiled.PARALLEL_FROM`` robots per call), torch's set to 1 for VMAS (as VMAS's CPU benchmarks
+are usually run; a second thread did not speed it up on this machine). ``--json`` writes the
+numbers, ``--plot`` draws cost against B and N. Timings never go into tests.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
 import tracemalloc
 
 import numpy as np
 
-from benchmarks.bench_env import bench_bare_rk4, bench_mpe2, bench_ours, bench_vmas, call_rate
+from benchmarks.bench_env import bench_mpe2, bench_vmas, call_rate
+
+BACKENDS = ("compiled", "numpy")
 
 
-def bench_core(seconds: float, batch: int, n_robots: int = 7) -> float:
-    """Batched env-steps (calls) per second of :class:`BatchedCore` with zero residuals."""
+def bench_parallel_env(seconds: float, backend: str, n_robots: int = 7) -> float:
+    """ParallelEnv steps per second (zero residual)."""
+    import carformation_env
+
+    env = carformation_env.parallel_env(n_robots=n_robots, backend=backend,
+                                        max_episode_steps=10**9)
+    env.reset(seed=0)
+    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+    return call_rate(lambda: env.step(zeros), seconds)
+
+
+def _core(batch: int, backend: str, n_robots: int = 7):
     from carformation_env.envs.vector import BatchedCore
 
-    core = BatchedCore(batch, n_robots=n_robots, max_episode_steps=10**9)
+    if n_robots == 7:
+        core = BatchedCore(batch, backend=backend, max_episode_steps=10**9)
+    else:  # one large formation: arrowhead chain, perturbed followers, no obstacles
+        core = BatchedCore(batch, backend=backend, n_robots=n_robots, formations=("arrowhead",),
+                           perturbation={"position": 0.3, "heading": 0.1}, obstacles=[],
+                           max_episode_steps=10**9)
     core.reset(list(range(batch)))
-    a = np.zeros((batch, core.n_agents, 2))
+    return core, np.zeros((batch, core.n_agents, 2))
+
+
+def bench_core(seconds: float, batch: int, backend: str, n_robots: int = 7) -> float:
+    """``BatchedCore.step`` calls per second with zero residuals (one call if it takes over
+    ``seconds``: the numpy backend's largest formations)."""
+    core, a = _core(batch, backend, n_robots)
+    t0 = time.perf_counter()
+    core.step(a)
+    first = time.perf_counter() - t0
+    if first > seconds:
+        t0 = time.perf_counter()
+        core.step(a)
+        return 1.0 / (time.perf_counter() - t0)
     return call_rate(lambda: core.step(a), seconds, warmup=2)
 
 
-def bench_bare_rk4_batch(seconds: float, batch: int) -> float:
+def bench_bare_numpy(seconds: float, batch: int) -> float:
+    """Calls per second of the numpy RK4 step of (B, 7) cars (``integrators.step``)."""
     from carformation_env import integrators
 
     state = np.zeros((batch, 7, 5))
@@ -55,29 +98,84 @@ def bench_bare_rk4_batch(seconds: float, batch: int) -> float:
     return call_rate(lambda: integrators.step(state, control, 0.05), seconds)
 
 
-def peak_memory_mb(n_robots: int) -> float:
-    """Peak traced memory [MB] of making, resetting and stepping a ParallelEnv 3 times."""
-    import carformation_env
+_BARE = None
 
+
+def _bare_kernel():
+    """A numba loop of ``equations.rk4_step`` over every robot (the dynamics alone, one
+    thread): our own physical limit for the full pipeline (compiled on first use)."""
+    global _BARE
+    if _BARE is None:
+        from numba import njit
+
+        from carformation_env.compiled.equations import VEHICLE_KINDS, rk4_step
+
+        kind = VEHICLE_KINDS["dynamic_car"]
+
+        @njit(cache=False)
+        def bare(state, control, out, h, mass, il2, wheelbase):
+            for b in range(state.shape[0]):
+                for i in range(state.shape[1]):
+                    r = rk4_step(kind, state[b, i, 0], state[b, i, 1], state[b, i, 2],
+                                 state[b, i, 3], state[b, i, 4], control[b, i, 0],
+                                 control[b, i, 1], h, mass, il2, wheelbase)
+                    for c in range(5):
+                        out[b, i, c] = r[c]
+
+        _BARE = bare
+    return _BARE
+
+
+def bench_bare_compiled(seconds: float, batch: int) -> float:
+    """Calls per second of the compiled RK4 step of (B, 7) cars (the vehicle of the paper)."""
+    from carformation_env.params import VehicleParams
+
+    v = VehicleParams()
+    fn = _bare_kernel()
+    state = np.zeros((batch, 7, 5))
+    state[..., 4] = 0.5
+    control = np.full((batch, 7, 2), 0.1)
+    out = np.empty_like(state)
+    args = (state, control, out, 0.05, v.mass, v.inertia / v.wheelbase ** 2, v.wheelbase)
+    return call_rate(lambda: fn(*args), seconds)
+
+
+def peak_memory_mb(n_robots: int, backend: str) -> float:
+    """Peak traced memory [MB] of making, resetting and stepping ``BatchedCore(1)`` 3 times."""
     tracemalloc.start()
-    env = carformation_env.parallel_env(n_robots=n_robots, max_episode_steps=10**9)
-    env.reset(seed=0)
-    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+    core, a = _core(1, backend, n_robots)
     for _ in range(3):
-        env.step(zeros)
+        core.step(a)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return peak / 2**20
 
 
+def _subprocess_seconds(code: str, cache: str) -> float:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+    return time.perf_counter() - t0
+
+
+def startup_seconds() -> dict:
+    """The first warm-up with an empty numba cache, a cached one, and the import alone [s]."""
+    code = "from carformation_env.envs import pipeline; pipeline.warm_up()"
+    with tempfile.TemporaryDirectory() as cache:
+        first = _subprocess_seconds(code, cache)
+        again = _subprocess_seconds(code, cache)
+        imp = _subprocess_seconds("import carformation_env", cache)
+    return {"compile": first, "cached": again, "import": imp}
+
+
 def measure(args: argparse.Namespace) -> dict:
-    """One round of every measurement (rates in calls per second of the chosen clock)."""
+    """One round of every rate measurement (calls per second of the chosen clock)."""
     s = args.seconds
-    res: dict = {"seconds": s, "clock": args.clock, "single": {}, "batched": [], "sizes": []}
-    single = res["single"]
-    single["bare RK4 step, 7 cars (dynamics only)"] = bench_bare_rk4(s)
-    single["ours: ParallelEnv, 7 robots (full pipeline)"] = bench_ours(s)
-    single["ours: BatchedCore B=1, 7 robots"] = bench_core(s, 1)
+    backends = ("compiled",) if args.no_numpy else BACKENDS
+    single: dict = {}
+    for be in backends:
+        single[f"ours: ParallelEnv, 7 robots, {be}"] = bench_parallel_env(s, be)
+    single["ours: BatchedCore B=1 x 7, compiled"] = bench_core(s, 1, "compiled")
     if not args.no_peers:
         mpe = bench_mpe2(s)
         if mpe is not None:
@@ -85,14 +183,21 @@ def measure(args: argparse.Namespace) -> dict:
         v = bench_vmas(s, 1)
         if v is not None:
             single["VMAS 7 kinematic bicycles, batch 1"] = v
+    batched = []
     for b in (int(x) for x in args.batches.split(",")):
-        res["batched"].append({"B": b, "ours_calls": bench_core(s, b),
-                               "bare_calls": bench_bare_rk4_batch(s, b),
-                               "vmas_calls": None if args.no_peers else bench_vmas(s, b)})
+        row = {"B": b, "bare_compiled": bench_bare_compiled(s, b),
+               "bare_numpy": bench_bare_numpy(s, b),
+               "vmas": None if args.no_peers else bench_vmas(s, b)}
+        for be in backends:
+            row[be] = bench_core(s, b, be)
+        batched.append(row)
+    sizes = []
     for n in (int(x) for x in args.sizes.split(",")):
-        res["sizes"].append({"N": n, "calls": bench_ours(max(s, 0.5), n_robots=n),
-                             "peak_mb": peak_memory_mb(n)})
-    return res
+        row = {"N": n, "peak_mb": peak_memory_mb(n, "compiled")}
+        for be in backends:
+            row[be] = bench_core(max(s, 0.5), 1, be, n_robots=n)
+        sizes.append(row)
+    return {"single": single, "batched": batched, "sizes": sizes}
 
 
 def best_of(rounds: list[dict]) -> dict:
@@ -103,48 +208,110 @@ def best_of(rounds: list[dict]) -> dict:
     for other in rounds[1:]:
         for name, r in other["single"].items():
             res["single"][name] = max(res["single"].get(name, 0.0), r)
-        for row, o in zip(res["batched"], other["batched"], strict=True):
-            for key in ("ours_calls", "bare_calls", "vmas_calls"):
-                if o[key] is not None:
-                    row[key] = max(row[key], o[key])
-        for row, o in zip(res["sizes"], other["sizes"], strict=True):
-            row["calls"] = max(row["calls"], o["calls"])
-            row["peak_mb"] = max(row["peak_mb"], o["peak_mb"])
+        for table in ("batched", "sizes"):
+            for row, o in zip(res[table], other[table], strict=True):
+                for key, val in o.items():
+                    if key in ("B", "N") or val is None:
+                        continue
+                    row[key] = max(row[key], val)
     return res
 
 
+def _fmt(x, spec: str = ",.0f") -> str:
+    return "-" if x is None else format(x, spec)
+
+
+def targets(res: dict) -> list[tuple[str, str, bool | None]]:
+    """Issue 14 item 6's targets: ``(target, measured, met)`` (None: not measured)."""
+    single, out = res["single"], []
+    ours = single["ours: ParallelEnv, 7 robots, compiled"]
+    mpe = single.get("MPE2 simple_spread, 7 agents")
+    out.append(("ParallelEnv, 7 robots: >= 5,000 steps/s", f"{ours:,.0f} steps/s",
+                ours >= 5000))
+    out.append(("ParallelEnv, 7 robots: >= 10x MPE2 simple_spread (7 agents)",
+                "-" if mpe is None else f"{ours / mpe:.1f}x", None if mpe is None
+                else ours / mpe >= 10))
+    big = [r for r in res["batched"] if r["B"] >= 256]
+    if big:
+        rates = ", ".join(f"{7 * r['B'] * r['compiled']:,.0f}" for r in big)
+        Bs = " / ".join(str(r["B"]) for r in big)
+        out.append((f"batched: >= 1,000,000 robot-steps/s at B >= 256 (B = {Bs})", rates,
+                    all(7 * r["B"] * r["compiled"] >= 1e6 for r in big)))
+    rows = res["batched"]
+    if rows and all(r["vmas"] for r in rows):
+        worst = min(rows, key=lambda r: r["compiled"] / r["vmas"])
+        out.append(("batched: >= VMAS at every B",
+                    f"smallest ours / VMAS {worst['compiled'] / worst['vmas']:.2f} "
+                    f"(B = {worst['B']})", worst["compiled"] / worst["vmas"] >= 1.0))
+    if big:  # (at small B the bare loop's call is a few us: any env step is far behind)
+        worst = max(big, key=lambda r: r["bare_compiled"] / r["compiled"])
+        out.append(("batched: within 5x of the compiled bare RK4 (B >= 256)",
+                    f"largest bare / ours {worst['bare_compiled'] / worst['compiled']:.1f}x "
+                    f"(B = {worst['B']})", worst["bare_compiled"] / worst["compiled"] <= 5.0))
+    ms = {r["N"]: 1e3 / r["compiled"] for r in res["sizes"]}
+    for n, limit in ((1000, 2.0), (10000, 20.0)):
+        if n in ms:
+            out.append((f"one environment of {n:,} robots: <= {limit:g} ms per step",
+                        f"{ms[n]:.2f} ms", ms[n] <= limit))
+    if 10000 in ms and 100000 in ms:
+        g = ms[100000] / ms[10000]
+        out.append(("one environment of 100,000 robots: linear (cost x10 for N x10; "
+                    "met if <= x12.5)", f"x{g:.1f}", g <= 12.5))
+    return out
+
+
 def print_tables(res: dict) -> None:
-    print(f"clock: {res['clock']}, best of {res.get('rounds', 1)} round(s)\n")
+    import numba
+
+    print(f"clock: {res.get('clock', 'wall')}, best of {res.get('rounds', 1)} round(s) of "
+          f"{res.get('seconds', '?')} s per case; numba {numba.__version__} with "
+          f"{res.get('threads', '?')} threads (drivers on threads from B x N >= "
+          f"{res.get('parallel_from', '?')} robots); VMAS with 1 torch thread\n")
     single = res["single"]
     print("## One environment, 7 robots\n")
-    print("| what | steps/s | ms/step |")
+    print("| what | steps/s | us/step |")
     print("|---|---:|---:|")
     for name, r in single.items():
-        print(f"| {name} | {r:,.0f} | {1e3 / r:.3f} |")
-    ours7 = single["ours: ParallelEnv, 7 robots (full pipeline)"]
+        print(f"| {name} | {r:,.0f} | {1e6 / r:,.1f} |")
+    ours7 = single["ours: ParallelEnv, 7 robots, compiled"]
     print()
-    for name in ("MPE2 simple_spread, 7 agents", "VMAS 7 kinematic bicycles, batch 1",
-                 "bare RK4 step, 7 cars (dynamics only)"):
-        if name in single:
-            print(f"* ours ParallelEnv N=7 / {name}: {ours7 / single[name]:.2f}")
+    for name, r in single.items():
+        if name != "ours: ParallelEnv, 7 robots, compiled":
+            print(f"* ours (ParallelEnv, compiled) / {name}: {ours7 / r:.2f}")
 
-    print("\n## B environments x 7 robots (env-steps/s = B x batched calls/s)\n")
-    print("| B | ours: calls/s | ours: env-steps/s | ours: robot-steps/s | bare RK4 "
-          "env-steps/s | VMAS env-steps/s | ours / VMAS |")
-    print("|---:|---:|---:|---:|---:|---:|---:|")
-    for row in res["batched"]:
-        b, ours, bare, vm = row["B"], row["ours_calls"], row["bare_calls"], row["vmas_calls"]
-        vm_s = "-" if vm is None else f"{vm * b:,.0f}"
-        ratio = "-" if vm is None else f"{ours / vm:.2f}"
-        print(f"| {b} | {ours:,.1f} | {ours * b:,.0f} | {ours * b * 7:,.0f} | {bare * b:,.0f} "
-              f"| {vm_s} | {ratio} |")
+    print("\n## B environments x 7 robots (robot-steps/s = 7 B x calls/s)\n")
+    print("| B | compiled: robot-steps/s | numpy: robot-steps/s | bare RK4 compiled "
+          "| bare RK4 numpy | VMAS | compiled / VMAS | bare compiled / compiled |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in res["batched"]:
+        k = 7 * r["B"]
+        vm = r["vmas"]
+        num = r.get("numpy")
+        print(f"| {r['B']:,} | {k * r['compiled']:,.0f} | "
+              f"{_fmt(None if num is None else k * num)} | {k * r['bare_compiled']:,.0f} | "
+              f"{k * r['bare_numpy']:,.0f} | {_fmt(None if vm is None else k * vm)} | "
+              f"{_fmt(None if vm is None else r['compiled'] / vm, '.2f')} | "
+              f"{r['bare_compiled'] / r['compiled']:.1f} |")
 
-    print("\n## One environment, N robots (ParallelEnv, full pipeline)\n")
-    print("| N | ms/step | robot-steps/s | peak memory [MB] |")
-    print("|---:|---:|---:|---:|")
-    for row in res["sizes"]:
-        n, r = row["N"], row["calls"]
-        print(f"| {n:,} | {1e3 / r:.2f} | {n * r:,.0f} | {row['peak_mb']:.1f} |")
+    print("\n## One environment, N robots (BatchedCore(1): the array pipeline)\n")
+    print("| N | compiled: ms/step | numpy: ms/step | compiled: robot-steps/s "
+          "| numpy / compiled | peak memory [MB] |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    for r in res["sizes"]:
+        n, c, num = r["N"], r["compiled"], r.get("numpy")
+        print(f"| {n:,} | {1e3 / c:.2f} | {_fmt(None if num is None else 1e3 / num, '.2f')} "
+              f"| {n * c:,.0f} | {_fmt(None if num is None else c / num, '.1f')} "
+              f"| {r['peak_mb']:.1f} |")
+    if res.get("startup"):
+        st = res["startup"]
+        print(f"\nstart-up: first warm-up with an empty numba cache (compiling every driver, "
+              f"imports included) {st['compile']:.1f} s; cached start-up {st['cached']:.1f} s; "
+              f"`import carformation_env` alone {st['import']:.1f} s")
+    print("\n## Issue 14's targets (item 6)\n")
+    print("| target | measured | met? |")
+    print("|---|---|---|")
+    for name, val, met in targets(res):
+        print(f"| {name} | {val} | {'-' if met is None else ('yes' if met else '**no**')} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -155,11 +322,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="repeat every measurement this many times and keep the fastest "
                              "(spreads each case over minutes on a shared machine)")
     parser.add_argument("--batches", default="1,4,16,64,256,1024,4096")
-    parser.add_argument("--sizes", default="7,100,1000,3000,10000")
+    parser.add_argument("--sizes", default="7,100,1000,10000,100000")
     parser.add_argument("--no-peers", action="store_true", help="skip MPE2 and VMAS")
+    parser.add_argument("--no-numpy", action="store_true", help="skip the numpy backend")
+    parser.add_argument("--no-startup", action="store_true",
+                        help="skip the compile and start-up times (about two minutes)")
     parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
                         help="wall time, or this process's CPU time (less disturbed by other "
-                             "jobs on a shared machine; torch runs with one thread)")
+                             "jobs on a shared machine, but blind to numba's other threads)")
     parser.add_argument("--json", default=None, help="write the results to this file")
     parser.add_argument("--plot", default=None, help="draw cost against B and N (PNG)")
     parser.add_argument("--replot", default=None, metavar="JSON",
@@ -171,10 +341,19 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.rounds < 1:
         parser.error(f"--rounds must be at least 1, got {args.rounds}")
+    import numba
+
     import benchmarks.bench_env as bench_env
+    from carformation_env import compiled
+    from carformation_env.envs import pipeline
 
     bench_env.CLOCK = time.process_time if args.clock == "cpu" else time.perf_counter
+    pipeline.warm_up()
     res = best_of([measure(args) for _ in range(args.rounds)])
+    res.update(seconds=args.seconds, clock=args.clock, threads=numba.get_num_threads(),
+               parallel_from=compiled.PARALLEL_FROM)
+    if not args.no_startup:
+        res["startup"] = startup_seconds()
     print_tables(res)
     if args.json:
         with open(args.json, "w") as f:
@@ -194,29 +373,32 @@ def plot(res: dict, path: str) -> None:
     ax1, ax2 = fig.subplots(1, 2)
     rows = res["batched"]
     B = np.array([r["B"] for r in rows])
-    ax1.loglog(B, [1e3 / r["ours_calls"] for r in rows], "o-", label="ours (full env)")
-    ax1.loglog(B, [1e3 / r["bare_calls"] for r in rows], "s--", label="bare RK4 (dynamics)")
-    if all(r["vmas_calls"] for r in rows):
-        ax1.loglog(B, [1e3 / r["vmas_calls"] for r in rows], "^-", label="VMAS bicycles")
+
+    def line(ax, x, rows, key, style, label):
+        if all(r.get(key) for r in rows):
+            ax.loglog(x, [1e3 / r[key] for r in rows], style, label=label)
+
+    line(ax1, B, rows, "compiled", "o-", "ours, compiled (full env)")
+    line(ax1, B, rows, "numpy", "o:", "ours, numpy (full env)")
+    line(ax1, B, rows, "bare_compiled", "s--", "bare RK4, compiled (dynamics)")
+    line(ax1, B, rows, "vmas", "^-", "VMAS bicycles")
+    ax1.loglog(B, 7e3 * B / 1e6, "-", color="grey", lw=0.8, label="1M robot-steps/s")
     ax1.set_xlabel("B environments (7 robots each)")
     ax1.set_ylabel("ms per batched step")
     ax1.set_title("cost against batch size")
     ax1.grid(True, which="both", alpha=0.3)
-    ax1.legend()
+    ax1.legend(fontsize=8)
     sz = res["sizes"]
     N = np.array([r["N"] for r in sz])
-    ms = np.array([1e3 / r["calls"] for r in sz])
-    ax2.loglog(N, ms, "o-", label="ours: ms per step")
+    line(ax2, N, sz, "compiled", "o-", "ours, compiled: ms per step")
+    line(ax2, N, sz, "numpy", "o:", "ours, numpy: ms per step")
+    ms = np.array([1e3 / r["compiled"] for r in sz])
     ax2.loglog(N, ms[-1] * N / N[-1], ":", color="grey", label="linear in N (through the last)")
-    ax2b = ax2.twinx()
-    ax2b.loglog(N, [r["peak_mb"] for r in sz], "s--", color="C3", label="peak memory [MB]")
-    ax2b.set_ylabel("peak memory [MB]")
     ax2.set_xlabel("N robots in one environment")
     ax2.set_ylabel("ms per step")
     ax2.set_title("cost against formation size")
     ax2.grid(True, which="both", alpha=0.3)
-    ax2.legend(loc="upper left")
-    ax2b.legend(loc="lower right")
+    ax2.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
