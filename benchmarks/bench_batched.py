@@ -2,8 +2,9 @@
 
 Usage::
 
-    python -m benchmarks.bench_batched [--seconds 1] [--rounds 1] [--batches 1,4,16,64,256,1024,4096]
-        [--sizes 7,100,1000,10000,100000] [--no-peers] [--no-numpy] [--no-startup]
+    python -m benchmarks.bench_batched [--seconds 1] [--rounds 1]
+        [--batches 1,4,16,64,256,1024,4096] [--sizes 7,100,1000,10000,100000]
+        [--no-peers] [--no-numpy] [--no-startup]
         [--clock wall|cpu] [--json out.json] [--plot out.png]
     python -m benchmarks.bench_batched --replot out.json --plot out.png
 
