@@ -9,10 +9,11 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     (0.25 and 1.0 m^-1), robot and obstacle sensing cut-offs with the forces shifted to zero there
     (erratum 21), a 0.5 m bound on the position error fed to eq (8), slots blended over 12 s
     after a switch, hysteresis and a 3 s dwell; and issue 15's robustness terms
-    (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead), a 3 s
+    (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead) with
+    its forward guard (no reversing while turned away, 1 1/s), a 3 s
     release time on loosening and a prediction of the looser formation's signal, the obstacle
     term's braking part turned sideways (swirl 1) and the path's steady turning rate fed forward
-    (15 s window). With them the paper's claims hold in 118 of 140 placements of
+    (15 s window). With them the paper's claims hold in 120 of 140 placements of
     ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
     Spec section 7's calibration alone (the project's previous default): the same without the
@@ -81,6 +82,14 @@ class ControllerParams:
     """[s], the guard judges the heading deviation predicted this far ahead at the current yaw
     rate, dev + theta_dot T (at the 60 deg steering limit and 0.5 m/s a robot turns at 83 deg/s
     and needs about 1 s to unwind its steering at tau2max = 1 rad/s)."""
+    forward_guard: float = 0.0
+    """[1/s], forward guard (issue 15, deviation 36; part of
+    :func:`carformation_env.control.guards.heading_guard`, needs ``heading_guard``): with the
+    heading guard's fade f, the tangential part of V is raised towards -forward_guard u (u the
+    wheel speed), so a robot turned away from the path's heading brakes at most at this rate
+    and does not reverse. Under eq (10) the heading follows the centre's direction of motion,
+    and moving backwards is its unstable equilibrium: a robot in a crossing was pushed
+    backwards and turned round (457 deg). 0: off (the paper)."""
     path_rate_feedforward: float = 0.0
     """[-], gain on the slot velocity and acceleration of a formation turning with the leader's
     path, omega x r and -omega^2 r, omega the path's turning rate (issue 15; errata 18, 20 drop
@@ -102,6 +111,11 @@ class ControllerParams:
                 self.heading_guard + self.heading_guard_width > 180.0:
             raise ValueError("ControllerParams.heading_guard + heading_guard_width must be <= 180"
                              f" deg, got {self.heading_guard!r} + {self.heading_guard_width!r}")
+        check_nonnegative("ControllerParams", "forward_guard", self.forward_guard)
+        if self.forward_guard > 0 and not math.isfinite(self.heading_guard):
+            raise ValueError("ControllerParams.forward_guard needs a finite heading_guard (it acts "
+                             f"with the guard's fade), got forward_guard={self.forward_guard!r} "
+                             f"with heading_guard={self.heading_guard!r}")
         check_nonnegative("ControllerParams", "path_rate_feedforward", self.path_rate_feedforward)
         check_nonnegative("ControllerParams", "path_rate_window", self.path_rate_window)
         check_nonnegative("ControllerParams", "heading_guard_lookahead",
@@ -311,7 +325,7 @@ PRESETS: dict[str, Preset] = {
     "paper-calibrated": Preset(
         "paper-calibrated",
         controller=ControllerParams(heading_guard=30.0, heading_guard_width=40.0,
-                                    heading_guard_lookahead=1.0,
+                                    heading_guard_lookahead=1.0, forward_guard=1.0,
                                     path_rate_feedforward=1.0, path_rate_window=15.0),
         field=FieldParams(obstacle_swirl=1.0),
         switching=SwitchingParams(release_time=3.0, predict_loosening=True),

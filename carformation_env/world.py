@@ -39,7 +39,8 @@ findings; every deviation is listed in docs/paper-reproduction.md):
   the obstacle term's braking part added sideways (``FieldParams.obstacle_swirl``), the slot
   velocity and acceleration of a formation turning with the leader path's steady rate
   (``ControllerParams.path_rate_feedforward``), and the heading guard on V
-  (``ControllerParams.heading_guard``), judged against the leader path's heading.
+  (``ControllerParams.heading_guard``, with ``forward_guard``), judged against the leader
+  path's heading.
 
 ``step`` is five named phases, each a function of its own (``step_and_command`` runs the same
 ones, then the controller at the new state)::

@@ -60,6 +60,26 @@ def test_the_prototype_calibration_fails_where_the_issue_says():
     assert rows["dy=-0.10 r=0.20 flank=none"]["round_trips"] >= 2
 
 
+def test_forward_guard_stops_the_crossing_robot_spinning(monkeypatch):
+    # 0.3 m/s from the left, crossing at 22 s: the robot field pushed a convoy robot turned
+    # 70 deg off the path backwards; reversing, it turned round (457 deg) without the forward
+    # guard (ControllerParams.forward_guard, docs/model.md deviation 36)
+    import dataclasses
+
+    from carformation_env import presets
+
+    member = [m for m in pf.family("tuned") if m[0] == "v=0.30 from left  t=22.0s"]
+    guarded = pf.evaluate(member)[0]
+    pre = presets.get_preset()
+    off = dataclasses.replace(pre, controller=dataclasses.replace(pre.controller,
+                                                                  forward_guard=0.0))
+    monkeypatch.setitem(presets.PRESETS, pre.name, off)
+    unguarded = pf.evaluate(member)[0]
+    assert unguarded["max_heading_deviation_deg"] > 360.0
+    assert guarded["max_heading_deviation_deg"] < 120.0
+    assert guarded["round_trips"] == 1
+
+
 def test_markdown_and_write_docs(tmp_path):
     rows = [{"label": "x", "kind": "static", "part": "tuned", "dy": 0.1, "radius": 0.3,
              "flank": "none", "claims": {k: k != "drives_forward" for k in pf.SHORT},

@@ -156,6 +156,7 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_GUARD, math.radians(ctl.heading_guard)),
                  (K.P_GUARD_WIDTH, math.radians(ctl.heading_guard_width)),
                  (K.P_GUARD_LOOKAHEAD, ctl.heading_guard_lookahead),
+                 (K.P_FORWARD, ctl.forward_guard),
                  (K.P_PATH_RATE, ctl.path_rate_feedforward),
                  (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
                  (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening)):

@@ -353,14 +353,18 @@ def path_heading_rate(vx, vy, ax, ay):
 
 
 @njit(cache=True, error_model="numpy")
-def heading_guard(ct, st, Vx, Vy, dev, start, width):
-    """V with its body-normal part faded by 1 - clip((|dev| - start)/width, 0, 1) where it
-    turns the robot further from the path's heading (``dev`` [rad], start and width [rad];
-    ``guards.heading_guard``)."""
+def heading_guard(ct, st, Vx, Vy, dev, start, width, u, forward_rate):
+    """V with its body-normal part faded by 1 - f, f = clip((|dev| - start)/width, 0, 1), where
+    it turns the robot further from the path's heading (``dev`` [rad], start and width [rad]),
+    and with forward_rate > 0 its tangential part raised by f towards -forward_rate u (u the
+    wheel speed; ``guards.heading_guard``)."""
     vt = ct * Vx + st * Vy
     vn = -st * Vx + ct * Vy
+    fade = min(max((abs(dev) - start) / width, 0.0), 1.0)
     if vn * dev > 0:
-        vn = vn * (1.0 - min(max((abs(dev) - start) / width, 0.0), 1.0))
+        vn = vn * (1.0 - fade)
+    if forward_rate > 0:
+        vt = vt + fade * (max(vt, -forward_rate * u) - vt)
     return ct * vt - st * vn, st * vt + ct * vn
 
 

@@ -76,7 +76,7 @@ from carformation_env.compiled.equations import (
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
- P_PREDICT, N_PAR) = range(55)
+ P_PREDICT, P_FORWARD, N_PAR) = range(56)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
@@ -546,7 +546,8 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     if math.isfinite(par[P_GUARD]):  # the heading guard (guards.heading_guard)
         dev = wrap_angle(robots_out[b, i, 2] - psi) + par[P_GUARD_LOOKAHEAD] * \
             robots_out[b, i, 4] * rf[b, i, R_TRIG + 3] / par[P_C_WHEELBASE]
-        Vx, Vy = heading_guard(ct, st, Vx, Vy, dev, par[P_GUARD], par[P_GUARD_WIDTH])
+        Vx, Vy = heading_guard(ct, st, Vx, Vy, dev, par[P_GUARD], par[P_GUARD_WIDTH],
+                               robots_out[b, i, 4], par[P_FORWARD])
     rf[b, i, R_V], rf[b, i, R_V + 1] = Vx, Vy
     rf[b, i, R_BASE], rf[b, i, R_BASE + 1] = vehicle_command(
         int(par[P_C_KIND]), rf[b, i, R_TRIG], rf[b, i, R_TRIG + 1], rf[b, i, R_TRIG + 2],

@@ -8,7 +8,8 @@ them (docs/paper-reproduction.md: what each fixes, with numbers).
   turn a robot further away from the leader path's heading is faded out between ``heading_guard``
   and ``heading_guard + heading_guard_width`` degrees off that heading, so a robot does not turn
   back (a car-like robot reaches a slot behind it only by turning round). Continuous in the
-  heading and in V.
+  heading and in V. With ``ControllerParams.forward_guard`` it also keeps a robot so turned
+  from driving backwards (reversing turns a car-like robot round: it spun in a crossing).
 - :func:`path_rate_terms` (``ControllerParams.path_rate_feedforward``): the slot velocity and
   acceleration of a formation turning with the leader's *path* at the rate omega = (v x a)/|v|^2,
   omega x r and -omega^2 r for a slot at world offset r from its predecessor. Errata 18 and 20
@@ -67,14 +68,24 @@ def steady_path_rate(path, t, window: float):
     return np.where(same, np.sign(w0) * mag, 0.0)
 
 
-def heading_guard(V, cos_th, sin_th, deviation, start_deg: float, width_deg: float):
+def heading_guard(V, cos_th, sin_th, deviation, start_deg: float, width_deg: float,
+                  u=None, forward_rate: float = 0.0):
     """V ``(..., N, 2)`` with its outward normal part faded out past ``start_deg``.
 
     ``deviation (..., N)`` [rad] is each robot's heading minus the path's, wrapped. The body-frame
     normal component V_n = -sin(theta) Vx + cos(theta) Vy turns the robot (towards +deviation for
     V_n > 0); where it points away from the path's heading it is scaled by
-    ``1 - clip((|deviation| - start)/width, 0, 1)``. The tangential part is kept. ``start_deg``
-    inf: V unchanged.
+    ``1 - f``, ``f = clip((|deviation| - start)/width, 0, 1)``. ``start_deg`` inf: V unchanged.
+
+    The forward guard (``forward_rate`` [1/s] > 0, ``ControllerParams.forward_guard``): with the
+    same fade f, the tangential part V_t = cos(theta) Vx + sin(theta) Vy is raised towards its
+    floor ``-forward_rate u`` (``u (..., N)`` the wheel speed),
+    V_t + f (max(V_t, -forward_rate u) - V_t): a robot turned away from the path brakes to a
+    stop no faster than exponentially at that rate and does not drive backwards (a reversing one
+    is driven forward). Eq (10) makes the centre point track V; its heading then follows the
+    direction of the centre's velocity, and moving backwards is that heading's unstable
+    equilibrium: robots pushed or pulled backwards turn round and spin (docs/model.md,
+    deviation 36). ``forward_rate`` 0: the tangential part is kept (off).
     """
     V = np.asarray(V, dtype=np.float64)
     if not np.isfinite(start_deg):
@@ -84,6 +95,8 @@ def heading_guard(V, cos_th, sin_th, deviation, start_deg: float, width_deg: flo
     dev = np.asarray(deviation, dtype=np.float64)
     fade = np.clip((np.abs(dev) - np.radians(start_deg)) / np.radians(width_deg), 0.0, 1.0)
     vn = np.where(vn * dev > 0, vn * (1.0 - fade), vn)
+    if forward_rate > 0:  # no reversing while turned away from the path
+        vt = vt + fade * (np.maximum(vt, -forward_rate * np.asarray(u, dtype=np.float64)) - vt)
     return np.stack((cos_th * vt - sin_th * vn, sin_th * vt + cos_th * vn), axis=-1)
 
 

@@ -7,7 +7,8 @@ acceleration), the outer loop is eq (8)::
 
 (erratum 13: k1, k3 velocity gains, k2, k4 position gains), with the position error clipped to the
 norm ``position_error_bound`` (spec section 7), and V's outward turn faded past the heading
-guard (``heading_guard``, issue 15; :mod:`carformation_env.control.guards`). The inner loop
+guard (``heading_guard``, issue 15; :mod:`carformation_env.control.guards`), and there its
+backward push floored (``forward_guard``). The inner loop
 inverts the decoupling matrix E of eq (7) in closed form::
 
     w_t =  cos(theta) (Vx + yd thd) + sin(theta) (Vy - xd thd)
@@ -95,5 +96,5 @@ def tracking_command(
                    np.asarray(acc_d, dtype=np.float64), gains)
     if heading_deviation is not None:
         V = heading_guard(V, tr[0], tr[1], heading_deviation, gains.heading_guard,
-                          gains.heading_guard_width)
+                          gains.heading_guard_width, state[..., 4], gains.forward_guard)
     return linearizing_command(state, V, vehicle, gains.u_min, tr, vel), V

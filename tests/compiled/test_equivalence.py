@@ -200,6 +200,26 @@ def test_euler_substeps_schedule_and_paths():
     assert seen["switched"] == 3
 
 
+def test_forward_guard_on_robots_started_turned_away(monkeypatch):
+    """Followers start up to 69 deg off the path's heading at 0.5 m/s: past the heading
+    guard's 30 deg, where the forward guard (ControllerParams.forward_guard) floors their
+    braking; the same run without it differs, so the lockstep went through the guard."""
+    import dataclasses
+
+    from carformation_env import presets
+
+    sc = _late_paper().replace(perturbation=PerturbationSpec(0.3, 1.2))
+    W, _ = run_lockstep(sc, 120, seeds=(8,))
+    pre = presets.get_preset(sc.preset)
+    off = dataclasses.replace(pre, controller=dataclasses.replace(pre.controller,
+                                                                  forward_guard=0.0))
+    monkeypatch.setitem(presets.PRESETS, sc.preset, off)
+    U = world.reset(sc, np.random.default_rng(8))
+    for _ in range(120):
+        U = world.step(U, world.scripted_command(U, sc)[0], sc)[0]
+    assert np.abs(U.robots - W.robots).max() > 1e-3
+
+
 def test_paper_literal_preset():
     sc = paper_scenario(preset="paper-literal", perturbation=_PERTURBED)
     run_lockstep(sc, 200, seeds=(4,))

@@ -19,9 +19,9 @@ from carformation_env.control.paths import PathSpec, path_eval
 from carformation_env.presets import ControllerParams
 
 
-def _guard(dev_deg, V=(0.0, 1.0), th=0.0, start=30.0, width=40.0):
+def _guard(dev_deg, V=(0.0, 1.0), th=0.0, start=30.0, width=40.0, u=None, rate=0.0):
     return heading_guard(np.array(V), math.cos(th), math.sin(th), math.radians(dev_deg), start,
-                         width)
+                         width, u, rate)
 
 
 def test_heading_guard_fades_only_the_outward_turn():
@@ -35,6 +35,32 @@ def test_heading_guard_fades_only_the_outward_turn():
     # a rotated frame: heading 90 deg, V to its left is -x
     assert np.allclose(_guard(75.0, V=(-1.0, 0.2), th=math.pi / 2), [0.0, 0.2], atol=1e-12)
     assert np.array_equal(_guard(75.0, start=math.inf), [0.0, 1.0])  # off
+
+
+def test_forward_guard_floors_the_backward_push_of_a_robot_turned_away():
+    # heading +x, V brakes at 1 m/s^2 (and pushes left); wheel speed u = 0.5 m/s, rate 1 1/s:
+    # floor -rate u = -0.5 m/s^2
+    back = (-1.0, 0.4)
+    assert np.allclose(_guard(10.0, back, u=0.5, rate=1.0), [-1.0, 0.4])  # below start
+    assert np.allclose(_guard(75.0, back, u=0.5, rate=1.0), [-0.5, 0.0])  # full fade
+    assert np.allclose(_guard(-75.0, back, u=0.5, rate=1.0), [-0.5, 0.4])  # V_n turns back
+    assert np.allclose(_guard(50.0, back, u=0.5, rate=1.0), [-0.75, 0.2])  # half: -1 + (0.5)/2
+    # a reversing robot turned away is driven forward: floor -rate u = +0.2
+    assert np.allclose(_guard(75.0, back, u=-0.2, rate=1.0), [0.2, 0.0])
+    # driving (V_t above the floor) is never touched; rate 0 is off
+    assert np.allclose(_guard(75.0, (0.3, 0.0), u=0.5, rate=1.0), [0.3, 0.0])
+    assert np.allclose(_guard(75.0, back, u=0.5, rate=0.0), [-1.0, 0.0])
+    # a rotated frame: heading 90 deg, braking is -y
+    assert np.allclose(_guard(75.0, (0.0, -1.0), th=math.pi / 2, u=0.5, rate=1.0),
+                       [0.0, -0.5], atol=1e-12)
+    # batched: one row per robot, u per robot
+    out = heading_guard(np.array([back, back]), 1.0, 0.0, np.radians([75.0, 10.0]), 30.0, 40.0,
+                        np.array([0.5, 0.5]), 1.0)
+    assert np.allclose(out, [[-0.5, 0.0], [-1.0, 0.4]])
+    # continuous in the deviation: the floor enters with the fade
+    devs = np.linspace(0.0, 90.0, 9001)
+    vt = np.array([_guard(d, back, u=0.5, rate=1.0)[0] for d in devs])
+    assert np.abs(np.diff(vt)).max() <= 0.5 * (devs[1] - devs[0]) / 40.0 + 1e-12
 
 
 def test_heading_guard_is_continuous_in_the_deviation():
@@ -53,6 +79,10 @@ def test_heading_guard_parameters_are_checked():
         ControllerParams(heading_guard_width=0.0)
     with pytest.raises(ValueError, match="path_rate_feedforward"):
         ControllerParams(path_rate_feedforward=-1.0)
+    with pytest.raises(ValueError, match="forward_guard"):
+        ControllerParams(heading_guard=30.0, forward_guard=-1.0)
+    with pytest.raises(ValueError, match="forward_guard needs a finite heading_guard"):
+        ControllerParams(forward_guard=1.0)  # the guard is off: nothing to fade with
 
 
 def test_swirl_turns_a_head_on_push_sideways_only_when_the_obstacle_is_ahead():
