@@ -28,7 +28,7 @@ from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "pack_step", "run_step",
-           "PARALLEL_FROM", "CHUNK"]
+           "kernel_array", "PARALLEL_FROM", "CHUNK"]
 
 PARALLEL_FROM = 16384
 """Robots in a call (B x N) from which the step runs on numba's threads (below: one thread, no
@@ -160,8 +160,11 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
                  (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening)):
         par[i] = float(v)
+    # Every table a fresh, writable C array: numba compiles one specialization per argument
+    # type, and a read-only array (formations' cached tables are) is another type, so a
+    # read-only table here would compile every driver twice (about a minute each).
     tables = (
-        np.ascontiguousarray(tab.predecessor, dtype=np.int64), offs,
+        np.array(tab.predecessor, dtype=np.int64, order="C"), offs,
         np.asarray(sw.thresholds, dtype=np.float64),
         np.array([t for t, _ in scenario.schedule], dtype=np.float64),
         np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.int64),
@@ -224,6 +227,14 @@ def _check_command(command, shape) -> np.ndarray:
 _NO_NOISE = np.zeros((1, 1, 7))
 
 
+def kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as a writable C-contiguous array of ``dtype`` (a copy only where it is not one):
+    numba compiles a driver once per argument type, and a read-only or strided array is
+    another type (another minute of compile on a cold cache)."""
+    out = np.ascontiguousarray(a, dtype=dtype)
+    return out if out.flags.writeable else out.copy()
+
+
 def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
                      control_info: world.ControlInfo | None = None, rng=None
                      ) -> tuple[world.WorldState, world.StepInfo, np.ndarray, world.ControlInfo]:
@@ -274,7 +285,7 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
                         f"{type(prep).__name__}")
     batched = _check_state(state, prep)
     K = kernel
-    robots = np.ascontiguousarray(state.robots, dtype=np.float64)
+    robots = kernel_array(state.robots)
     if not batched:
         robots = robots[None]
     B, n = robots.shape[:2]

@@ -538,7 +538,7 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
     W = state.world
     batched, _, args = core.pack_step(W, state.base, prep, state.ctl, rng)
     B, n = args[kernel.ROBOTS_ARG].shape[:2]
-    a = np.ascontiguousarray(actions, dtype=np.float64)
+    a = core.kernel_array(actions)
     if not batched:
         a = a[None]
     pin = np.empty((B, n, N_PIN))
@@ -546,8 +546,7 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
     pin[..., PIN_PRE_SAT] = 0.0 if state.pre_sat is None else state.pre_sat
     pin[..., PIN_APPLIED:PIN_APPLIED + 2] = W.applied
     if cp.history:
-        hist_in = np.ascontiguousarray(state.history, dtype=np.float64).reshape(
-            (B, n, cp.history, 4))
+        hist_in = core.kernel_array(np.reshape(state.history, (B, n, cp.history, 4)))
         hist_out = np.empty_like(hist_in)
     else:
         hist_in = hist_out = _NO_HISTORY

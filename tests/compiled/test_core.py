@@ -66,3 +66,44 @@ def test_without_control_info_the_signal_is_computed(paper):
     b = compiled.step_and_command(W, base, prep, ctl)
     assert a[0].switch_signal == pytest.approx(b[0].switch_signal, rel=1e-12)
     np.testing.assert_array_equal(a[2], b[2])
+
+
+def _types(fn) -> set:
+    return {tuple(str(t) for t in sig) for sig in fn.signatures}
+
+
+def test_one_machine_code_per_driver_however_the_env_was_made():
+    """numba compiles a driver once per argument type (about a minute each, cold): an env made
+    fresh, a pickled copy, a batch and the world API with a read-only state must all reach
+    the same specialization (the formations' cached tables are read-only; a pickled copy's
+    are not)."""
+    import pickle
+
+    import carformation_env
+    from carformation_env.compiled import kernel, pipeline
+    from carformation_env.envs.vector import BatchedCore
+
+    env = carformation_env.parallel_env(max_episode_steps=50)
+    env.reset(seed=0)
+    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
+    env.step(zeros)
+    copy = pickle.loads(pickle.dumps(env))
+    copy.step(zeros)
+    core = BatchedCore(2, max_episode_steps=50)
+    core.reset([0, 1])
+    core.step(np.zeros((2, core.n_agents, 2)))
+    before = _types(pipeline.pipeline_serial)
+    fresh = carformation_env.parallel_env(max_episode_steps=50)
+    fresh.reset(seed=1)
+    fresh.step(zeros)
+    assert _types(pipeline.pipeline_serial) == before
+
+    sc = paper_scenario()
+    W = world.reset(sc, np.random.default_rng(0))
+    base, ctl = world.scripted_command(W, sc)
+    compiled.step_and_command(W, base, compiled.prepare(sc), ctl)
+    seen = _types(kernel.step_serial)
+    W = W._replace(robots=W.robots.copy())
+    W.robots.setflags(write=False)
+    compiled.step_and_command(W, base, pickle.loads(pickle.dumps(compiled.prepare(sc))), ctl)
+    assert _types(kernel.step_serial) == seen
