@@ -95,7 +95,7 @@ def _kernel_us(seconds: float) -> tuple[float, float]:
     obs = np.empty((1, n, int(pl.lay[cp.L_SIZE])), dtype=np.float32)
     nclip = np.empty((1, n), dtype=np.int64)
     full = (pl.q, pl.lay, pl.low, pl.high, idx, a[None], pin, cp._NO_HISTORY, cp._NO_HISTORY,
-            pf, pb, obs, nclip, *args)
+            pf, pb, obs, nclip, cp.selection_scratch(pl.lay, 1, n), *args)
     assert args[kernel.ROBOTS_ARG].shape[0] == 1
     alone = 1e6 / call_rate(lambda: cp.pipeline_serial(*full), seconds)
     return whole, alone
@@ -117,10 +117,10 @@ def _big_core_ms(backend: str, n: int, seconds: float) -> float:
     return 1e3 / call_rate(lambda: core.step(a), seconds, warmup=1)
 
 
-def _driver(cells: int) -> str:
+def _driver(B: int, n: int) -> str:
     from carformation_env import compiled
 
-    return "serial" if cells < compiled.PARALLEL_FROM else "threads"
+    return compiled.core.driver(B, n)
 
 
 def _subprocess_seconds(code: str, cache: str) -> float:
@@ -160,7 +160,7 @@ def main(argv=None) -> None:
                  alone))
     for b in (int(x) for x in args.batches.split(",")):
         num, com = 7 * b * _core_rate("numpy", b, s), 7 * b * _core_rate("compiled", b, s)
-        drv = _driver(7 * b)
+        drv = _driver(b, 7)
         rows.append((f"BatchedCore B={b} x 7, full pipeline ({drv})", "robot-steps/s", num,
                      com))
         Wb = batched.reset(sc, [np.random.default_rng(i) for i in range(b)])
@@ -173,12 +173,13 @@ def main(argv=None) -> None:
         Wn = world.reset(big, np.random.default_rng(0))
         num = 1e3 / _world_call("numpy", big, Wn, s, once=n > 10**4)
         com = 1e3 / _world_call("compiled", big, Wn, s)
-        rows.append((f"world step, one env of N={n} ({_driver(n)})", "ms per step", num, com))
+        rows.append((f"world step, one env of N={n} ({_driver(1, n)})", "ms per step", num, com))
         num, com = _big_core_ms("numpy", n, s), _big_core_ms("compiled", n, s)
-        rows.append((f"full pipeline, one env of N={n} ({_driver(n)})", "ms per step", num,
+        rows.append((f"full pipeline, one env of N={n} ({_driver(1, n)})", "ms per step", num,
                      com))
     print(f"numba {numba.__version__}, {threads} threads (the threaded drivers from "
-          f"B x N >= {compiled.PARALLEL_FROM}); fastest windows of {s} s\n")
+          f"B x N >= {compiled.BATCH_PARALLEL_FROM}, one env from N >= "
+          f"{compiled.PARALLEL_FROM}); fastest windows of {s} s\n")
     print("| case | unit | numpy | compiled | compiled / numpy speed |")
     print("|---|---|---:|---:|---:|")
     for name, unit, num, com in rows:

@@ -34,7 +34,8 @@ orders, libm instead of numpy's vector sin/cos; ``tests/compiled``).
 
 **Warm-up.** The first call in a fresh environment compiles the kernels (one to two minutes
 per driver on the development machine: the serial one for small calls, the threaded ones for
-B x N >= ``PARALLEL_FROM``).
+batches of B x N >= ``BATCH_PARALLEL_FROM`` robots and one environment of N >= ``PARALLEL_FROM``;
+``core.driver`` chooses).
 The machine code is cached on disk (``cache=True``, in ``__pycache__`` next to the sources or
 in ``NUMBA_CACHE_DIR``), so later processes load it in about a second. Call :func:`warm_up` to
 pay that cost up front. ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (slow; for
@@ -45,6 +46,7 @@ from __future__ import annotations
 
 from carformation_env.compiled import pipeline
 from carformation_env.compiled.core import (
+    BATCH_PARALLEL_FROM,
     CHUNK,
     PARALLEL_FROM,
     CompiledScenario,
@@ -53,6 +55,7 @@ from carformation_env.compiled.core import (
 )
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALLEL_FROM",
+           "BATCH_PARALLEL_FROM",
            "CHUNK", "BACKENDS", "DEFAULT_BACKEND", "check_backend", "prepare_backend",
            "step_world", "pipeline"]
 
@@ -104,11 +107,11 @@ def warm_up(parallel: bool = True) -> None:
     st = world.reset(sc, np.random.default_rng(0))
     step_and_command(st, np.zeros((3, 2)), prep)
     if parallel:
-        threshold = core.PARALLEL_FROM
-        core.PARALLEL_FROM = 1  # every call on threads
+        thresholds = core.PARALLEL_FROM, core.BATCH_PARALLEL_FROM
+        core.PARALLEL_FROM = core.BATCH_PARALLEL_FROM = 1  # every call on threads
         try:
             step_and_command(st, np.zeros((3, 2)), prep)
             bs = batched.reset(sc, [np.random.default_rng(i) for i in range(2)])
             step_and_command(bs, np.zeros((2, 3, 2)), prep)
         finally:
-            core.PARALLEL_FROM = threshold
+            core.PARALLEL_FROM, core.BATCH_PARALLEL_FROM = thresholds

@@ -28,12 +28,17 @@ from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "pack_step", "run_step",
-           "kernel_array", "PARALLEL_FROM", "CHUNK"]
+           "kernel_array", "PARALLEL_FROM", "BATCH_PARALLEL_FROM", "CHUNK", "driver"]
 
 PARALLEL_FROM = 16384
-"""Robots in a call (B x N) from which the step runs on numba's threads (below: one thread, no
-thread start-up). On the shared 2-core development machine the threads only paid off for the
-largest calls (benchmarks/bench_compiled.py); ``numba.set_num_threads`` sets how many."""
+"""Robots of one environment (B = 1) from which its step runs on numba's threads over robot
+chunks (below: one thread). On the shared 2-core development machine the chunks paid off at
+N = 10,000 (1.45x) but not at N = 1,000; ``numba.set_num_threads`` sets how many threads."""
+BATCH_PARALLEL_FROM = 112
+"""Robots of a batch (B x N, B > 1) from which its environments run on numba's threads
+(``prange`` over environments; below: one thread). Measured on the 2-core development machine
+(the fastest of many interleaved windows, pipeline drivers alone, 7 robots): two threads ran
+1.9x-2.3x the serial rate from B = 16 (112 robots) to B = 4,096."""
 CHUNK = 256
 """Robots per parallel work item in one large environment."""
 
@@ -267,13 +272,22 @@ STEP_OUTPUTS = slice(-7, -2)
 env_out."""
 
 
+def driver(B: int, n: int) -> str:
+    """The driver of a call of B environments x n robots: ``"serial"``, ``"batch"`` (threads
+    over environments, from :data:`BATCH_PARALLEL_FROM` robots) or ``"chunks"`` (one
+    environment on threads over robot chunks, from :data:`PARALLEL_FROM` robots)."""
+    if B > 1:
+        return "batch" if B * n >= BATCH_PARALLEL_FROM else "serial"
+    return "chunks" if n >= PARALLEL_FROM else "serial"
+
+
 def run_step(args: tuple) -> None:
-    """The world step's driver for ``args`` (:func:`pack_step`): serial below
-    :data:`PARALLEL_FROM` robots, else on threads (over robot chunks for one environment)."""
+    """The world step's driver for ``args`` (:func:`pack_step`), by :func:`driver`."""
     B, n = args[kernel.ROBOTS_ARG].shape[:2]
-    if B * n < PARALLEL_FROM:
+    how = driver(B, n)
+    if how == "serial":
         kernel.step_serial(*args)
-    elif B == 1:
+    elif how == "chunks":
         kernel.step_env_parallel(*args, CHUNK)
     else:
         kernel.step_batch_parallel(*args)

@@ -70,7 +70,6 @@ from carformation_env.compiled.kernel import (
     R_VD,
     R_VEL,
     cell_of,
-    cell_run,
     surface_at,
 )
 
@@ -163,7 +162,7 @@ def prepare_pipeline(prep: core.CompiledScenario, *, action_code: int, residual:
 
 
 # ----------------------------------------------------------------------------- part 1
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf,
                         b, i):
     """Robot i of environment b before the world step: its command (``rin``'s command
@@ -246,92 +245,125 @@ def robot_entry(robots_out, b, i, j, sensing_range):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def after(key, idx, prev_key, prev_idx):
-    """(key, idx) comes after (prev_key, prev_idx) in the stable order (by key, then index)."""
-    return key > prev_key or (key == prev_key and idx > prev_idx)
+def before(key, idx, other_key, other_idx):
+    """(key, idx) comes before (other_key, other_idx) in the stable order (by key, then
+    index)."""
+    return key < other_key or (key == other_key and idx < other_idx)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx, vy, ct, st):
+def insert_nearest(sel, b, i, kk, count, key, idx):
+    """Insert candidate ``idx`` of sort key ``key`` into robot i's list of the ``kk`` nearest
+    so far (``sel[b, i, :kk]`` the keys in the stable order, ``sel[b, i, kk:2 kk]`` the
+    indices), of which ``count`` are filled; returns the new count. One pass over the
+    candidates selects the kk nearest (a candidate is visited once, whatever the order)."""
+    if count == kk and not before(key, idx, sel[b, i, kk - 1], sel[b, i, 2 * kk - 1]):
+        return count
+    pos = count if count < kk else kk - 1
+    while pos > 0 and before(key, idx, sel[b, i, pos - 1], sel[b, i, kk + pos - 1]):
+        sel[b, i, pos] = sel[b, i, pos - 1]
+        sel[b, i, kk + pos] = sel[b, i, kk + pos - 1]
+        pos -= 1
+    sel[b, i, pos] = key
+    sel[b, i, kk + pos] = idx
+    return count + 1 if count < kk else kk
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_obstacles(q, lay, low, high, obs_in, obs_out, sel, obs, b, i, px, py, vx, vy, ct,
+                      st):
     """The K nearest obstacles by clearance (within range; ties by index), zero-padded: the
     nearest boundary point and the velocity relative to the robot's, in its body frame, the
     clearance and the mask (``envs/observations.py``)."""
     d0, kk = lay[L_OBSTACLES], lay[L_K_OBSTACLES]
     rng = q[Q_OBSTACLE_RANGE]
-    m = obs_out.shape[1]
-    prev_key, prev_k = -math.inf, -1
+    count = 0
+    for k in range(obs_out.shape[1]):
+        key, _, _, _ = obstacle_entry(obs_in, obs_out, b, k, px, py, rng)
+        if key < math.inf:
+            count = insert_nearest(sel, b, i, kk, count, key, k)
     n_clip = 0
     for r in range(kk):
-        best_key, best_k = math.inf, -1
-        for k in range(m):
-            key, _, _, _ = obstacle_entry(obs_in, obs_out, b, k, px, py, rng)
-            if after(key, k, prev_key, prev_k) and (best_k < 0 or key < best_key):
-                best_key, best_k = key, k
         d = d0 + 6 * r
-        if best_k < 0 or best_key == math.inf:
+        if r >= count:
             for c in range(6):
                 obs[b, i, d + c] = float32(0.0)
-            prev_key, prev_k = math.inf, m  # the rest are padding too
             continue
-        prev_key, prev_k = best_key, best_k
-        _, clear, dx, dy = obstacle_entry(obs_in, obs_out, b, best_k, px, py, rng)
+        k = int(sel[b, i, kk + r])
+        _, clear, dx, dy = obstacle_entry(obs_in, obs_out, b, k, px, py, rng)
         n_clip += put_rotated(obs, low, high, b, i, d, dx, dy, ct, st)
-        n_clip += put_rotated(obs, low, high, b, i, d + 2, obs_out[b, best_k, 2] - vx,
-                              obs_out[b, best_k, 3] - vy, ct, st)
+        n_clip += put_rotated(obs, low, high, b, i, d + 2, obs_out[b, k, 2] - vx,
+                              obs_out[b, k, 3] - vy, ct, st)
         n_clip += put(obs, low, high, b, i, d + 4, clear)
         n_clip += put(obs, low, high, b, i, d + 5, 1.0)
     return n_clip
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def nearest_robot_after(q, par, robots_out, env_out, keys, order, b, i, prev_key, prev_j):
-    """The robot after (prev_key, prev_j) in robot i's order (distance, index) within range:
-    ``(key, j)``, j = -1 for none. All robots of a small formation; the cells within range
-    of the kernel's cell lists for a large one."""
-    n = robots_out.shape[1]
-    rng = q[Q_ROBOT_RANGE]
-    best_key, best_j = math.inf, -1
-    rings = int(q[Q_RINGS])
-    if par[P_SPARSE] == 0 or rings < 0:
-        for j in range(n):
-            key, _, _ = robot_entry(robots_out, b, i, j, rng)
-            if key < math.inf and after(key, j, prev_key, prev_j) and \
-                    (best_j < 0 or key < best_key or (key == best_key and j < best_j)):
-                best_key, best_j = key, j
-        return best_key, best_j
-    rows = int(env_out[b, E_GRID + 2])
-    cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
-    for ox in range(-rings, rings + 1):
-        for oy in range(-rings, rings + 1):
-            if not 0 <= cy + oy < rows:
-                continue
-            lo, hi = cell_run(keys, b, (cx + ox) * rows + cy + oy)
-            for r in range(lo, hi):
-                j = order[b, r]
-                key, _, _ = robot_entry(robots_out, b, i, j, rng)
-                if key < math.inf and after(key, j, prev_key, prev_j) and \
-                        (best_j < 0 or key < best_key or (key == best_key and j < best_j)):
-                    best_key, best_j = key, j
-    return best_key, best_j
+def key_run(keys, b, k0, k1):
+    """``[lo, hi)``: the positions of the cell keys in ``[k0, k1]`` among environment b's
+    sorted robots (one run of consecutive cells of a grid column)."""
+    lo, hi = 0, keys.shape[1]
+    while lo < hi:  # first key >= k0
+        mid = (lo + hi) // 2
+        if keys[b, mid] < k0:
+            lo = mid + 1
+        else:
+            hi = mid
+    end, hi = lo, keys.shape[1]
+    while end < hi:  # first key > k1
+        mid = (end + hi) // 2
+        if keys[b, mid] <= k1:
+            end = mid + 1
+        else:
+            hi = mid
+    return lo, end
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, obs, b, i,
+def nearest_robots(q, par, robots_out, env_out, keys, order, sel, b, i, kk):
+    """Robot i's kk nearest robots within range (by distance, then index) into ``sel``
+    (:func:`insert_nearest`); returns how many. All robots of a small formation; for a large
+    one the robots of the cells within range, from the kernel's cell lists (a column's cells
+    are one run of keys)."""
+    n = robots_out.shape[1]
+    rng = q[Q_ROBOT_RANGE]
+    rings = int(q[Q_RINGS])
+    count = 0
+    if par[P_SPARSE] == 0 or rings < 0:
+        for j in range(n):
+            key, _, _ = robot_entry(robots_out, b, i, j, rng)
+            if key < math.inf:
+                count = insert_nearest(sel, b, i, kk, count, key, j)
+        return count
+    rows = int(env_out[b, E_GRID + 2])
+    cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+    y0, y1 = max(cy - rings, 0), min(cy + rings, rows - 1)
+    for ox in range(-rings, rings + 1):
+        col = (cx + ox) * rows
+        lo, hi = key_run(keys, b, col + y0, col + y1)
+        for r in range(lo, hi):
+            j = order[b, r]
+            key, _, _ = robot_entry(robots_out, b, i, j, rng)
+            if key < math.inf:
+                count = insert_nearest(sel, b, i, kk, count, key, j)
+    return count
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, sel, obs, b, i,
                    vx, vy, ct, st):
     """The K nearest robots within range (ties by index), zero-padded."""
     d0, kk = lay[L_ROBOTS], lay[L_K_ROBOTS]
-    prev_key, prev_j = -math.inf, -1
+    count = nearest_robots(q, par, robots_out, env_out, keys, order, sel, b, i, kk)
     n_clip = 0
     for r in range(kk):
         d = d0 + 6 * r
-        key, j = (math.inf, -1) if prev_j == -2 else nearest_robot_after(
-            q, par, robots_out, env_out, keys, order, b, i, prev_key, prev_j)
-        if j < 0:
+        if r >= count:
             for c in range(6):
                 obs[b, i, d + c] = float32(0.0)
-            prev_j = -2  # no more robots in range
             continue
-        prev_key, prev_j = key, j
+        j = int(sel[b, i, kk + r])
         _, dx, dy = robot_entry(robots_out, b, i, j, q[Q_ROBOT_RANGE])
         n_clip += put_rotated(obs, low, high, b, i, d, dx, dy, ct, st)
         n_clip += put_rotated(obs, low, high, b, i, d + 2, rf[b, j, R_VEL] - vx,
@@ -378,7 +410,7 @@ def rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out, env_out, keys,
-                order, pf, hist_out, obs, b, i):
+                order, pf, hist_out, sel, obs, b, i):
     """Robot i's observation row (``envs/observations.py``); returns the clipped entries."""
     lim1, lim2 = par[P_LIM1], par[P_LIM2]
     px, py, th = robots_out[b, i, 0], robots_out[b, i, 1], robots_out[b, i, 2]
@@ -408,11 +440,11 @@ def observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out, e
     n += put_rotated(obs, low, high, b, i, lay[L_SLOT_VEL], rf[b, i, R_VD] - vx,
                      rf[b, i, R_VD + 1] - vy, ct, st)
     if lay[L_K_OBSTACLES] > 0:
-        n += observe_obstacles(q, lay, low, high, obs_in, obs_out, obs, b, i, px, py, vx, vy,
-                               ct, st)
+        n += observe_obstacles(q, lay, low, high, obs_in, obs_out, sel, obs, b, i, px, py, vx,
+                               vy, ct, st)
     if lay[L_K_ROBOTS] > 0:
-        n += observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, obs,
-                            b, i, vx, vy, ct, st)
+        n += observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, sel,
+                            obs, b, i, vx, vy, ct, st)
     for m in range(int(par[P_N_MODES])):
         obs[b, i, lay[L_MODE] + m] = float32(1.0 if m == mode else 0.0)
     if lay[L_BASE] >= 0:
@@ -433,35 +465,45 @@ def observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out, e
 
 # ----------------------------------------------------------------------------- drivers
 @njit(cache=True, error_model="numpy")
+def before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, b, lo,
+                hi):
+    """Part 1 for robots lo, ..., hi - 1 of environment b."""
+    for i in range(lo, hi):
+        actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb,
+                            pf, b, i)
+
+
+@njit(cache=True, error_model="numpy")
 def after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
-               keys, order, pin, pf, pb, hist_out, obs, nclip, b, i):
-    """Part 3 for robot i of environment b. (This and :func:`actions_and_history` are called,
-    not inlined: compiled once for the three drivers, which keeps the threaded drivers' compile
-    time down.)"""
-    rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i)
-    nclip[b, i] = observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out,
-                              env_out, keys, order, pf, hist_out, obs, b, i)
+               keys, order, pin, pf, pb, hist_out, sel, obs, nclip, b, lo, hi):
+    """Part 3 for robots lo, ..., hi - 1 of environment b. (This and :func:`before_step` are
+    called, not inlined, once per environment or robot chunk: compiled once for the three
+    drivers, which keeps their compile time down; a call per robot would cost more than the
+    reward terms.)"""
+    for i in range(lo, hi):
+        rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i)
+        nclip[b, i] = observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out,
+                                  env_out, keys, order, pf, hist_out, sel, obs, b, i)
 
 
 @njit(cache=True, error_model="numpy")
 def pipeline_env(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb, obs,
-                 nclip, par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
-                 path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
+                 nclip, sel, par, pred, offs, thresholds, sched_t, sched_mode, path_par,
+                 path_seg, path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
                  robots_out, rf, rb, obs_out, env_out, keys, order, b):
-    """Every part of environment b, robot by robot."""
+    """Every part of environment b, robot by robot. Everything it writes is row b of its
+    outputs (and of the scratch ``sel``, ``keys``, ``order``), so environments may run on
+    several threads at once."""
     n = robots.shape[1]
-    for i in range(n):
-        actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb,
-                            pf, b, i)
+    before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, b, 0, n)
     kernel.env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
                     path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
                     robots_out, rf, rb, obs_out, env_out, keys, order, b)
-    for i in range(n):
-        after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
-                   keys, order, pin, pf, pb, hist_out, obs, nclip, b, i)
+    after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out, keys,
+               order, pin, pf, pb, hist_out, sel, obs, nclip, b, 0, n)
 
 
-ROBOTS_ARG = 24
+ROBOTS_ARG = 25
 """Position of ``robots`` among the drivers' arguments (those of :func:`pipeline_env`)."""
 
 
@@ -474,17 +516,16 @@ def pipeline_serial(*args):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def pipeline_batch_parallel(*args):
-    """Environments in parallel (``prange``). NOT USED: on a noisy batch of 8 it gave another
-    scripted command (``ControlInfo.V``, ``command``) than :func:`pipeline_serial` from the
-    same state (the world step's own ``kernel.step_batch_parallel`` agrees with its serial
-    driver); until that is found, :func:`env_step` runs batches serially."""
+    """Environments in parallel (``prange``): the same machine code of :func:`pipeline_env`
+    per environment as :func:`pipeline_serial`'s, on rows no other environment touches, so
+    the two give the same bits (``tests/envs/test_pipeline.py``)."""
     for b in prange(args[ROBOTS_ARG].shape[0]):
         pipeline_env(*args, b)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb,
-                          obs, nclip, par, pred, offs, thresholds, sched_t, sched_mode,
+                          obs, nclip, sel, par, pred, offs, thresholds, sched_t, sched_mode,
                           path_par, path_seg, path_nseg, obs_row, rigid, robots, rin, noise,
                           noisy, obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys,
                           order, chunk):
@@ -493,17 +534,16 @@ def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, his
     n = robots.shape[1]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
-        for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            actions_and_history(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out,
-                                pb, pf, 0, i)
+        before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, 0,
+                    c * chunk, min(n, (c + 1) * chunk))
     kernel.step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par,
                              path_seg, path_nseg, obs_row, rigid, robots, rin, noise, noisy,
                              obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys, order,
                              chunk)
     for c in prange(n_chunks):
-        for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out,
-                       env_out, keys, order, pin, pf, pb, hist_out, obs, nclip, 0, i)
+        after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
+                   keys, order, pin, pf, pb, hist_out, sel, obs, nclip, 0, c * chunk,
+                   min(n, (c + 1) * chunk))
 
 
 # ----------------------------------------------------------------------------- Python entry
@@ -517,6 +557,27 @@ def action_index(n: int, rows) -> np.ndarray:
     r = np.arange(n)[rows]
     idx[r] = np.arange(r.size)
     return idx
+
+
+def selection_scratch(lay: np.ndarray, B: int, n: int) -> np.ndarray:
+    """``(B, N, 2 K)`` float64, each robot's list of its K nearest obstacles or robots while
+    the observation selects them (``insert_nearest``; K the larger of the two counts)."""
+    k = max(int(lay[L_K_OBSTACLES]), int(lay[L_K_ROBOTS]), 1)
+    return np.empty((B, n, 2 * k))
+
+
+def run_pipeline(full: tuple) -> None:
+    """The pipeline's driver for ``full`` (:func:`pipeline_env`'s arguments but b), by
+    ``core.driver``: one thread, threads over environments for a batch, or threads over robot
+    chunks for one large environment."""
+    B, n = full[ROBOTS_ARG].shape[:2]
+    how = core.driver(B, n)
+    if how == "serial":
+        pipeline_serial(*full)
+    elif how == "chunks":
+        pipeline_env_parallel(*full, core.CHUNK)
+    else:
+        pipeline_batch_parallel(*full)
 
 
 def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
@@ -556,11 +617,8 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
     obs = np.empty((B, n, int(cp.lay[L_SIZE])), dtype=np.float32)
     nclip = np.empty((B, n), dtype=np.int64)
     full = (cp.q, cp.lay, cp.low, cp.high, act_idx, a, pin, hist_in, hist_out, pf, pb, obs,
-            nclip, *args)
-    if B == 1 and n >= core.PARALLEL_FROM:
-        pipeline_env_parallel(*full, core.CHUNK)
-    else:  # a batch on one thread: see ``pipeline_batch_parallel``
-        pipeline_serial(*full)
+            nclip, selection_scratch(cp.lay, B, n), *args)
+    run_pipeline(full)
     rin = args[kernel.ROBOTS_ARG + 1]
     cmd = rin[..., I_COMMAND:I_COMMAND + 2] if batched else rin[0, :, I_COMMAND:I_COMMAND + 2]
     W2, sinfo, base, ctl = core._results(W, cmd, prep, *args[core.STEP_OUTPUTS], batched)

@@ -246,7 +246,7 @@ def numpy_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
 def warm_up(parallel: bool = True) -> None:
     """Compile (or load from the cache) the compiled env step's kernels: ``compiled.warm_up``'s
     world-step drivers, then one env step of a small config with the serial driver and, if
-    ``parallel``, with both threaded ones (``compiled.core.PARALLEL_FROM`` lowered for the
+    ``parallel``, with both threaded ones (``compiled.core``'s thresholds lowered for the
     call)."""
     from carformation_env import batched
     from carformation_env.envs.spec import make_spec
@@ -254,10 +254,11 @@ def warm_up(parallel: bool = True) -> None:
     compiled.warm_up(parallel)
     spec = make_spec(n_robots=3, backend="compiled")
     sc = spec.scenario
-    threshold = compiled.core.PARALLEL_FROM
+    thresholds = compiled.core.PARALLEL_FROM, compiled.core.BATCH_PARALLEL_FROM
     try:
-        for lowered, B in ((False, None), (True, None), (False, 2))[:3 if parallel else 1]:
-            compiled.core.PARALLEL_FROM = 1 if lowered else threshold
+        for lowered, B in ((False, None), (True, None), (True, 2))[:3 if parallel else 1]:
+            compiled.core.PARALLEL_FROM = 1 if lowered else thresholds[0]
+            compiled.core.BATCH_PARALLEL_FROM = 1 if lowered else thresholds[1]
             rngs = [np.random.default_rng(b) for b in range(B or 1)]
             W = world.reset(sc, rngs[0]) if B is None else batched.reset(sc, rngs)
             rng = rngs[0] if B is None else rngs
@@ -265,4 +266,4 @@ def warm_up(parallel: bool = True) -> None:
             step(spec, state, np.zeros(((B,) if B else ()) + (spec.n_agents, 2)), spec.rows,
                  rng)
     finally:
-        compiled.core.PARALLEL_FROM = threshold
+        compiled.core.PARALLEL_FROM, compiled.core.BATCH_PARALLEL_FROM = thresholds

@@ -283,7 +283,7 @@ def test_batch_of_8_with_partial_resets():
 
 
 def test_batch_noisy_on_threads(monkeypatch):
-    monkeypatch.setattr(compiled.core, "PARALLEL_FROM", 1)  # prange over environments
+    monkeypatch.setattr(compiled.core, "BATCH_PARALLEL_FROM", 1)  # prange over environments
     sc = _late_paper().replace(sensor_noise=SensorNoiseSpec(0.02, 0.02, 0.0175, 0.05),
                                perturbation=_PERTURBED)
     run_lockstep(sc, 60, seeds=tuple(range(16)))

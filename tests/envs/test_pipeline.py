@@ -182,6 +182,43 @@ def test_batch_of_8_with_partial_resets():
         15: [1, 6], 30: [0, 2, 3], 45: [7]}, **_NOISE, **_PERTURBED, **_LATE)
 
 
+def test_batch_on_threads_is_bit_identical_to_serial(monkeypatch):
+    """The same backend, two drivers: ``pipeline_batch_parallel`` (``prange`` over environments)
+    runs the same machine code of ``pipeline_env`` per environment as ``pipeline_serial``, and
+    each environment writes only its own rows (its scratch too), so a noisy batch with partial
+    resets gives the same bits on threads as on one thread (asserted exactly, not to a
+    tolerance)."""
+    spec = make_spec(backend="compiled", **_NOISE, **_PERTURBED, **_LATE)
+    calls = []
+    threaded = compiled.pipeline.pipeline_batch_parallel
+
+    def spy(*args):
+        calls.append(args[compiled.pipeline.ROBOTS_ARG].shape[0])
+        return threaded(*args)
+
+    monkeypatch.setattr(compiled.pipeline, "pipeline_batch_parallel", spy)
+
+    def run(threads: bool) -> list:
+        monkeypatch.setattr(compiled.core, "BATCH_PARALLEL_FROM", 1 if threads else 10 ** 9)
+        rngs = [np.random.default_rng(s) for s in range(20, 28)]
+        state, obs, _ = pipeline.reset(spec, batched.reset(spec.scenario, rngs), rngs)
+        act = _uniform(0.4, 5)
+        out = [obs]
+        for k in range(40):
+            if k == 20:
+                sub = batched.reset_envs(state.world, spec.scenario, rngs, np.array([2, 5]))
+                state, obs, _ = pipeline.reset(spec, sub, rngs)
+                out.append(obs)
+            state, o = pipeline.step(spec, state, act(k, (8, spec.n_agents, 2)), spec.rows,
+                                     rngs)
+            out += [o.obs, o.reward, o.n_clipped, state.world.robots, state.ctl.V, state.base]
+        return out
+
+    one, two = run(False), run(True)
+    assert calls == [8] * 40  # the threaded driver ran every step of the second run
+    assert all(np.array_equal(x, y) for x, y in zip(one, two, strict=True))
+
+
 def test_compiled_pipeline_same_seed_is_bit_identical_and_zero_residual_is_scripted():
     spec = make_spec(backend="compiled", **_NOISE, **_LATE)
 
