@@ -130,7 +130,8 @@ def family(part: str = "all", preset: str = DEFAULT_PRESET, duration: float = 70
 
 def evaluate(members, backend: str = DEFAULT_BACKEND) -> list[dict[str, Any]]:
     """One row per member: its params, the claims and the main measurements. Every run is
-    judged against the same scenario without obstacles (run once per distinct scenario)."""
+    judged against the same scenario without obstacles (run once per distinct scenario), with
+    ``params["passages"]`` round trips allowed (default 1)."""
     scs = [sc for _, _, sc in members]
     refs = {}
     for sc in scs:
@@ -140,8 +141,10 @@ def evaluate(members, backend: str = DEFAULT_BACKEND) -> list[dict[str, Any]]:
     ref_log = dict(zip(ref_keys, logs[len(scs):], strict=True))
     rows = []
     for (label, params, sc), log in zip(members, logs, strict=False):
-        m = compute_metrics(log, sc, reference=ref_log[sc.replace(obstacles=())])
-        rows.append({"label": label, **params, "claims": m["claims"],
+        passages = params.get("passages", 1)
+        m = compute_metrics(log, sc, reference=ref_log[sc.replace(obstacles=())],
+                            passages=passages)
+        rows.append({"label": label, "passages": passages, **params, "claims": m["claims"],
                      "all_claims_met": m["all_claims_met"],
                      **{k: m[k] for k in ("mode_sequence", "round_trips",
                                           "min_center_distance_m", "body_overlap_steps",
@@ -267,14 +270,15 @@ def markdown(rows, preset: str, backend: str, command: str) -> str:
 BEGIN, END = "<!-- placement-family:begin -->", "<!-- placement-family:end -->"
 
 
-def write_docs(path: Path, text: str) -> None:
-    """Replace the text between :data:`BEGIN` and :data:`END` in ``path`` by ``text``."""
+def write_docs(path: Path, text: str, begin: str = BEGIN, end: str = END) -> None:
+    """Replace the text between the markers ``begin`` and ``end`` (default :data:`BEGIN`,
+    :data:`END`) in ``path`` by ``text``."""
     doc = path.read_text()
-    if BEGIN not in doc or END not in doc:
-        raise ValueError(f"{path} has no {BEGIN} ... {END} section")
-    head, rest = doc.split(BEGIN, 1)
-    tail = rest.split(END, 1)[1]
-    path.write_text(f"{head}{BEGIN}\n{text}{END}{tail}")
+    if begin not in doc or end not in doc:
+        raise ValueError(f"{path} has no {begin} ... {end} section")
+    head, rest = doc.split(begin, 1)
+    tail = rest.split(end, 1)[1]
+    path.write_text(f"{head}{begin}\n{text}{end}{tail}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,7 +12,7 @@ from baselines import placement_family as pf
 from baselines.batch_rollout import rollout_batch
 from baselines.paper_run import compute_metrics, round_trips
 from baselines.scripted import rollout
-from carformation_env.control.paths import PathSpec
+from carformation_env.control.paths import PathSpec, path_eval
 from carformation_env.scenario import paper_scenario
 
 
@@ -152,3 +152,43 @@ def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_
     # level 0 has nothing looser
     arrow = sc.replace(initial_formation="arrowhead")
     assert world.loosen_signal(world.reset(arrow, np.random.default_rng(0)), arrow) == 0.0
+
+
+def test_the_stress_family_covers_the_kinds_a_user_would_try():
+    from baselines import stress_family as sf
+
+    tuned, held = sf.family("tuned"), sf.family("held-out")
+    assert not {lb for lb, _, _ in tuned} & {lb for lb, _, _ in held}
+    for part in (tuned, held):
+        assert {p["kind"] for _, p, _ in part} == set(sf.KINDS)
+        assert {sc.n_robots for _, p, sc in part if p["kind"] == "robots"} == {3, 5, 9, 12}
+        assert {p["motion"] for _, p, _ in part if p["kind"] == "moving"} == \
+            {"crossing", "head-on", "overtaking"}
+        assert {sc.leader_path.kind for _, p, sc in part if p["kind"] == "curved"} == \
+            {"circle", "sinusoid", "polyline"}
+        seq = [(p, sc) for _, p, sc in part if p["kind"] == "sequence"]
+        assert {p["count"] for p, _ in seq} == {2, 3}
+        assert all(p["passages"] == len(sc.obstacles) for p, sc in seq)
+    # a curved member's obstacle sits on the path where the leader is at t_obstacle
+    _, p, sc = next(m for m in tuned if m[1]["kind"] == "curved")
+    lp = np.asarray(path_eval(sc.leader_path, p["t_obstacle"])[0])
+    assert np.hypot(*(np.asarray(sc.obstacles[0].position) - lp)) == pytest.approx(abs(p["dy"]))
+    with pytest.raises(ValueError, match="part"):
+        sf.family("test")
+
+
+def test_obstacles_in_sequence_allow_one_round_trip_each():
+    # two obstacles 10 m apart, passed in two round trips: within the two passages
+    from baselines import stress_family as sf
+
+    member = [m for m in sf.family("tuned")
+              if m[0] == "2 obstacles 10 m apart dy=-0.30,+0.20"]
+    row = pf.evaluate(member)[0]
+    assert row["passages"] == 2 and row["round_trips"] == 2
+    assert row["claims"]["one_round_trip"] and row["all_claims_met"]
+    assert row["max_heading_deviation_deg"] < 90
+    text = sf.markdown([{**row, "part": "tuned", "all_claims_met": False,
+                         "claims": {**row["claims"], "drives_forward": False}}],
+                       "paper-calibrated", "compiled", "python -m baselines.stress_family")
+    assert "| tuned | sequence | 1 | 0 (0 %) | 0 |" in text
+    assert "| tuned | 2 obstacles 10 m apart dy=-0.30,+0.20 | theta | 2 / 2 |" in text
