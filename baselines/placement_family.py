@@ -281,15 +281,22 @@ def write_docs(path: Path, text: str, begin: str = BEGIN, end: str = END) -> Non
     path.write_text(f"{head}{begin}\n{text}{end}{tail}")
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.placement_family",
-                                     description=__doc__.splitlines()[0])
+def family_parser(prog: str, description: str, section: str) -> argparse.ArgumentParser:
+    """The command line of a family command (``--preset``, ``--backend``, ``--part``,
+    ``--json``, ``--write-docs`` into the ``section`` of a file)."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
     parser.add_argument("--preset", default=DEFAULT_PRESET, choices=PRESET_NAMES)
     parser.add_argument("--backend", default=DEFAULT_BACKEND, choices=BACKENDS)
     parser.add_argument("--part", default="all", choices=[*PARTS, "all"])
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
     parser.add_argument("--write-docs", type=Path, default=None, metavar="FILE",
-                        help="write the counts and tables into FILE's placement-family section")
+                        help=f"write the counts and tables into FILE's {section} section")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = family_parser("python -m baselines.placement_family", __doc__.splitlines()[0],
+                           "placement-family")
     args = parser.parse_args(argv)
     rows = evaluate(family(args.part, args.preset), args.backend)
     header = f"{'placement':<34} {'part':<8} " + " ".join(f"{s:>6}" for s in SHORT.values()) \
@@ -311,15 +318,23 @@ def main(argv: list[str] | None = None) -> int:
                   + ", ".join(f"{SHORT[k]} {c[k]}" for k in SHORT))
     c = claim_counts(rows)
     print(f"all: {c['ok']} of {c['n']} placements meet every claim")
-    command = "python -m baselines.placement_family " + " ".join(
-        argv if argv is not None else __import__("sys").argv[1:])
+    write_outputs(args, rows, "python -m baselines.placement_family", argv, markdown)
+    return 0
+
+
+def write_outputs(args, rows, prog: str, argv, to_markdown, begin: str = BEGIN,
+                  end: str = END) -> None:
+    """``--json`` (the rows and the counts) and ``--write-docs`` (``to_markdown(rows, preset,
+    backend, command)`` between ``begin`` and ``end``) of a family command."""
+    command = f"{prog} " + " ".join(argv if argv is not None else __import__("sys").argv[1:])
     if args.json is not None:
         args.json.write_text(json.dumps({"preset": args.preset, "backend": args.backend,
-                                         "rows": rows, **c}, indent=2))
+                                         "rows": rows, **claim_counts(rows)}, indent=2,
+                                        default=float))
     if args.write_docs is not None:
-        write_docs(args.write_docs, markdown(rows, args.preset, args.backend, command.strip()))
+        write_docs(args.write_docs, to_markdown(rows, args.preset, args.backend,
+                                                command.strip()), begin, end)
         print(f"wrote {args.write_docs}")
-    return 0
 
 
 if __name__ == "__main__":

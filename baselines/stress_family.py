@@ -42,21 +42,23 @@ replaces the section between ``<!-- stress-family:begin -->`` and ``<!-- stress-
 
 from __future__ import annotations
 
-import argparse
 import itertools
-import json
 import math
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from baselines.batch_rollout import BACKENDS
-from baselines.placement_family import PARTS, SHORT, claim_counts, evaluate, write_docs
-from carformation_env.compiled import DEFAULT_BACKEND
+from baselines.placement_family import (
+    PARTS,
+    SHORT,
+    claim_counts,
+    evaluate,
+    family_parser,
+    write_outputs,
+)
 from carformation_env.control.paths import PathSpec, path_eval
-from carformation_env.presets import DEFAULT_PRESET, PRESET_NAMES
+from carformation_env.presets import DEFAULT_PRESET
 from carformation_env.scenario import ObstacleSpec, Scenario, paper_scenario
 
 __all__ = ["KINDS", "TUNED", "HELD_OUT", "PATHS", "SPIN_DEG", "family", "markdown", "main"]
@@ -222,14 +224,8 @@ BEGIN, END = "<!-- stress-family:begin -->", "<!-- stress-family:end -->"
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m baselines.stress_family",
-                                     description=__doc__.splitlines()[0])
-    parser.add_argument("--preset", default=DEFAULT_PRESET, choices=PRESET_NAMES)
-    parser.add_argument("--backend", default=DEFAULT_BACKEND, choices=BACKENDS)
-    parser.add_argument("--part", default="all", choices=[*PARTS, "all"])
-    parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON")
-    parser.add_argument("--write-docs", type=Path, default=None, metavar="FILE",
-                        help="write the counts and failures into FILE's stress-family section")
+    parser = family_parser("python -m baselines.stress_family", __doc__.splitlines()[0],
+                           "stress-family")
     args = parser.parse_args(argv)
     rows = evaluate(family(args.part, args.preset), args.backend)
     print(f"{'member':<44} {'part':<8} {'all':>3} {'trips':>5} {'dev':>5}  failed")
@@ -246,15 +242,7 @@ def main(argv: list[str] | None = None) -> int:
                   "fails: " + ", ".join(f"{SHORT[k]} {c[k]}" for k in SHORT))
     c = claim_counts(rows)
     print(f"all: {c['ok']} of {c['n']} meet every claim, {spinning(rows)} spinning")
-    command = "python -m baselines.stress_family " + " ".join(
-        argv if argv is not None else __import__("sys").argv[1:])
-    if args.json is not None:
-        args.json.write_text(json.dumps({"preset": args.preset, "backend": args.backend,
-                                         "rows": rows, **c}, indent=2, default=float))
-    if args.write_docs is not None:
-        write_docs(args.write_docs, markdown(rows, args.preset, args.backend, command.strip()),
-                   BEGIN, END)
-        print(f"wrote {args.write_docs}")
+    write_outputs(args, rows, "python -m baselines.stress_family", argv, markdown, BEGIN, END)
     return 0
 
 
