@@ -22,16 +22,19 @@ ones visit the 3 x 3 neighbouring cells of a grid of side ``max(robot_cutoff, bo
 the numpy core's range cut-offs), and find the exact nearest robot by growing rings of cells
 (all robots of the environment beyond ``NEAREST_RINGS`` rings, as the numpy core's fallback).
 
-The per-robot functions are inlined into the drivers (``inline="always"``: a call passing a
-dozen arrays costs more than the arithmetic it does). Data are plain arrays, indexed in full
-(numba passes arrays without reference counting, but counts a reference for every member
-access of a tuple and for every view, and threads sharing one buffer then contend for its
-count): the scenario's scalars in ``par`` (indices ``P_*``), its tables (formations,
+The per-robot functions are inlined into per-phase loops over a robot range
+(``inline="always"``: a call per robot passing a dozen arrays costs more than the arithmetic it
+does), which the drivers call once per environment or robot chunk. Data are plain arrays,
+indexed in full (numba passes arrays without reference counting, but counts a reference for
+every member access of a tuple and for every view, and threads sharing one buffer then contend
+for its count): the scenario's scalars in ``par`` (indices ``P_*``), its tables (formations,
 switching schedule, paths), and per robot / per environment rows of named columns (``R_*``,
 ``F_*``, ``E_*``, ``I_*``, ``O_*``). The drivers: :func:`step_serial` (loop over
 environments), :func:`step_batch_parallel` (``prange`` over environments) and
 :func:`step_env_parallel` (one environment, ``prange`` over robot chunks in every per-robot
-phase). Nothing is allocated per robot.
+phase). Nothing is allocated per robot. ``prange``'s index is unsigned: the threaded drivers
+cast it to int64, so that they call the serial driver's compiled copies (an unsigned b or
+robot range would compile the whole step again).
 """
 
 from __future__ import annotations
@@ -610,25 +613,47 @@ def signal_sum(rf, env_out, b):
 
 # ----------------------------------------------------------------------------- drivers
 @njit(cache=True, error_model="numpy")
+def integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, hi):
+    """Phase 1 for robots lo, ..., hi - 1 of environment b. (This and the other ``*_robots``
+    phases are called once per environment or robot chunk, not inlined: one compiled copy for
+    :func:`env_step` and :func:`step_env_parallel`.)"""
+    for i in range(lo, hi):
+        actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i)
+
+
+@njit(cache=True, error_model="numpy")
+def kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo, hi):
+    """Phases 3 and 5 for robots lo, ..., hi - 1 of environment b."""
+    for i in range(lo, hi):
+        reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i)
+        kinematics(par, robots_out, rf, b, i)
+
+
+@njit(cache=True, error_model="numpy")
+def command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out, env_out,
+                   keys, order, b, lo, hi):
+    """Phase 7 for robots lo, ..., hi - 1 of environment b."""
+    for i in range(lo, hi):
+        robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
+                                  obs_out, env_out, keys, order, b, i)
+
+
+@njit(cache=True, error_model="numpy")
 def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg,
              obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb,
              obs_out, env_out, keys, order, b):
     """Every phase of environment b, robot by robot."""
     n = robots.shape[1]
-    for i in range(n):
-        actuate_and_integrate(par, robots, rin, robots_out, rf, rb, b, i)
+    integrate_robots(par, robots, rin, robots_out, rf, rb, b, 0, n)
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
                robots, obs_in, env_in, env_out, b)
-    for i in range(n):
-        reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i)
-        kinematics(par, robots_out, rf, b, i)
+    kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, 0, n)
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
     env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, b)
-    for i in range(n):
-        robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
-                                  obs_out, env_out, keys, order, b, i)
+    command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out, env_out,
+                   keys, order, b, 0, n)
     signal_sum(rf, env_out, b)
 
 
@@ -646,35 +671,37 @@ def step_serial(*args):
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_batch_parallel(*args):
-    """Environments in parallel (``prange``), each stepped robot by robot."""
+    """Environments in parallel (``prange``), each stepped robot by robot. (``prange``'s index
+    is unsigned: cast to int64, else numba compiles :func:`env_step` a second time for it.)"""
     for b in prange(args[ROBOTS_ARG].shape[0]):
-        env_step(*args, b)
+        env_step(*args, np.int64(b))
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
                       path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
                       robots_out, rf, rb, obs_out, env_out, keys, order, chunk):
-    """One large environment (b = 0): every per-robot phase in parallel over robot chunks."""
+    """One large environment (b = 0): every per-robot phase in parallel over robot chunks (the
+    phases' compiled copies of :func:`env_step`, on int64 robot ranges)."""
     n = robots.shape[1]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
-        for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            actuate_and_integrate(par, robots, rin, robots_out, rf, rb, 0, i)
+        lo = np.int64(c) * chunk
+        integrate_robots(par, robots, rin, robots_out, rf, rb, 0, lo, min(n, lo + chunk))
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
                robots, obs_in, env_in, env_out, 0)
     for c in prange(n_chunks):
-        for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, i)
-            kinematics(par, robots_out, rf, 0, i)
+        lo = np.int64(c) * chunk
+        kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, lo,
+                          min(n, lo + chunk))
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, 0)
     env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, 0)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, 0)
     for c in prange(n_chunks):
-        for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
-                                      obs_in, obs_out, env_out, keys, order, 0, i)
+        lo = np.int64(c) * chunk
+        command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out,
+                       env_out, keys, order, 0, lo, min(n, lo + chunk))
     signal_sum(rf, env_out, 0)
 
 

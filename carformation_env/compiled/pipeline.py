@@ -520,7 +520,7 @@ def pipeline_batch_parallel(*args):
     per environment as :func:`pipeline_serial`'s, on rows no other environment touches, so
     the two give the same bits (``tests/envs/test_pipeline.py``)."""
     for b in prange(args[ROBOTS_ARG].shape[0]):
-        pipeline_env(*args, b)
+        pipeline_env(*args, np.int64(b))  # (int64: the serial driver's compiled copy)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -534,16 +534,18 @@ def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, his
     n = robots.shape[1]
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
+        lo = np.int64(c) * chunk  # (int64 ranges: the serial driver's compiled copies)
         before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, 0,
-                    c * chunk, min(n, (c + 1) * chunk))
+                    lo, min(n, lo + chunk))
     kernel.step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par,
                              path_seg, path_nseg, obs_row, rigid, robots, rin, noise, noisy,
                              obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys, order,
                              chunk)
     for c in prange(n_chunks):
+        lo = np.int64(c) * chunk
         after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
-                   keys, order, pin, pf, pb, hist_out, sel, obs, nclip, 0, c * chunk,
-                   min(n, (c + 1) * chunk))
+                   keys, order, pin, pf, pb, hist_out, sel, obs, nclip, 0, lo,
+                   min(n, lo + chunk))
 
 
 # ----------------------------------------------------------------------------- Python entry
