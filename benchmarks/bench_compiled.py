@@ -12,7 +12,7 @@ Prints one markdown table of rates (each the fastest window of ``--seconds`` of 
   step alone (``world.step_and_command`` / ``compiled.step_and_command``) in us per call;
 * ``BatchedCore`` with B environments x 7 robots (full pipeline) and the world step alone on
   the same ``(B, 7, ...)`` state: robot-steps/s, with numba's threads and the driver used;
-* the compiled env step of that ParallelEnv: ``compiled.pipeline.env_step`` (packing, the one
+* the compiled env step of that ParallelEnv: ``compiled.entry.env_step`` (packing, the one
   kernel call, the results as NamedTuples) and the kernel call alone, in us;
 * one environment of N robots: the world step alone and the full pipeline (``BatchedCore(1)``,
   the ParallelEnv's arrays without the per-agent dicts): ms per step;
@@ -76,25 +76,26 @@ def _core_rate(backend: str, batch: int, seconds: float) -> float:
 
 
 def _kernel_us(seconds: float) -> tuple[float, float]:
-    """us per ``compiled.pipeline.env_step`` of the 7-robot ParallelEnv's state, and per call
+    """us per ``compiled.entry.env_step`` of the 7-robot ParallelEnv's state, and per call
     of the kernel alone (its serial driver on the same packed arrays)."""
     import carformation_env
-    from carformation_env.compiled import core, kernel
+    from carformation_env.compiled import core, entry, kernel
     from carformation_env.compiled import pipeline as cp
 
     env = carformation_env.parallel_env(backend="compiled", max_episode_steps=10**9)
     env.reset(seed=0)
     spec, st, rng = env.env_spec, env._state, env._rng
     a = np.zeros((spec.n_agents, 2))
-    idx = cp.action_index(spec.n_robots, spec.agent_rows)
-    whole = 1e6 / call_rate(lambda: cp.env_step(spec.pipeline, st, a, idx, rng), seconds)
-    _, _, args = core.pack_step(st.world, st.base, spec.prep, st.ctl, rng)
+    idx = entry.action_index(spec.n_robots, spec.agent_rows)
+    whole = 1e6 / call_rate(lambda: entry.env_step(spec.pipeline, st, a, idx, rng), seconds)
+    _, _, arrays = core.pack_step(st.world, st.base, spec.prep, st.ctl, rng)
+    args = core.kernel_args(spec.prep, arrays)
     n, pl = spec.n_robots, spec.pipeline
     pin = np.zeros((1, n, cp.N_PIN))
     pf, pb = np.empty((1, n, cp.N_PF)), np.empty((1, n, cp.N_PB), dtype=np.bool_)
     obs = np.empty((1, n, int(pl.lay[cp.L_SIZE])), dtype=np.float32)
     nclip = np.empty((1, n), dtype=np.int64)
-    full = (pl.q, pl.lay, pl.low, pl.high, idx, a[None], pin, cp._NO_HISTORY, cp._NO_HISTORY,
+    full = (pl.q, pl.lay, pl.low, pl.high, idx, a[None], pin, entry._NO_HISTORY, entry._NO_HISTORY,
             pf, pb, obs, nclip, *args)
     assert args[kernel.ROBOTS_ARG].shape[0] == 1
     alone = 1e6 / call_rate(lambda: cp.pipeline_serial(*full), seconds)
@@ -154,7 +155,7 @@ def main(argv=None) -> None:
     num, com = 1e6 / _world_call("numpy", sc, W, s), 1e6 / _world_call("compiled", sc, W, s)
     rows.append(("world step of that env (serial)", "us per call", num, com))
     whole, alone = _kernel_us(s)
-    rows.append(("compiled.pipeline.env_step of that env (pack + kernel)", "us per call",
+    rows.append(("compiled.entry.env_step of that env (pack + kernel)", "us per call",
                  float("nan"), whole))
     rows.append(("its kernel call alone (pipeline_serial)", "us per call", float("nan"),
                  alone))

@@ -14,7 +14,7 @@ limit of erratum 16), RK4 (or Euler) of the reduced model, obstacle motion, form
 and slot blending, and the scripted command at the new state (tracking eq 8-10, the corrected
 field of eq 21), with the ``StepInfo`` and ``ControlInfo`` reports; it takes and returns the same
 ``WorldState``/``StepInfo``/``ControlInfo`` NamedTuples. :mod:`.pipeline` runs the whole
-environment step around it in the same call (``compiled.pipeline.env_step``, what the
+environment step around it in the same call (``compiled.entry.env_step``, what the
 environments' default ``backend="compiled"`` calls through ``envs.pipeline.step``): the action
 modes (residual, torque, acceleration), the actuator history, the reward terms, the residual
 base, the observations (nearest obstacles and robots, dense or from the kernel's cell lists)
@@ -43,7 +43,7 @@ debugging and coverage).
 
 from __future__ import annotations
 
-from carformation_env.compiled import pipeline
+from carformation_env.compiled import entry, pipeline
 from carformation_env.compiled.core import (
     CHUNK,
     PARALLEL_FROM,
@@ -54,7 +54,7 @@ from carformation_env.compiled.core import (
 
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALLEL_FROM",
            "CHUNK", "BACKENDS", "DEFAULT_BACKEND", "check_backend", "prepare_backend",
-           "step_world", "pipeline"]
+           "step_world", "pipeline", "entry"]
 
 BACKENDS = ("numpy", "compiled")
 """The world-step backends of the environments (``backend=`` of ``parallel_env``,

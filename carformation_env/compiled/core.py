@@ -7,6 +7,7 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 
 from carformation_env import world
 from carformation_env.actuators import LagState
@@ -27,8 +28,9 @@ from carformation_env.dynamics import check_array
 from carformation_env.presets import get_preset
 from carformation_env.scenario import Scenario
 
-__all__ = ["CompiledScenario", "prepare", "step_and_command", "pack_step", "run_step",
-           "PARALLEL_FROM", "CHUNK"]
+__all__ = ["CompiledScenario", "StepArrays", "prepare", "step_and_command", "kernel_args",
+           "pack_step", "carry_step", "carry_inputs", "run_step", "results", "PARALLEL_FROM",
+           "CHUNK"]
 
 PARALLEL_FROM = 16384
 """Robots in a call (B x N) from which the step runs on numba's threads (below: one thread, no
@@ -224,6 +226,41 @@ def _check_command(command, shape) -> np.ndarray:
 _NO_NOISE = np.zeros((1, 1, 7))
 
 
+class StepArrays(NamedTuple):
+    """One world step's arrays: the drivers' arguments after the scenario's ``par`` and tables
+    (:func:`kernel_args`), ``(B, ...)`` rows of ``kernel``'s named columns. The kernel reads
+    the inputs (it writes none of them but the command columns of ``rin``, which the env
+    pipeline's action part fills) and writes the outputs; :func:`pack_step` makes them from a
+    state's NamedTuples, :func:`carry_step` from the previous step's arrays."""
+
+    robots: np.ndarray
+    """``(B, N, 5)`` the state stepped from."""
+    rin: np.ndarray
+    """``(B, N, N_IN)`` the lag's output and input, the command, the blend offset."""
+    noise: np.ndarray
+    """``(B, N, 7)`` the measurement noise (``(1, 1, 7)`` zeros without)."""
+    noisy: bool
+    obs_in: np.ndarray
+    """``(B, K, N_OBS_IN)`` the obstacles' origin, velocity and geometry."""
+    env_in: np.ndarray
+    """``(B, N_ENV_IN)`` time, step, mode, mode time, blend time, signals."""
+    robots_out: np.ndarray
+    rf: np.ndarray
+    rb: np.ndarray
+    obs_out: np.ndarray
+    env_out: np.ndarray
+    keys: np.ndarray
+    order: np.ndarray
+    """(outputs: the new robots, the per-robot float and flag rows, the obstacles' centres and
+    velocities, the per-environment row, the cell lists)"""
+
+
+def kernel_args(prep: CompiledScenario, arrays: StepArrays) -> tuple:
+    """The world step drivers' arguments (``kernel.env_step``'s without b): the scenario's
+    scalars and tables, then ``arrays``."""
+    return (prep.par, *prep.tables, *arrays)
+
+
 def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
                      control_info: world.ControlInfo | None = None, rng=None
                      ) -> tuple[world.WorldState, world.StepInfo, np.ndarray, world.ControlInfo]:
@@ -238,21 +275,17 @@ def step_and_command(state: world.WorldState, command, prep: CompiledScenario,
         rng: the environment's generator (a sequence of B for a batch), from which the sensor
             noise is drawn (``scenario.sensor_noise`` only), in ``world.sensor_noise``'s order.
 
-    The arrays returned are views into a few per-call buffers (rows of named columns).
-    ``StepInfo.neighbors`` is None (the kernel's cell lists stay inside it).
+    The arrays returned are views into a few buffers allocated by this call (rows of named
+    columns; the next call allocates its own). ``StepInfo.neighbors`` is None (the kernel's
+    cell lists stay inside it).
     """
-    batched, cmd, args = pack_step(state, command, prep, control_info, rng)
-    run_step(args)
-    return _results(state, cmd, prep, *args[STEP_OUTPUTS], batched)
-
-
-STEP_OUTPUTS = slice(-7, -2)
-"""The drivers' output arrays among :func:`pack_step`'s ``args``: robots_out, rf, rb, obs_out,
-env_out."""
+    batched, cmd, arrays = pack_step(state, command, prep, control_info, rng)
+    run_step(kernel_args(prep, arrays))
+    return results(state, cmd, prep, arrays, batched)
 
 
 def run_step(args: tuple) -> None:
-    """The world step's driver for ``args`` (:func:`pack_step`): serial below
+    """The world step's driver for ``args`` (:func:`kernel_args`): serial below
     :data:`PARALLEL_FROM` robots, else on threads (over robot chunks for one environment)."""
     B, n = args[kernel.ROBOTS_ARG].shape[:2]
     if B * n < PARALLEL_FROM:
@@ -263,12 +296,31 @@ def run_step(args: tuple) -> None:
         kernel.step_batch_parallel(*args)
 
 
+def _outputs(prep: CompiledScenario, B: int, n: int, k: int) -> tuple:
+    """Fresh output arrays of one step (robots_out, rf, rb, obs_out, env_out, keys, order)."""
+    K = kernel
+    cells = n if prep.sparse else 1
+    return (np.empty((B, n, 5)), np.empty((B, n, K.N_RF)),
+            np.empty((B, n, K.N_RB), dtype=np.bool_), np.empty((B, k, 4)),
+            np.empty((B, K.N_ENV)), np.empty((B, cells), dtype=np.int64),
+            np.empty((B, cells), dtype=np.int64))
+
+
+def _predicted_signals(env_in: np.ndarray, state: world.WorldState, prep: CompiledScenario
+                       ) -> None:
+    """``env_in``'s looser formation's predicted signal (numpy ``world.loosen_signal``),
+    with ``predict_loosening`` only."""
+    if prep.par[kernel.P_PREDICT] != 0:
+        env_in[:, kernel.V_LOOSEN] = world.loosen_signal(state, prep.scenario,
+                                                         constants=prep.constants)
+
+
 def pack_step(state: world.WorldState, command, prep: CompiledScenario,
               control_info: world.ControlInfo | None = None, rng=None
-              ) -> tuple[bool, np.ndarray, tuple]:
-    """The kernel's inputs and fresh output buffers for one step (:func:`step_and_command`'s
-    arguments, checked): ``(batched, command (B, N, 2) or (N, 2), args)``, ``args`` those of
-    ``kernel.env_step`` without b."""
+              ) -> tuple[bool, np.ndarray, StepArrays]:
+    """The kernel's inputs, packed from ``state``'s NamedTuples, and fresh output buffers for
+    one step (:func:`step_and_command`'s arguments, checked): ``(batched, command (B, N, 2) or
+    (N, 2), arrays)``."""
     if not isinstance(prep, CompiledScenario):
         raise TypeError(f"prep must be a CompiledScenario (compiled.prepare(scenario)), got "
                         f"{type(prep).__name__}")
@@ -302,29 +354,78 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
                   np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
-    if prep.par[K.P_PREDICT] != 0:  # the looser formation's predicted signal (numpy)
-        env_in[:, K.V_LOOSEN] = world.loosen_signal(state, prep.scenario,
-                                                    constants=prep.constants)
+    _predicted_signals(env_in, state, prep)
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
-    robots_out = np.empty((B, n, 5))
-    rf = np.empty((B, n, K.N_RF))
-    rb = np.empty((B, n, K.N_RB), dtype=np.bool_)
-    obs_out = np.empty((B, k, 4))
-    env_out = np.empty((B, K.N_ENV))
-    cells = n if prep.sparse else 1
-    keys = np.empty((B, cells), dtype=np.int64)
-    order = np.empty((B, cells), dtype=np.int64)
-    args = (prep.par, *prep.tables, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf,
-            rb, obs_out, env_out, keys, order)
-    return batched, cmd, args
+    arrays = StepArrays(robots, np.ascontiguousarray(rin), noise, noisy,
+                        np.ascontiguousarray(obs_in), env_in, *_outputs(prep, B, n, k))
+    return batched, cmd, arrays
 
 
-def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bool):
-    """The kernel's outputs as ``world``'s NamedTuples (single environments unbatched)."""
+@njit(cache=True, error_model="numpy")
+def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in, env_in):
+    """The next step's ``rin``, ``obs_in`` and ``env_in`` from a step's outputs (``rf``,
+    ``obs_out``, ``env_out``) and inputs (``*_prev``), as :func:`pack_step` packs them from the
+    state and ``ControlInfo`` :func:`results` makes of those outputs: the lag's output and
+    input, the command (the scripted one at the new state; the env pipeline's action part
+    overwrites the agents' rows), the blend offset; the obstacles' geometry and their new
+    velocities; the step count and t = step dt, the mode, its time, the blend time and the
+    signal (``ControlInfo.switch_signal``); the looser formation's signal 0 (filled after)."""
     K = kernel
-    e = env_out.T  # (N_ENV, B): one row per output
+    for b in range(rf.shape[0]):
+        for i in range(rf.shape[1]):
+            rin[b, i, K.I_LAG_OUT] = rf[b, i, K.R_LAG_OUT]
+            rin[b, i, K.I_LAG_OUT + 1] = rf[b, i, K.R_LAG_OUT + 1]
+            rin[b, i, K.I_LAG_IN] = rf[b, i, K.R_LAG_IN]
+            rin[b, i, K.I_LAG_IN + 1] = rf[b, i, K.R_LAG_IN + 1]
+            rin[b, i, K.I_COMMAND] = rf[b, i, K.R_BASE]
+            rin[b, i, K.I_COMMAND + 1] = rf[b, i, K.R_BASE + 1]
+            rin[b, i, K.I_OFFSET] = rf[b, i, K.R_OFFSET]
+            rin[b, i, K.I_OFFSET + 1] = rf[b, i, K.R_OFFSET + 1]
+        for k in range(obs_in.shape[1]):
+            for c in range(K.N_OBS_IN):
+                obs_in[b, k, c] = obs_in_prev[b, k, c]
+            obs_in[b, k, K.O_VEL] = obs_out[b, k, 2]
+            obs_in[b, k, K.O_VEL + 1] = obs_out[b, k, 3]
+        step = env_in_prev[b, K.V_STEP] + 1.0
+        env_in[b, K.V_T] = step * dt
+        env_in[b, K.V_STEP] = step
+        env_in[b, K.V_MODE] = env_out[b, K.E_MODE]
+        env_in[b, K.V_MODE_TIME] = env_out[b, K.E_MODE_TIME]
+        env_in[b, K.V_ELAPSED] = env_out[b, K.E_ELAPSED]
+        env_in[b, K.V_SIGNAL] = env_out[b, K.E_FSUM]
+        env_in[b, K.V_LOOSEN] = 0.0
+
+
+def carry_step(prev: StepArrays, state: world.WorldState, prep: CompiledScenario, rng,
+               batched: bool) -> StepArrays:
+    """The arrays of the step after the one that wrote ``prev``'s outputs (and returned
+    ``state``, the world of :func:`results`), without re-packing the NamedTuples: the inputs
+    copied from ``prev``'s outputs by :func:`carry_inputs` (``robots`` is ``prev.robots_out``
+    itself: the kernel only reads it), the sensor noise drawn, fresh outputs. The same arrays
+    as :func:`pack_step` of ``state`` with its scripted command and ``ControlInfo``
+    (``tests/compiled/test_entry.py``)."""
+    B, n = prev.robots_out.shape[:2]
+    rin, obs_in = np.empty_like(prev.rin), np.empty_like(prev.obs_in)
+    env_in = np.empty_like(prev.env_in)
+    carry_inputs(prev.rf, prev.obs_out, prev.env_out, prev.obs_in, prev.env_in,
+                 prep.par[kernel.P_DT], rin, obs_in, env_in)
+    _predicted_signals(env_in, state, prep)
+    noise = _noise(prep, rng, B, n, batched) if prev.noisy else _NO_NOISE
+    return StepArrays(prev.robots_out, rin, noise, prev.noisy, obs_in, env_in,
+                      *_outputs(prep, B, n, prev.obs_in.shape[1]))
+
+
+def results(state: world.WorldState, cmd, prep: CompiledScenario, arrays: StepArrays,
+            batched: bool):
+    """The kernel's outputs as ``world``'s NamedTuples ``(new_state, sinfo, base, cinfo)``,
+    views into ``arrays`` (single environments unbatched); ``state`` the world stepped from
+    (its obstacle geometry is passed on), ``cmd`` the command's view."""
+    K = kernel
+    robots_out, rf, rb, ob = arrays.robots_out, arrays.rf, arrays.rb, arrays.obs_out
+    e = arrays.env_out
     if batched:
+        e = e.T  # (N_ENV, B): one row per output
         mode = e[K.E_MODE].astype(np.intp)
         step = state.step_count + 1
         t, mode_time, elapsed, signal = step * prep.scenario.dt, e[K.E_MODE_TIME], \
@@ -332,44 +433,41 @@ def _results(state, cmd, prep, robots_out, rf, rb, obs_out, env_out, batched: bo
         switched, fsum, blend = e[K.E_SWITCHED] != 0, e[K.E_FSUM], e[K.E_BLEND]
         f = rf.transpose(2, 0, 1)  # (N_RF, B, N): rows of the named columns
         g = rb.transpose(2, 0, 1)
-        ob = obs_out
     else:
-        mode = int(e[K.E_MODE, 0])
+        e = e[0].tolist()  # Python floats
+        mode = int(e[K.E_MODE])
         step = int(state.step_count) + 1
         t = step * prep.scenario.dt
-        mode_time, elapsed, signal = (float(e[K.E_MODE_TIME, 0]), float(e[K.E_ELAPSED, 0]),
-                                      float(e[K.E_SIGNAL, 0]))
-        switched, fsum, blend = (bool(e[K.E_SWITCHED, 0]), float(e[K.E_FSUM, 0]),
-                                 float(e[K.E_BLEND, 0]))
-        rf, robots_out, ob = rf[0], robots_out[0], obs_out[0]
+        mode_time, elapsed, signal = e[K.E_MODE_TIME], e[K.E_ELAPSED], e[K.E_SIGNAL]
+        switched, fsum, blend = e[K.E_SWITCHED] != 0, e[K.E_FSUM], e[K.E_BLEND]
+        rf, robots_out, ob = rf[0], robots_out[0], ob[0]
         f = rf.T  # (N_RF, N)
         g = rb[0].T
-
-    def pair(c):  # the (..., N, 2) view of columns c, c + 1
-        return rf[..., c:c + 2]
-
-    applied = pair(K.R_APPLIED)
+    applied = rf[..., K.R_APPLIED:K.R_APPLIED + 2]
     new_state = world.WorldState(
         t=t, step_count=step, robots=robots_out,
-        lag=LagState(pair(K.R_LAG_OUT), pair(K.R_LAG_IN)), command=cmd.copy(),
-        applied=applied, obstacle_positions=ob[..., 0:2], obstacle_velocities=ob[..., 2:4],
-        obstacle_radii=state.obstacle_radii, obstacle_kind=state.obstacle_kind,
-        obstacle_shape=state.obstacle_shape, obstacle_angle=state.obstacle_angle,
-        obstacle_origin=state.obstacle_origin, obstacle_path=state.obstacle_path, mode=mode,
-        mode_time=mode_time,
-        blend_offset=pair(K.R_OFFSET), blend_elapsed=elapsed, switch_signal=signal)
+        lag=LagState(rf[..., K.R_LAG_OUT:K.R_LAG_OUT + 2], rf[..., K.R_LAG_IN:K.R_LAG_IN + 2]),
+        command=cmd.copy(), applied=applied, obstacle_positions=ob[..., 0:2],
+        obstacle_velocities=ob[..., 2:4], obstacle_radii=state.obstacle_radii,
+        obstacle_kind=state.obstacle_kind, obstacle_shape=state.obstacle_shape,
+        obstacle_angle=state.obstacle_angle, obstacle_origin=state.obstacle_origin,
+        obstacle_path=state.obstacle_path, mode=mode, mode_time=mode_time,
+        blend_offset=rf[..., K.R_OFFSET:K.R_OFFSET + 2], blend_elapsed=elapsed,
+        switch_signal=signal)
     sinfo = world.StepInfo(
         command=cmd, applied=applied, saturated=g[K.F_SAT], lagged=g[K.F_LAGGED],
         steering_limited=g[K.F_LIMITED], body_overlap=g[K.F_OVERLAP], too_close=g[K.F_CLOSE],
         obstacle_collision=g[K.F_OBSTACLE], collision=g[K.F_COLLISION],
         nearest_robot_distance=f[K.R_NEAR], nearest_obstacle_clearance=f[K.R_CLEAR],
-        formation_error=f[K.R_FERR], slot=pair(K.R_RSLOT), mode=mode, switched=switched,
-        switch_signal=signal, neighbors=None)
-    base = pair(K.R_BASE)
+        formation_error=f[K.R_FERR], slot=rf[..., K.R_RSLOT:K.R_RSLOT + 2], mode=mode,
+        switched=switched, switch_signal=signal, neighbors=None)
+    base = rf[..., K.R_BASE:K.R_BASE + 2]
     cinfo = world.ControlInfo(
-        slot=pair(K.R_SLOT), desired_vel=pair(K.R_VD), feedforward_acc=pair(K.R_AFF),
-        field_acc=pair(K.R_FIELD), desired_acc=pair(K.R_ADES), V=pair(K.R_V),
+        slot=rf[..., K.R_SLOT:K.R_SLOT + 2], desired_vel=rf[..., K.R_VD:K.R_VD + 2],
+        feedforward_acc=rf[..., K.R_AFF:K.R_AFF + 2], field_acc=rf[..., K.R_FIELD:K.R_FIELD + 2],
+        desired_acc=rf[..., K.R_ADES:K.R_ADES + 2], V=rf[..., K.R_V:K.R_V + 2],
         predecessor=prep.tables[0][mode], obstacle_force=f[K.R_OFORCE],
-        switch_signal=fsum, velocity=pair(K.R_VEL), acceleration=pair(K.R_ACC),
-        blend=blend, command=base, measured_predecessor=rf[..., K.R_MEAS:K.R_MEAS + 7])
+        switch_signal=fsum, velocity=rf[..., K.R_VEL:K.R_VEL + 2],
+        acceleration=rf[..., K.R_ACC:K.R_ACC + 2], blend=blend, command=base,
+        measured_predecessor=rf[..., K.R_MEAS:K.R_MEAS + 7])
     return new_state, sinfo, base, cinfo

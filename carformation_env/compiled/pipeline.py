@@ -1,7 +1,8 @@
 """The whole environment step in one numba call: actions, world, rewards, observations, infos.
 
-``envs.pipeline.step`` with ``backend="compiled"`` calls :func:`env_step`, which runs, for each
-of B environments (one after the other; ``prange`` over robot chunks for one large one):
+``envs.pipeline.step`` with ``backend="compiled"`` calls ``compiled.entry.env_step`` (the Python
+entry: the arrays, then one call of a driver below), which runs, for each of B environments
+(one after the other; ``prange`` over robot chunks for one large one):
 
 1. per robot (:func:`actions_and_history`): the agent's action clipped to [-1, 1] and flagged,
    the command before the actuators of the action mode (residual: base + a * scale; torque:
@@ -74,7 +75,8 @@ from carformation_env.compiled.kernel import (
     surface_at,
 )
 
-__all__ = ["CompiledPipeline", "prepare_pipeline", "env_step", "ACTION_CODES", "BASE_CODES"]
+__all__ = ["CompiledPipeline", "prepare_pipeline", "pipeline_serial", "pipeline_env_parallel",
+           "ACTION_CODES", "BASE_CODES"]
 
 ACTION_CODES = {"torque": 0, "residual": 1, "acceleration": 2}
 """The kernel's branches by the action mode's code (``envs.actions.ACTIONS[name].code``; a
@@ -107,7 +109,7 @@ PB_SATURATED, PB_RES_SAT, PB_ACTION_CLIPPED, PB_PRE_SAT, N_PB = range(5)
 
 
 class CompiledPipeline(NamedTuple):
-    """An env config's constants for :func:`env_step` (:func:`prepare_pipeline`)."""
+    """An env config's constants for ``entry.env_step`` (:func:`prepare_pipeline`)."""
 
     prep: core.CompiledScenario
     q: np.ndarray
@@ -477,7 +479,7 @@ def pipeline_batch_parallel(*args):
     """Environments in parallel (``prange``). NOT USED: on a noisy batch of 8 it gave another
     scripted command (``ControlInfo.V``, ``command``) than :func:`pipeline_serial` from the
     same state (the world step's own ``kernel.step_batch_parallel`` agrees with its serial
-    driver); until that is found, :func:`env_step` runs batches serially."""
+    driver); until that is found, ``entry.env_step`` runs batches serially."""
     for b in prange(args[ROBOTS_ARG].shape[0]):
         pipeline_env(*args, b)
 
@@ -503,76 +505,3 @@ def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, his
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
             after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out,
                        env_out, keys, order, pin, pf, pb, hist_out, obs, nclip, 0, i)
-
-
-# ----------------------------------------------------------------------------- Python entry
-_NO_HISTORY = np.zeros((1, 1, 0, 4))
-
-
-def action_index(n: int, rows) -> np.ndarray:
-    """``(N,)`` int64: each robot's row in the actions array (-1: no action, the scripted
-    command), from the agents' robot ``rows`` (an index array or a slice)."""
-    idx = np.full(n, -1, dtype=np.int64)
-    r = np.arange(n)[rows]
-    idx[r] = np.arange(r.size)
-    return idx
-
-
-def env_step(cp: CompiledPipeline, state, actions, act_idx, rng):
-    """One env step of every environment in one kernel call (see the module docstring).
-
-    Args:
-        cp: :func:`prepare_pipeline`'s constants.
-        state: ``envs.pipeline.StepState`` (single or batched world).
-        actions: ``(..., A, 2)`` finite float actions (unclipped) of the agents.
-        act_idx: :func:`action_index` of the agents' rows.
-        rng: the generator (a sequence of B for a batch) the sensor noise is drawn from.
-
-    Returns ``(world, sinfo, base, ctl, base_used, pre_sat, history, obs, n_clipped, pf, pb)``:
-    the world's NamedTuples (as ``core.step_and_command``'s, ``sinfo.saturated`` merged with
-    the base's eq (13) flag), the new residual base, its flags (None for the raw base), the
-    history buffer (None without), the observations ``(..., N, D)`` float32, the clipped counts
-    per environment, and the ``pf``/``pb`` rows (reward terms, flags; columns ``PF_*``, ``PB_*``).
-    """
-    prep = cp.prep
-    W = state.world
-    batched, _, args = core.pack_step(W, state.base, prep, state.ctl, rng)
-    B, n = args[kernel.ROBOTS_ARG].shape[:2]
-    a = np.ascontiguousarray(actions, dtype=np.float64)
-    if not batched:
-        a = a[None]
-    pin = np.empty((B, n, N_PIN))
-    pin[..., PIN_BASE_USED:PIN_BASE_USED + 2] = state.base_used
-    pin[..., PIN_PRE_SAT] = 0.0 if state.pre_sat is None else state.pre_sat
-    pin[..., PIN_APPLIED:PIN_APPLIED + 2] = W.applied
-    if cp.history:
-        hist_in = np.ascontiguousarray(state.history, dtype=np.float64).reshape(
-            (B, n, cp.history, 4))
-        hist_out = np.empty_like(hist_in)
-    else:
-        hist_in = hist_out = _NO_HISTORY
-    pf = np.empty((B, n, N_PF))
-    pb = np.empty((B, n, N_PB), dtype=np.bool_)
-    obs = np.empty((B, n, int(cp.lay[L_SIZE])), dtype=np.float32)
-    nclip = np.empty((B, n), dtype=np.int64)
-    full = (cp.q, cp.lay, cp.low, cp.high, act_idx, a, pin, hist_in, hist_out, pf, pb, obs,
-            nclip, *args)
-    if B == 1 and n >= core.PARALLEL_FROM:
-        pipeline_env_parallel(*full, core.CHUNK)
-    else:  # a batch on one thread: see ``pipeline_batch_parallel``
-        pipeline_serial(*full)
-    rin = args[kernel.ROBOTS_ARG + 1]
-    cmd = rin[..., I_COMMAND:I_COMMAND + 2] if batched else rin[0, :, I_COMMAND:I_COMMAND + 2]
-    W2, sinfo, base, ctl = core._results(W, cmd, prep, *args[core.STEP_OUTPUTS], batched)
-    if not batched:
-        pf, pb, obs, nclip = pf[0], pb[0], obs[0], nclip[0]
-    n_clipped = nclip.sum(axis=-1)
-    if not batched:
-        n_clipped = int(n_clipped)
-    sinfo = sinfo._replace(saturated=pb[..., PB_SATURATED])
-    history = None
-    if cp.history:
-        history = hist_out if batched else hist_out[0]
-    pre_sat = None if cp.raw_base else pb[..., PB_PRE_SAT]
-    return (W2, sinfo, base, ctl, pf[..., PF_BASE_USED:PF_BASE_USED + 2], pre_sat, history, obs,
-            n_clipped, pf, pb)

@@ -176,6 +176,7 @@ backend's tables), shared with `BatchedCore`.
 from __future__ import annotations
 
 import copy
+import itertools
 from collections.abc import Mapping
 from typing import Any
 
@@ -236,6 +237,7 @@ class CarFormationParallelEnv(ParallelEnv):
         self.state_space = spec.state_space
         self._rng: np.random.Generator | None = None
         self._state: pipeline.StepState | None = None
+        self._workspace = pipeline.workspace(spec)
         self._steps = 0
         self._trail: np.ndarray | None = None
         self._collided: np.ndarray | None = None
@@ -243,6 +245,7 @@ class CarFormationParallelEnv(ParallelEnv):
         self._rows_of: list[str] | None = None
         self._live_rows: np.ndarray | slice = np.zeros(0, dtype=np.int64)
         self._live_rows_list: list[int] = []
+        self._live_set: frozenset[str] = frozenset()
 
     # ---------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -305,7 +308,14 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"got {type(actions).__name__}"
             )
         live = self.agents
-        if len(actions) != len(live) or not all(k in actions for k in live):
+        if self._rows_of is not live or len(self._live_rows_list) != len(live):
+            self._rows_of = live
+            self._live_rows_list = [self.agent_name_mapping[a] for a in live]
+            self._live_set = frozenset(live)
+            # every agent live: their rows as the spec's slice (views, no fancy-index copies)
+            self._live_rows = self.env_spec.rows if live == self.possible_agents else \
+                np.asarray(self._live_rows_list, dtype=np.int64)
+        if actions.keys() != self._live_set:
             keys = set(actions)
             missing = sorted(set(live) - keys)
             unknown = sorted(keys - set(live))
@@ -313,12 +323,6 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"actions must have exactly one entry per live agent; missing: {missing}, "
                 f"unknown or not live: {unknown}; live agents: {self.agents}"
             )
-        if self._rows_of is not live or len(self._live_rows_list) != len(live):
-            self._rows_of = live
-            self._live_rows_list = [self.agent_name_mapping[a] for a in live]
-            # every agent live: their rows as the spec's slice (views, no fancy-index copies)
-            self._live_rows = self.env_spec.rows if live == self.possible_agents else \
-                np.asarray(self._live_rows_list, dtype=np.int64)
         values = [actions[k] for k in live]
         checks.check_action_dtypes(live, values)
         try:
@@ -344,7 +348,8 @@ class CarFormationParallelEnv(ParallelEnv):
         rows, a = self._check_actions(actions)
         cfg = self.config
         # the whole step (actions, world, rewards, observations, infos) by the backend
-        self._state, out = pipeline.step(self.env_spec, self._state, a, rows, self._rng)
+        self._state, out = pipeline.step(self.env_spec, self._state, a, rows, self._rng,
+                                         self._workspace)
         W = self._state.world
         self._steps += 1
         self._collided = out.collision
@@ -352,12 +357,7 @@ class CarFormationParallelEnv(ParallelEnv):
             self._trail = np.concatenate((self._trail[-(_TRAIL - 1):], W.robots[None, :, :2]))
         truncate = self._steps >= cfg.episode_steps
         live = self.agents
-        # Per-agent dicts from whole-array conversions (tolist, one fancy index per key);
-        # ``rows`` are the live agents' robot rows, in ``self.agents`` order.
-        cols = {k: (v[rows] if v.ndim == 2 else v[rows].tolist()) for k, v in out.infos.items()}
-        names = self.env_spec.mode_names
-        cols["formation_mode"] = [names[m] for m in cols["formation_mode"]]
-        info_d = {agent: {k: cols[k][j] for k in INFO_KEYS} for j, agent in enumerate(live)}
+        info_d = dict(zip(live, self._agent_infos(out, rows, W), strict=True))
         obs_d = dict(zip(live, out.obs[rows], strict=True))
         rew_d = dict(zip(live, out.reward[rows].tolist(), strict=True))
         if cfg.terminate_on_collision:
@@ -373,6 +373,22 @@ class CarFormationParallelEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return obs_d, rew_d, term_d, trunc_d, info_d
+
+    def _agent_infos(self, out: pipeline.StepOutput, rows, W: world.WorldState) -> list[dict]:
+        """The live agents' info dicts (``rows``: their robot rows, in ``self.agents`` order),
+        keys in :data:`INFO_KEYS` order: Python floats and bools from one ``tolist`` per key,
+        the ``(2,)`` commands as rows of the step's arrays, the per-environment entries once."""
+        per_env = {"obs_clipped": int(out.n_clipped),
+                   "formation_mode": self.env_spec.mode_names[int(W.mode)], "time": float(W.t)}
+        columns = []
+        for k in INFO_KEYS:
+            if k in per_env:
+                columns.append(itertools.repeat(per_env[k]))
+            else:
+                v = out.infos[k][rows]
+                columns.append(v if v.ndim == 2 else v.tolist())
+        return [dict(zip(INFO_KEYS, values, strict=True))
+                for values in zip(*columns, strict=False)]  # (the repeats are endless)
 
     # ---------------------------------------------------------------- observations / state
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:

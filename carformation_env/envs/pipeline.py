@@ -15,7 +15,7 @@ One step (:func:`step`), in order:
 
 ``backend="numpy"`` runs those functions one after the other (the readable reference);
 ``backend="compiled"`` runs all of it in one numba call
-(:func:`carformation_env.compiled.pipeline.env_step`) writing into preallocated arrays, with the
+(:func:`carformation_env.compiled.entry.env_step`) writing into arrays allocated per step, with the
 same results to the tolerance of ``tests/tolerance.py`` (``tests/envs/test_pipeline.py``). The
 sensor noise is drawn in Python from the environments' generators in the numpy order either way.
 Resets (:func:`reset`) are numpy for both backends.
@@ -37,7 +37,7 @@ from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import observe
 from carformation_env.envs.spec import EnvSpec
 
-__all__ = ["INFO_KEYS", "StepState", "StepOutput", "reset", "step", "merge_saturation",
+__all__ = ["INFO_KEYS", "StepState", "StepOutput", "reset", "step", "workspace", "merge_saturation",
            "step_reward_terms", "info_arrays", "push_history", "observe_world", "clip_actions"]
 
 INFO_KEYS: tuple[str, ...] = (
@@ -111,8 +111,11 @@ def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat,
     environment, broadcast to its robots; ``formation_mode`` the mode index). The ParallelEnv
     and ``BatchedCore`` pick the agents' rows of the same arrays."""
     shape = sinfo.formation_error.shape
-    per_env = {k: np.broadcast_to(np.asarray(v)[..., None], shape)
-               for k, v in (("obs_clipped", n_clipped), ("formation_mode", mode), ("time", t))}
+    per_env = {}
+    for k, v in (("obs_clipped", n_clipped), ("formation_mode", mode), ("time", t)):
+        v = np.asarray(v)
+        per_env[k] = np.empty(shape, v.dtype)
+        per_env[k][...] = v[..., None]
     out = {
         "formation_error": sinfo.formation_error,
         "nearest_robot_distance": sinfo.nearest_robot_distance,
@@ -192,23 +195,37 @@ def reset(spec: EnvSpec, W: world.WorldState, rng) -> tuple[StepState, np.ndarra
     return StepState(W, ctl, base, base_used, pre_sat, history), obs, n_clipped
 
 
-def step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
+def workspace(spec: EnvSpec):
+    """A fresh ``compiled.pipeline.Workspace`` for an environment of the compiled backend (what
+    its steps carry from one to the next; see :func:`step`), None for the numpy backend."""
+    return compiled.entry.Workspace() if spec.pipeline is not None else None
+
+
+def step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng, workspace=None
          ) -> tuple[StepState, StepOutput]:
     """One step of every environment from ``state``: ``actions`` ``(..., A, 2)`` finite floats
     (unclipped) of the agents at robot ``rows`` (an index array or slice into N), ``rng`` as in
-    :func:`reset`. Returns the next state and the :class:`StepOutput`."""
+    :func:`reset`. Returns the next state and the :class:`StepOutput`.
+
+    ``workspace``: the environment's ``compiled.pipeline.Workspace`` (compiled backend; the
+    numpy one ignores it): stepping on from the state the last step returned then copies the
+    kernel's inputs from that step's arrays instead of packing them (the same results bit for
+    bit)."""
     if spec.pipeline is not None:
-        return compiled_step(spec, state, actions, rows, rng)
+        return compiled_step(spec, state, actions, rows, rng, workspace)
     return numpy_step(spec, state, actions, rows, rng)
 
 
-def compiled_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
-                  ) -> tuple[StepState, StepOutput]:
-    """:func:`step` in one kernel call (``compiled.pipeline.env_step``)."""
-    cp = compiled.pipeline
-    act_idx = cp.action_index(spec.n_robots, rows)
-    W, sinfo, base, ctl, base_used, pre_sat, history, obs, n_clipped, pf, pb = cp.env_step(
-        spec.pipeline, state, actions, act_idx, rng)
+def compiled_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng,
+                  workspace=None) -> tuple[StepState, StepOutput]:
+    """:func:`step` in one kernel call (``compiled.entry.env_step``)."""
+    cp, entry = compiled.pipeline, compiled.entry
+    if workspace is None:
+        act_idx = entry.action_index(spec.n_robots, rows)
+    else:
+        act_idx = workspace.action_index(spec.n_robots, rows)
+    W, sinfo, base, ctl, base_used, pre_sat, history, obs, n_clipped, pf, pb = entry.env_step(
+        spec.pipeline, state, actions, act_idx, rng, workspace)
     terms = rewards.RewardTerms(*(pf[..., c] for c in range(len(rewards.REWARD_TERMS))))
     infos = info_arrays(sinfo, state.base, pb[..., cp.PB_ACTION_CLIPPED], pb[..., cp.PB_RES_SAT],
                         terms, n_clipped, W.mode, W.t)

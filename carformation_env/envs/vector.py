@@ -108,6 +108,7 @@ class BatchedCore:
         self.single_action_space = spec.action_space
         self.rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self.state: pipeline.StepState | None = None
+        self._workspace = pipeline.workspace(spec)
         self.steps = np.zeros(self.num_envs, dtype=np.int64)
 
     @property
@@ -218,7 +219,8 @@ class BatchedCore:
             raise ValueError("actions must be finite (no NaN or inf)")
         rows = self.rows
         # the whole step (actions, world, rewards, observations, infos) by the backend
-        self.state, out = pipeline.step(self.env_spec, self.state, a, rows, self.rngs)
+        self.state, out = pipeline.step(self.env_spec, self.state, a, rows, self.rngs,
+                                        self._workspace)
         self.steps += 1
         truncated = self.steps >= self.config.episode_steps
         if self.config.terminate_on_collision:
