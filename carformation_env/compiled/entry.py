@@ -109,8 +109,7 @@ def _pack_pipeline(cp: CompiledPipeline, state, B: int, n: int) -> PipelineArray
     pin[..., PIN_PRE_SAT] = 0.0 if state.pre_sat is None else state.pre_sat
     pin[..., PIN_APPLIED:PIN_APPLIED + 2] = state.world.applied
     if cp.history:
-        hist_in = np.ascontiguousarray(state.history, dtype=np.float64).reshape(
-            (B, n, cp.history, 4))
+        hist_in = core.kernel_array(np.reshape(state.history, (B, n, cp.history, 4)))
     else:
         hist_in = _NO_HISTORY
     return _pipeline_outputs(cp, pin, hist_in, B, n)
@@ -178,7 +177,7 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
     else:
         batched, _, arrays = core.pack_step(W, state.base, prep, state.ctl, rng)
         pipe = _pack_pipeline(cp, state, *arrays.robots.shape[:2])
-    a = np.ascontiguousarray(actions, dtype=np.float64)
+    a = core.kernel_array(actions)
     if not batched:
         a = a[None]
     full = (cp.q, cp.lay, cp.low, cp.high, act_idx, a, *pipe, *core.kernel_args(prep, arrays))
