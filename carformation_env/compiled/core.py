@@ -429,10 +429,12 @@ def carry_step(prev: StepArrays, state: world.WorldState, prep: CompiledScenario
 
 
 def results(state: world.WorldState, cmd, prep: CompiledScenario, arrays: StepArrays,
-            batched: bool):
+            batched: bool, saturated=None):
     """The kernel's outputs as ``world``'s NamedTuples ``(new_state, sinfo, base, cinfo)``,
     views into ``arrays`` (single environments unbatched); ``state`` the world stepped from
-    (its obstacle geometry is passed on), ``cmd`` the command's view."""
+    (its obstacle geometry is passed on), ``cmd`` the command's view, ``saturated`` the
+    ``StepInfo.saturated`` flags to report if not the actuator chain's (the env pipeline's,
+    merged with its residual base's)."""
     K = kernel
     robots_out, rf, rb, ob = arrays.robots_out, arrays.rf, arrays.rb, arrays.obs_out
     e = arrays.env_out
@@ -467,8 +469,9 @@ def results(state: world.WorldState, cmd, prep: CompiledScenario, arrays: StepAr
         blend_offset=rf[..., K.R_OFFSET:K.R_OFFSET + 2], blend_elapsed=elapsed,
         switch_signal=signal)
     sinfo = world.StepInfo(
-        command=cmd, applied=applied, saturated=g[K.F_SAT], lagged=g[K.F_LAGGED],
-        steering_limited=g[K.F_LIMITED], body_overlap=g[K.F_OVERLAP], too_close=g[K.F_CLOSE],
+        command=cmd, applied=applied, saturated=g[K.F_SAT] if saturated is None else saturated,
+        lagged=g[K.F_LAGGED], steering_limited=g[K.F_LIMITED], body_overlap=g[K.F_OVERLAP],
+        too_close=g[K.F_CLOSE],
         obstacle_collision=g[K.F_OBSTACLE], collision=g[K.F_COLLISION],
         nearest_robot_distance=f[K.R_NEAR], nearest_obstacle_clearance=f[K.R_CLEAR],
         formation_error=f[K.R_FERR], slot=rf[..., K.R_RSLOT:K.R_RSLOT + 2], mode=mode,

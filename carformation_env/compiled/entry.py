@@ -188,14 +188,13 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
         pipeline_serial(*full)
     rin = arrays.rin
     cmd = rin[..., I_COMMAND:I_COMMAND + 2] if batched else rin[0, :, I_COMMAND:I_COMMAND + 2]
-    W2, sinfo, base, ctl = core.results(W, cmd, prep, arrays, batched)
     pf, pb, obs, nclip = pipe.pf, pipe.pb, pipe.obs, pipe.nclip
     if batched:
         n_clipped = nclip.sum(axis=-1)
     else:
         pf, pb, obs = pf[0], pb[0], obs[0]
         n_clipped = int(nclip.sum())
-    sinfo = sinfo._replace(saturated=pb[..., PB_SATURATED])
+    W2, sinfo, base, ctl = core.results(W, cmd, prep, arrays, batched, pb[..., PB_SATURATED])
     history = None
     if cp.history:
         history = pipe.hist_out if batched else pipe.hist_out[0]

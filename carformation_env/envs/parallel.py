@@ -380,15 +380,18 @@ class CarFormationParallelEnv(ParallelEnv):
         the ``(2,)`` commands as rows of the step's arrays, the per-environment entries once."""
         per_env = {"obs_clipped": int(out.n_clipped),
                    "formation_mode": self.env_spec.mode_names[int(W.mode)], "time": float(W.t)}
+        every = isinstance(rows, slice)  # (a slice: slice the Python list, not the array)
         columns = []
         for k in INFO_KEYS:
             if k in per_env:
                 columns.append(itertools.repeat(per_env[k]))
+                continue
+            v = out.infos[k]
+            if v.ndim == 2:
+                columns.append(list(v[rows]))
             else:
-                v = out.infos[k][rows]
-                columns.append(v if v.ndim == 2 else v.tolist())
-        return [dict(zip(INFO_KEYS, values, strict=True))
-                for values in zip(*columns, strict=False)]  # (the repeats are endless)
+                columns.append(v.tolist()[rows] if every else v[rows].tolist())
+        return list(map(dict, map(zip, itertools.repeat(INFO_KEYS), zip(*columns, strict=False))))
 
     # ---------------------------------------------------------------- observations / state
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
