@@ -135,6 +135,11 @@ orders, libm sin/cos); each is bit-identical with itself for the same seed and a
 sensor noise is drawn from the env's generator in the same order by both. The first compiled
 call in a fresh install compiles the kernels (a few minutes), then the machine code is cached
 on disk (`compiled.warm_up()` pays it up front; `docs/performance.md` has the times).
+A compiled step that continues from the state the previous one returned copies the kernel's
+inputs from that step's arrays instead of packing the `world_state` NamedTuples
+(`compiled.entry.Workspace`; the same results bit for bit); a state replaced by hand is packed.
+Every array a step returns (observations, the infos' commands, `world_state`, `control_info`)
+is its own: no later step writes into it (`tests/compiled/test_entry.py`).
 `parallel_env(backend=...)`, `gymnasium.make("CarFormation-v0", backend=...)`,
 `gymnasium.make_vec(..., backend=...)`, `BatchedCore(B, backend=...)`, the SB3 VecEnvs (as an
 env keyword argument) and the trainer's config (`env_backend`) accept it; another value raises
