@@ -54,15 +54,15 @@ class CompiledScenario(NamedTuple):
     tables: tuple
     """(pred (M, N) int64, offs (M, N, 2), thresholds, schedule times, schedule modes,
     path rows (P, 12), polyline segments (P, S, 12), segment counts (P,), obstacle path rows
-    (K,)): the formations, the switching schedule and the paths (row 0: the leader's)."""
+    (K,), rigid offsets (M, N, 2)): the formations, the switching schedule, the paths (row 0:
+    the leader's), and each formation's slots relative to the leader with every robot on
+    heading 0 (``world.ScenarioConstants.rigid``, for the looser formation's predicted signal,
+    ``kernel.loosen_signal``)."""
     noise_std: np.ndarray | None
     """``(7,)`` std of the measurement noise (columns of ``ControlInfo.measured_predecessor``),
     None without noise."""
     sparse: bool
     """Neighbours from cell lists (N > ``world.SPARSE_ABOVE`` and a finite robot cut-off)."""
-    constants: world.ScenarioConstants
-    """``world.prepare(scenario)``: for the looser formation's predicted signal
-    (``world.loosen_signal``, evaluated in numpy before the kernel call)."""
 
 
 def _path_row(spec: PathSpec) -> np.ndarray:
@@ -161,7 +161,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_FORWARD, ctl.forward_guard),
                  (K.P_PATH_RATE, ctl.path_rate_feedforward),
                  (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
-                 (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening)):
+                 (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening),
+                 (K.P_LOOKAHEAD, sw.loosen_lookahead)):
         par[i] = float(v)
     # Every table a fresh, writable C array: numba compiles one specialization per argument
     # type, and a read-only array (formations' cached tables are) is another type, so a
@@ -173,13 +174,14 @@ def prepare(scenario: Scenario) -> CompiledScenario:
         np.array([idx[nm] for _, nm in scenario.schedule], dtype=np.int64),
         np.stack([_path_row(s) for s in specs]), path_seg,
         np.array([len(s) for s in segs], dtype=np.int64), np.array(obs_row, dtype=np.int64),
+        np.array(world.prepare(scenario).rigid, order="C"),  # (a writable copy)
     )
     std = None
     if scenario.noisy:
         sn = scenario.sensor_noise
         std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
                         sn.acceleration, sn.acceleration])
-    return CompiledScenario(scenario, par, tables, std, sparse, world.prepare(scenario))
+    return CompiledScenario(scenario, par, tables, std, sparse)
 
 
 def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.ndarray:
@@ -212,7 +214,7 @@ def _check_state(W: world.WorldState, prep: CompiledScenario) -> bool:
     if r.ndim not in (2, 3) or r.shape[-2:] != (n, 5):
         raise ValueError(f"state.robots must have shape (N, 5) or (B, N, 5) with N = {n} (the "
                          f"scenario's n_robots), got {r.shape}")
-    k = prep.tables[-1].shape[0]
+    k = prep.tables[_OBS_ROW].shape[0]
     if np.shape(W.obstacle_radii)[-1] != k:
         raise ValueError(f"state has {np.shape(W.obstacle_radii)[-1]} obstacles, the scenario "
                          f"{k}: was the state reset with another scenario?")
@@ -228,6 +230,8 @@ def _check_command(command, shape) -> np.ndarray:
 
 
 _NO_NOISE = np.zeros((1, 1, 7))
+_OBS_ROW = 8
+"""Position of the obstacles' path rows among ``CompiledScenario.tables``."""
 
 
 def kernel_array(a, dtype=np.float64) -> np.ndarray:
@@ -253,9 +257,9 @@ class StepArrays(NamedTuple):
     """``(B, N, 7)`` the measurement noise (``(1, 1, 7)`` zeros without)."""
     noisy: bool
     obs_in: np.ndarray
-    """``(B, K, N_OBS_IN)`` the obstacles' origin, velocity and geometry."""
+    """``(B, K, N_OBS_IN)`` the obstacles' origin, velocity, geometry and centre."""
     env_in: np.ndarray
-    """``(B, N_ENV_IN)`` time, step, mode, mode time, blend time, signals."""
+    """``(B, N_ENV_IN)`` time, step, mode, mode time, blend time, switching signal."""
     robots_out: np.ndarray
     rf: np.ndarray
     rb: np.ndarray
@@ -318,15 +322,6 @@ def _outputs(prep: CompiledScenario, B: int, n: int, k: int) -> tuple:
             np.empty((B, cells), dtype=np.int64))
 
 
-def _predicted_signals(env_in: np.ndarray, state: world.WorldState, prep: CompiledScenario
-                       ) -> None:
-    """``env_in``'s looser formation's predicted signal (numpy ``world.loosen_signal``),
-    with ``predict_loosening`` only."""
-    if prep.par[kernel.P_PREDICT] != 0:
-        env_in[:, kernel.V_LOOSEN] = world.loosen_signal(state, prep.scenario,
-                                                         constants=prep.constants)
-
-
 def pack_step(state: world.WorldState, command, prep: CompiledScenario,
               control_info: world.ControlInfo | None = None, rng=None
               ) -> tuple[bool, np.ndarray, StepArrays]:
@@ -350,15 +345,16 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
     ang = np.asarray(state.obstacle_angle, dtype=np.float64)[..., None]
     obs_in = np.concatenate((state.obstacle_origin, state.obstacle_velocities,
                              np.asarray(state.obstacle_kind, dtype=np.float64)[..., None],
-                             state.obstacle_shape, np.cos(ang), np.sin(ang)), axis=-1)
+                             state.obstacle_shape, np.cos(ang), np.sin(ang),
+                             state.obstacle_positions), axis=-1)
     if batched:
         env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
-                           state.blend_elapsed, state.switch_signal, np.zeros(B)),
+                           state.blend_elapsed, state.switch_signal),
                           axis=-1).astype(np.float64, copy=False)
     else:
         rin, obs_in = rin[None], obs_in[None]
         env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
-                            state.blend_elapsed, 0.0, 0.0]])
+                            state.blend_elapsed, 0.0]])
     if control_info is not None:
         env_in[:, K.V_SIGNAL] = control_info.switch_signal
     else:
@@ -366,7 +362,6 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
         K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
                   np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
-    _predicted_signals(env_in, state, prep)
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
     arrays = StepArrays(robots, np.ascontiguousarray(rin), noise, noisy,
@@ -380,9 +375,9 @@ def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in
     ``obs_out``, ``env_out``) and inputs (``*_prev``), as :func:`pack_step` packs them from the
     state and ``ControlInfo`` :func:`results` makes of those outputs: the lag's output and
     input, the command (the scripted one at the new state; the env pipeline's action part
-    overwrites the agents' rows), the blend offset; the obstacles' geometry and their new
-    velocities; the step count and t = step dt, the mode, its time, the blend time and the
-    signal (``ControlInfo.switch_signal``); the looser formation's signal 0 (filled after)."""
+    overwrites the agents' rows), the blend offset; the obstacles' geometry, their new
+    velocities and centres; the step count and t = step dt, the mode, its time, the blend time
+    and the signal (``ControlInfo.switch_signal``)."""
     K = kernel
     for b in range(rf.shape[0]):
         for i in range(rf.shape[1]):
@@ -399,6 +394,8 @@ def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in
                 obs_in[b, k, c] = obs_in_prev[b, k, c]
             obs_in[b, k, K.O_VEL] = obs_out[b, k, 2]
             obs_in[b, k, K.O_VEL + 1] = obs_out[b, k, 3]
+            obs_in[b, k, K.O_POS] = obs_out[b, k, 0]
+            obs_in[b, k, K.O_POS + 1] = obs_out[b, k, 1]
         step = env_in_prev[b, K.V_STEP] + 1.0
         env_in[b, K.V_T] = step * dt
         env_in[b, K.V_STEP] = step
@@ -406,23 +403,19 @@ def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in
         env_in[b, K.V_MODE_TIME] = env_out[b, K.E_MODE_TIME]
         env_in[b, K.V_ELAPSED] = env_out[b, K.E_ELAPSED]
         env_in[b, K.V_SIGNAL] = env_out[b, K.E_FSUM]
-        env_in[b, K.V_LOOSEN] = 0.0
 
 
-def carry_step(prev: StepArrays, state: world.WorldState, prep: CompiledScenario, rng,
-               batched: bool) -> StepArrays:
-    """The arrays of the step after the one that wrote ``prev``'s outputs (and returned
-    ``state``, the world of :func:`results`), without re-packing the NamedTuples: the inputs
-    copied from ``prev``'s outputs by :func:`carry_inputs` (``robots`` is ``prev.robots_out``
-    itself: the kernel only reads it), the sensor noise drawn, fresh outputs. The same arrays
-    as :func:`pack_step` of ``state`` with its scripted command and ``ControlInfo``
-    (``tests/compiled/test_entry.py``)."""
+def carry_step(prev: StepArrays, prep: CompiledScenario, rng, batched: bool) -> StepArrays:
+    """The arrays of the step after the one that wrote ``prev``'s outputs, without packing the
+    NamedTuples :func:`results` made of them: the inputs copied from ``prev``'s outputs by
+    :func:`carry_inputs` (``robots`` is ``prev.robots_out`` itself: the kernel only reads it),
+    the sensor noise drawn, fresh outputs. The same arrays as :func:`pack_step` of that state
+    with its scripted command and ``ControlInfo`` (``tests/compiled/test_entry.py``)."""
     B, n = prev.robots_out.shape[:2]
     rin, obs_in = np.empty_like(prev.rin), np.empty_like(prev.obs_in)
     env_in = np.empty_like(prev.env_in)
     carry_inputs(prev.rf, prev.obs_out, prev.env_out, prev.obs_in, prev.env_in,
                  prep.par[kernel.P_DT], rin, obs_in, env_in)
-    _predicted_signals(env_in, state, prep)
     noise = _noise(prep, rng, B, n, batched) if prev.noisy else _NO_NOISE
     return StepArrays(prev.robots_out, rin, noise, prev.noisy, obs_in, env_in,
                       *_outputs(prep, B, n, prev.obs_in.shape[1]))

@@ -172,7 +172,7 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
     W = state.world
     if workspace is not None and workspace.fits(state):
         batched = W.robots.ndim == 3
-        arrays = core.carry_step(workspace.world, W, prep, rng, batched)
+        arrays = core.carry_step(workspace.world, prep, rng, batched)
         pipe = _carry_pipeline(cp, workspace.pipe, workspace.world)
     else:
         batched, _, arrays = core.pack_step(W, state.base, prep, state.ctl, rng)
