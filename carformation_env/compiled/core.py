@@ -1,5 +1,10 @@
 """The Python entry of the compiled step: the scenario's constants packed once, and one call that
-advances B environments x N robots as ``world.step_and_command`` does."""
+advances B environments x N robots as ``world.step_and_command`` does.
+
+One step's kernel arrays are a :class:`StepArrays`, made either by :func:`pack_step` (from a
+state's NamedTuples, checked) or by :func:`carry_step` (from the previous step's arrays, for an
+environment that steps on from the state it was returned: ``compiled.entry.Workspace``); the
+drivers' argument list is :func:`kernel_args`, the results' NamedTuples :func:`results`."""
 
 from __future__ import annotations
 
