@@ -3,12 +3,12 @@ step, and what an environment carries between its steps.
 
 :func:`env_step` (what ``envs.pipeline.step`` calls for ``backend="compiled"``) gets the world
 step's arrays (``core.StepArrays``) and the pipeline's own (:class:`PipelineArrays`), runs the
-pipeline driver once (``pipeline.pipeline_serial``, or ``pipeline_env_parallel`` for one large
-environment) and returns the world's NamedTuples (``core.results``) and the pipeline's rows as
-views into the arrays that call allocated. With the environment's :class:`Workspace`, a step
-that continues from the state the previous one returned copies its inputs from that step's
-output arrays (``core.carry_step``, a few slice copies) instead of packing them from the
-NamedTuples (``core.pack_step``); both give the same arrays bit for bit
+pipeline driver once (``pipeline.run_pipeline``: serial, threads over the environments of a
+batch, or over robot chunks of one large environment) and returns the world's NamedTuples
+(``core.results``) and the pipeline's rows as views into the arrays that call allocated. With
+the environment's :class:`Workspace`, a step that continues from the state the previous one
+returned copies its inputs from that step's output arrays (``core.carry_step``) instead of
+packing them from the NamedTuples (``core.pack_step``); both give the same arrays bit for bit
 (``tests/compiled/test_entry.py``).
 """
 
@@ -33,8 +33,8 @@ from carformation_env.compiled.pipeline import (
     PIN_BASE_USED,
     PIN_PRE_SAT,
     CompiledPipeline,
-    pipeline_env_parallel,
-    pipeline_serial,
+    run_pipeline,
+    selection_scratch,
 )
 
 __all__ = ["env_step", "action_index", "Workspace", "PipelineArrays", "carry_pipeline_inputs"]
@@ -66,6 +66,8 @@ class PipelineArrays(NamedTuple):
     nclip: np.ndarray
     """(outputs: the reward terms and the new base ``PF_*``, the flags ``PB_*``, the
     observations ``(B, N, D)`` float32, the clipped entries per robot)"""
+    sel: np.ndarray
+    """The nearest-K selection's scratch (``pipeline.selection_scratch``)."""
 
 
 class Workspace:
@@ -144,7 +146,7 @@ def _pipeline_outputs(cp: CompiledPipeline, pin, hist_in, B: int, n: int) -> Pip
     return PipelineArrays(pin, hist_in, hist_out, np.empty((B, n, N_PF)),
                           np.empty((B, n, N_PB), dtype=np.bool_),
                           np.empty((B, n, int(cp.lay[L_SIZE])), dtype=np.float32),
-                          np.empty((B, n), dtype=np.int64))
+                          np.empty((B, n), dtype=np.int64), selection_scratch(cp.lay, B, n))
 
 
 def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
@@ -181,11 +183,7 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
     if not batched:
         a = a[None]
     full = (cp.q, cp.lay, cp.low, cp.high, act_idx, a, *pipe, *core.kernel_args(prep, arrays))
-    B, n = arrays.robots.shape[:2]
-    if B == 1 and n >= core.PARALLEL_FROM:
-        pipeline_env_parallel(*full, core.CHUNK)
-    else:  # a batch on one thread: see ``pipeline_batch_parallel``
-        pipeline_serial(*full)
+    run_pipeline(full)
     rin = arrays.rin
     cmd = rin[..., I_COMMAND:I_COMMAND + 2] if batched else rin[0, :, I_COMMAND:I_COMMAND + 2]
     pf, pb, obs, nclip = pipe.pf, pipe.pb, pipe.obs, pipe.nclip
