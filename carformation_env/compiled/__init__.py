@@ -40,6 +40,12 @@ The machine code is cached on disk (``cache=True``, in ``__pycache__`` next to t
 in ``NUMBA_CACHE_DIR``), so later processes load it in about a second. Call :func:`warm_up` to
 pay that cost up front. ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (slow; for
 debugging and coverage).
+
+**Editing the kernels: clear the cache.** numba checks a cached driver against the timestamp
+of the file that defines it only, not of the files whose functions it inlined: after an edit
+of ``kernel.py`` or ``equations.py`` alone, the cached drivers of ``pipeline.py`` still run the
+old code. Delete ``NUMBA_CACHE_DIR`` (or the ``__pycache__`` directories of this package) after
+such an edit; an installed release replaces every file at once and is not affected.
 """
 
 from __future__ import annotations
