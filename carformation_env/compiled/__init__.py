@@ -14,7 +14,7 @@ limit of erratum 16), RK4 (or Euler) of the reduced model, obstacle motion, form
 and slot blending, and the scripted command at the new state (tracking eq 8-10, the corrected
 field of eq 21), with the ``StepInfo`` and ``ControlInfo`` reports; it takes and returns the same
 ``WorldState``/``StepInfo``/``ControlInfo`` NamedTuples. :mod:`.pipeline` runs the whole
-environment step around it in the same call (``compiled.pipeline.env_step``, what the
+environment step around it in the same call (``compiled.entry.env_step``, what the
 environments' default ``backend="compiled"`` calls through ``envs.pipeline.step``): the action
 modes (residual, torque, acceleration), the actuator history, the reward terms, the residual
 base, the observations (nearest obstacles and robots, dense or from the kernel's cell lists)
@@ -40,11 +40,17 @@ The machine code is cached on disk (``cache=True``, in ``__pycache__`` next to t
 in ``NUMBA_CACHE_DIR``), so later processes load it in about a second. Call :func:`warm_up` to
 pay that cost up front. ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (slow; for
 debugging and coverage).
+
+**Editing the kernels: clear the cache.** numba checks a cached driver against the timestamp
+of the file that defines it only, not of the files whose functions it inlined: after an edit
+of ``kernel.py`` or ``equations.py`` alone, the cached drivers of ``pipeline.py`` still run the
+old code. Delete ``NUMBA_CACHE_DIR`` (or the ``__pycache__`` directories of this package) after
+such an edit; an installed release replaces every file at once and is not affected.
 """
 
 from __future__ import annotations
 
-from carformation_env.compiled import pipeline
+from carformation_env.compiled import entry, pipeline
 from carformation_env.compiled.core import (
     BATCH_PARALLEL_FROM,
     CHUNK,
@@ -57,7 +63,7 @@ from carformation_env.compiled.core import (
 __all__ = ["CompiledScenario", "prepare", "step_and_command", "warm_up", "PARALLEL_FROM",
            "BATCH_PARALLEL_FROM",
            "CHUNK", "BACKENDS", "DEFAULT_BACKEND", "check_backend", "prepare_backend",
-           "step_world", "pipeline"]
+           "step_world", "pipeline", "entry"]
 
 BACKENDS = ("numpy", "compiled")
 """The world-step backends of the environments (``backend=`` of ``parallel_env``,
