@@ -266,8 +266,9 @@ def print_tables(res: dict) -> None:
 
     print(f"clock: {res.get('clock', 'wall')}, best of {res.get('rounds', 1)} round(s) of "
           f"{res.get('seconds', '?')} s per case; numba {numba.__version__} with "
-          f"{res.get('threads', '?')} threads (drivers on threads from B x N >= "
-          f"{res.get('parallel_from', '?')} robots); VMAS with 1 torch thread\n")
+          f"{res.get('threads', '?')} threads (a batch on threads from B x N >= "
+          f"{res.get('batch_parallel_from', '?')} robots, one environment from N >= "
+          f"{res.get('parallel_from', '?')}); VMAS with 1 torch thread\n")
     single = res["single"]
     print("## One environment, 7 robots\n")
     print("| what | steps/s | us/step |")
@@ -352,7 +353,8 @@ def main(argv: list[str] | None = None) -> int:
     pipeline.warm_up()
     res = best_of([measure(args) for _ in range(args.rounds)])
     res.update(seconds=args.seconds, clock=args.clock, threads=numba.get_num_threads(),
-               parallel_from=compiled.PARALLEL_FROM)
+               parallel_from=compiled.core.PARALLEL_FROM,
+               batch_parallel_from=compiled.core.BATCH_PARALLEL_FROM)
     if not args.no_startup:
         res["startup"] = startup_seconds()
     print_tables(res)
