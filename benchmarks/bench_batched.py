@@ -36,30 +36,16 @@ numbers, ``--plot`` draws cost against B and N. Timings never go into tests.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
-import os
-import subprocess
-import sys
-import tempfile
 import time
 import tracemalloc
 
 import numpy as np
 
-from benchmarks.bench_env import bench_mpe2, bench_vmas, call_rate
+from benchmarks.bench_env import bench_mpe2, bench_ours, bench_vmas, call_rate, startup_seconds
 
 BACKENDS = ("compiled", "numpy")
-
-
-def bench_parallel_env(seconds: float, backend: str, n_robots: int = 7) -> float:
-    """ParallelEnv steps per second (zero residual)."""
-    import carformation_env
-
-    env = carformation_env.parallel_env(n_robots=n_robots, backend=backend,
-                                        max_episode_steps=10**9)
-    env.reset(seed=0)
-    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
-    return call_rate(lambda: env.step(zeros), seconds)
 
 
 def _core(batch: int, backend: str, n_robots: int = 7):
@@ -99,32 +85,27 @@ def bench_bare_numpy(seconds: float, batch: int) -> float:
     return call_rate(lambda: integrators.step(state, control, 0.05), seconds)
 
 
-_BARE = None
-
-
+@functools.cache
 def _bare_kernel():
     """A numba loop of ``equations.rk4_step`` over every robot (the dynamics alone, one
     thread): our own physical limit for the full pipeline (compiled on first use)."""
-    global _BARE
-    if _BARE is None:
-        from numba import njit
+    from numba import njit
 
-        from carformation_env.compiled.equations import VEHICLE_KINDS, rk4_step
+    from carformation_env.compiled.equations import VEHICLE_KINDS, rk4_step
 
-        kind = VEHICLE_KINDS["dynamic_car"]
+    kind = VEHICLE_KINDS["dynamic_car"]
 
-        @njit(cache=False)
-        def bare(state, control, out, h, mass, il2, wheelbase):
-            for b in range(state.shape[0]):
-                for i in range(state.shape[1]):
-                    r = rk4_step(kind, state[b, i, 0], state[b, i, 1], state[b, i, 2],
-                                 state[b, i, 3], state[b, i, 4], control[b, i, 0],
-                                 control[b, i, 1], h, mass, il2, wheelbase)
-                    for c in range(5):
-                        out[b, i, c] = r[c]
+    @njit(cache=False)
+    def bare(state, control, out, h, mass, il2, wheelbase):
+        for b in range(state.shape[0]):
+            for i in range(state.shape[1]):
+                r = rk4_step(kind, state[b, i, 0], state[b, i, 1], state[b, i, 2],
+                             state[b, i, 3], state[b, i, 4], control[b, i, 0],
+                             control[b, i, 1], h, mass, il2, wheelbase)
+                for c in range(5):
+                    out[b, i, c] = r[c]
 
-        _BARE = bare
-    return _BARE
+    return bare
 
 
 def bench_bare_compiled(seconds: float, batch: int) -> float:
@@ -152,30 +133,13 @@ def peak_memory_mb(n_robots: int, backend: str) -> float:
     return peak / 2**20
 
 
-def _subprocess_seconds(code: str, cache: str) -> float:
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], env=env, check=True)
-    return time.perf_counter() - t0
-
-
-def startup_seconds() -> dict:
-    """The first warm-up with an empty numba cache, a cached one, and the import alone [s]."""
-    code = "from carformation_env.envs import pipeline; pipeline.warm_up()"
-    with tempfile.TemporaryDirectory() as cache:
-        first = _subprocess_seconds(code, cache)
-        again = _subprocess_seconds(code, cache)
-        imp = _subprocess_seconds("import carformation_env", cache)
-    return {"compile": first, "cached": again, "import": imp}
-
-
 def measure(args: argparse.Namespace) -> dict:
     """One round of every rate measurement (calls per second of the chosen clock)."""
     s = args.seconds
     backends = ("compiled",) if args.no_numpy else BACKENDS
     single: dict = {}
     for be in backends:
-        single[f"ours: ParallelEnv, 7 robots, {be}"] = bench_parallel_env(s, be)
+        single[f"ours: ParallelEnv, 7 robots, {be}"] = bench_ours(s, backend=be)
     single["ours: BatchedCore B=1 x 7, compiled"] = bench_core(s, 1, "compiled")
     if not args.no_peers:
         mpe = bench_mpe2(s)

@@ -25,24 +25,12 @@ Timings never go into tests.
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
-import tempfile
 import time
 
 import numpy as np
 
-from benchmarks.bench_env import call_rate
-
-
-def _env_rate(backend: str, seconds: float) -> float:
-    import carformation_env
-
-    env = carformation_env.parallel_env(backend=backend, max_episode_steps=10**9)
-    env.reset(seed=0)
-    zeros = {a: np.zeros(2, dtype=np.float32) for a in env.agents}
-    return call_rate(lambda: env.step(zeros), seconds)
+from benchmarks.bench_batched import bench_core
+from benchmarks.bench_env import bench_ours, call_rate, startup_seconds
 
 
 def _world_call(backend: str, sc, W, seconds: float, once: bool = False) -> float:
@@ -64,15 +52,6 @@ def _world_call(backend: str, sc, W, seconds: float, once: bool = False) -> floa
         call()
         return 1.0 / (time.perf_counter() - t0)
     return call_rate(call, seconds, warmup=1)
-
-
-def _core_rate(backend: str, batch: int, seconds: float) -> float:
-    from carformation_env.envs.vector import BatchedCore
-
-    core = BatchedCore(batch, backend=backend, max_episode_steps=10**9)
-    core.reset(list(range(batch)))
-    a = np.zeros((batch, core.n_agents, 2))
-    return call_rate(lambda: core.step(a), seconds, warmup=2)
 
 
 def _kernel_us(seconds: float) -> tuple[float, float]:
@@ -102,33 +81,10 @@ def _kernel_us(seconds: float) -> tuple[float, float]:
     return whole, alone
 
 
-def _big_core_ms(backend: str, n: int, seconds: float) -> float:
-    """ms per full-pipeline step of one environment of n robots (``BatchedCore(1)``)."""
-    from carformation_env.envs.vector import BatchedCore
-
-    core = BatchedCore(1, backend=backend, n_robots=n, formations=("arrowhead",),
-                       perturbation={"position": 0.3, "heading": 0.1}, obstacles=[],
-                       max_episode_steps=10**9)
-    core.reset([0])
-    a = np.zeros((1, core.n_agents, 2))
-    if n > 10**4 and backend == "numpy":
-        t0 = time.perf_counter()
-        core.step(a)
-        return 1e3 * (time.perf_counter() - t0)
-    return 1e3 / call_rate(lambda: core.step(a), seconds, warmup=1)
-
-
 def _driver(B: int, n: int) -> str:
     from carformation_env import compiled
 
     return compiled.core.driver(B, n)
-
-
-def _subprocess_seconds(code: str, cache: str) -> float:
-    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-    t0 = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], env=env, check=True)
-    return time.perf_counter() - t0
 
 
 def main(argv=None) -> None:
@@ -148,7 +104,7 @@ def main(argv=None) -> None:
     threads = numba.get_num_threads()
     s = args.seconds
     rows = []
-    num, com = _env_rate("numpy", s), _env_rate("compiled", s)
+    num, com = bench_ours(s, backend="numpy"), bench_ours(s, backend="compiled")
     rows.append(("ParallelEnv, 7 robots, full pipeline", "env steps/s", num, com))
     sc = paper_scenario()
     W = world.reset(sc, np.random.default_rng(0))
@@ -160,7 +116,7 @@ def main(argv=None) -> None:
     rows.append(("its kernel call alone (pipeline_serial)", "us per call", float("nan"),
                  alone))
     for b in (int(x) for x in args.batches.split(",")):
-        num, com = 7 * b * _core_rate("numpy", b, s), 7 * b * _core_rate("compiled", b, s)
+        num, com = 7 * b * bench_core(s, b, "numpy"), 7 * b * bench_core(s, b, "compiled")
         drv = _driver(b, 7)
         rows.append((f"BatchedCore B={b} x 7, full pipeline ({drv})", "robot-steps/s", num,
                      com))
@@ -175,7 +131,7 @@ def main(argv=None) -> None:
         num = 1e3 / _world_call("numpy", big, Wn, s, once=n > 10**4)
         com = 1e3 / _world_call("compiled", big, Wn, s)
         rows.append((f"world step, one env of N={n} ({_driver(1, n)})", "ms per step", num, com))
-        num, com = _big_core_ms("numpy", n, s), _big_core_ms("compiled", n, s)
+        num, com = (1e3 / bench_core(s, 1, be, n_robots=n) for be in ("numpy", "compiled"))
         rows.append((f"full pipeline, one env of N={n} ({_driver(1, n)})", "ms per step", num,
                      com))
     print(f"numba {numba.__version__}, {threads} threads (the threaded drivers from "
@@ -187,15 +143,10 @@ def main(argv=None) -> None:
         speed = com / num if "/s" in unit else num / com
         print(f"| {name} | {unit} | {num:,.1f} | {com:,.1f} | {speed:.2f}x |")
     if not args.no_compile_time:
-        code = "from carformation_env.envs import pipeline; pipeline.warm_up()"
-        with tempfile.TemporaryDirectory() as cache:
-            first = _subprocess_seconds(code, cache)
-            again = _subprocess_seconds(code, cache)
-        base = _subprocess_seconds("import carformation_env", tempfile.gettempdir())
-        print(f"\nfirst call, empty cache (compile the world step's and the env pipeline's "
-              f"three drivers each, incl. imports): "
-              f"{first:.1f} s; cached start-up: {again:.1f} s (import alone: {base:.1f} s)")
-
+        st = startup_seconds()
+        print(f"\nfirst call, empty cache (compile every driver, incl. imports): "
+              f"{st['compile']:.1f} s; cached start-up: {st['cached']:.1f} s (import alone: "
+              f"{st['import']:.1f} s)")
 
 if __name__ == "__main__":
     main()

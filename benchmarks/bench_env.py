@@ -21,6 +21,10 @@ against VMAS up to B = 4,096 and the N = 7 ... 10,000 scaling table with peak me
 from __future__ import annotations
 
 import argparse
+import os
+import subprocess
+import sys
+import tempfile
 import time
 from collections.abc import Callable
 
@@ -70,10 +74,11 @@ def bench_bare_rk4(seconds: float) -> float:
 
 
 def bench_ours(seconds: float, n_robots: int = 7, mode: str = "residual",
-               random_actions: bool = False) -> float:
+               random_actions: bool = False, backend: str = "compiled") -> float:
+    """ParallelEnv steps per second (zero residual, or uniform random actions)."""
     import carformation_env
 
-    env = carformation_env.parallel_env(n_robots=n_robots, action_mode=mode,
+    env = carformation_env.parallel_env(n_robots=n_robots, action_mode=mode, backend=backend,
                                         max_episode_steps=10**9)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
@@ -84,6 +89,24 @@ def bench_ours(seconds: float, n_robots: int = 7, mode: str = "residual",
         env.step(acts)
 
     return call_rate(step, seconds)
+
+
+def _subprocess_seconds(code: str, cache: str) -> float:
+    env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], env=env, check=True)
+    return time.perf_counter() - t0
+
+
+def startup_seconds() -> dict:
+    """The first ``envs.pipeline.warm_up()`` with an empty numba cache (compiling every
+    driver), a cached one, and ``import carformation_env`` alone [s] (subprocesses)."""
+    code = "from carformation_env.envs import pipeline; pipeline.warm_up()"
+    with tempfile.TemporaryDirectory() as cache:
+        first = _subprocess_seconds(code, cache)
+        again = _subprocess_seconds(code, cache)
+        imp = _subprocess_seconds("import carformation_env", cache)
+    return {"compile": first, "cached": again, "import": imp}
 
 
 def bench_mpe2(seconds: float) -> float | None:

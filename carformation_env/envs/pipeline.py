@@ -207,7 +207,7 @@ def step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng, worksp
     (unclipped) of the agents at robot ``rows`` (an index array or slice into N), ``rng`` as in
     :func:`reset`. Returns the next state and the :class:`StepOutput`.
 
-    ``workspace``: the environment's ``compiled.pipeline.Workspace`` (compiled backend; the
+    ``workspace``: the environment's ``compiled.entry.Workspace`` (compiled backend; the
     numpy one ignores it): stepping on from the state the last step returned then copies the
     kernel's inputs from that step's arrays instead of packing them (the same results bit for
     bit)."""
