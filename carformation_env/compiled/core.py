@@ -378,8 +378,7 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
         env_in[:, K.V_SIGNAL] = control_info.switch_signal
     else:
         signal = np.empty(B)
-        K.signals(prep.par, robots, np.reshape(state.obstacle_positions, (B, k, 2)),
-                  np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
+        K.signals(prep.par, robots, np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE

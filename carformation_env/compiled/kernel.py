@@ -147,17 +147,29 @@ def surface_at(obs_in, obs_pos, b, k, px, py):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def obstacle_signal(par, robots, obs_pos, obs_in, b):
-    """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
+def point_signal(par, obs_in, b, px, py, T):
+    """sum_k g(c_k - R_o) [1/m] at the point (px, py) with every obstacle of environment b
+    moved on by its velocity for T seconds (T = 0: where it is): one robot's share of the
+    switching signal (section 7)."""
     cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
+    per = 0.0
+    for k in range(obs_in.shape[1]):
+        clear = obstacle_surface(
+            int(obs_in[b, k, O_KIND]), obs_in[b, k, O_P0], obs_in[b, k, O_P1],
+            obs_in[b, k, O_COS], obs_in[b, k, O_SIN],
+            px - (obs_in[b, k, O_POS] + obs_in[b, k, O_VEL] * T),
+            py - (obs_in[b, k, O_POS + 1] + obs_in[b, k, O_VEL + 1] * T))[0]
+        if clear < cut:
+            per += repulsion_profile(clear - R_o, cut - R_o, par[P_DELTA])
+    return per
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def obstacle_signal(par, robots, obs_in, b):
+    """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
     total = 0.0
     for i in range(robots.shape[1]):
-        per = 0.0
-        for k in range(obs_pos.shape[1]):
-            clear = surface_at(obs_in, obs_pos, b, k, robots[b, i, 0], robots[b, i, 1])[0]
-            if clear < cut:
-                per += repulsion_profile(clear - R_o, cut - R_o, par[P_DELTA])
-        total += per
+        total += point_signal(par, obs_in, b, robots[b, i, 0], robots[b, i, 1], 0.0)
     return total
 
 
@@ -201,24 +213,13 @@ def loosen_signal(par, rigid, robots, obs_in, b, mode, lvx, lvy):
     inlined: only where a loosening is otherwise due.)"""
     psi = math.atan2(lvy, lvx)
     c, s = math.cos(psi), math.sin(psi)
-    cut, R_o, delta = par[P_OBSTACLE_CUTOFF], par[P_R_O], par[P_DELTA]
     out = 0.0
     for T in (0.0, par[P_LOOKAHEAD]):
         total = 0.0
         for i in range(robots.shape[1]):
             ox, oy = rotate(c, s, rigid[mode - 1, i, 0], rigid[mode - 1, i, 1])
-            px = robots[b, 0, 0] + ox + lvx * T
-            py = robots[b, 0, 1] + oy + lvy * T
-            per = 0.0
-            for k in range(obs_in.shape[1]):
-                clear = obstacle_surface(
-                    int(obs_in[b, k, O_KIND]), obs_in[b, k, O_P0], obs_in[b, k, O_P1],
-                    obs_in[b, k, O_COS], obs_in[b, k, O_SIN],
-                    px - (obs_in[b, k, O_POS] + obs_in[b, k, O_VEL] * T),
-                    py - (obs_in[b, k, O_POS + 1] + obs_in[b, k, O_VEL + 1] * T))[0]
-                if clear < cut:
-                    per += repulsion_profile(clear - R_o, cut - R_o, delta)
-            total += per
+            total += point_signal(par, obs_in, b, robots[b, 0, 0] + ox + lvx * T,
+                                  robots[b, 0, 1] + oy + lvy * T, T)
         out = total if T == 0.0 else max(out, total)
     return out
 
@@ -706,7 +707,7 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
 
 
 @njit(cache=True, error_model="numpy")
-def signals(par, robots, obs_pos, obs_in, out):
+def signals(par, robots, obs_in, out):
     """The switching signal of every environment at ``robots`` (no ControlInfo at hand)."""
     for b in range(robots.shape[0]):
-        out[b] = obstacle_signal(par, robots, obs_pos, obs_in, b)
+        out[b] = obstacle_signal(par, robots, obs_in, b)
