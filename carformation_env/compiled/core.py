@@ -331,14 +331,18 @@ def run_step(args: tuple) -> None:
         kernel.step_batch_parallel(*args)
 
 
-def _outputs(prep: CompiledScenario, B: int, n: int, k: int) -> tuple:
-    """Fresh output arrays of one step (robots_out, rf, rb, obs_out, env_out, keys, order)."""
+def _outputs(B: int, n: int, k: int) -> tuple:
+    """Fresh output arrays of one step (robots_out, rf, rb, obs_out, env_out)."""
     K = kernel
-    cells = n if prep.sparse else 1
     return (np.empty((B, n, 5)), np.empty((B, n, K.N_RF)),
             np.empty((B, n, K.N_RB), dtype=np.bool_), np.empty((B, k, 4)),
-            np.empty((B, K.N_ENV)), np.empty((B, cells), dtype=np.int64),
-            np.empty((B, cells), dtype=np.int64))
+            np.empty((B, K.N_ENV)))
+
+
+def _cell_scratch(prep: CompiledScenario, B: int, n: int) -> tuple:
+    """The cell lists' scratch of one step (keys, order)."""
+    cells = n if prep.sparse else 1
+    return np.empty((B, cells), dtype=np.int64), np.empty((B, cells), dtype=np.int64)
 
 
 def pack_step(state: world.WorldState, command, prep: CompiledScenario,
@@ -383,7 +387,8 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
     arrays = StepArrays(robots, np.ascontiguousarray(rin), noise, noisy,
-                        np.ascontiguousarray(obs_in), env_in, *_outputs(prep, B, n, k))
+                        np.ascontiguousarray(obs_in), env_in, *_outputs(B, n, k),
+                        *_cell_scratch(prep, B, n))
     return batched, cmd, arrays
 
 
@@ -426,17 +431,18 @@ def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in
 def carry_step(prev: StepArrays, prep: CompiledScenario, rng, batched: bool) -> StepArrays:
     """The arrays of the step after the one that wrote ``prev``'s outputs, without packing the
     NamedTuples :func:`results` made of them: the inputs copied from ``prev``'s outputs by
-    :func:`carry_inputs` (``robots`` is ``prev.robots_out`` itself: the kernel only reads it),
-    the sensor noise drawn, fresh outputs. The same arrays as :func:`pack_step` of that state
-    with its scripted command and ``ControlInfo`` (``tests/compiled/test_entry.py``)."""
+    :func:`carry_inputs` (``robots`` is ``prev.robots_out`` itself: the kernel only reads it;
+    ``obs_in`` and ``env_in`` are written over ``prev``'s, which no result views; ``rin`` is
+    fresh, ``StepInfo.command`` views it), the sensor noise drawn, ``prev``'s cell-list
+    scratch, fresh outputs. The same arrays as :func:`pack_step` of that state with its
+    scripted command and ``ControlInfo`` (``tests/compiled/test_entry.py``)."""
     B, n = prev.robots_out.shape[:2]
-    rin, obs_in = np.empty_like(prev.rin), np.empty_like(prev.obs_in)
-    env_in = np.empty_like(prev.env_in)
-    carry_inputs(prev.rf, prev.obs_out, prev.env_out, prev.obs_in, prev.env_in,
+    rin, obs_in, env_in = np.empty_like(prev.rin), prev.obs_in, prev.env_in
+    carry_inputs(prev.rf, prev.obs_out, prev.env_out, obs_in, env_in,
                  prep.par[kernel.P_DT], rin, obs_in, env_in)
     noise = _noise(prep, rng, B, n, batched) if prev.noisy else _NO_NOISE
     return StepArrays(prev.robots_out, rin, noise, prev.noisy, obs_in, env_in,
-                      *_outputs(prep, B, n, prev.obs_in.shape[1]))
+                      *_outputs(B, n, obs_in.shape[1]), prev.keys, prev.order)
 
 
 def results(state: world.WorldState, cmd, prep: CompiledScenario, arrays: StepArrays,

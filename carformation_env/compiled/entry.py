@@ -134,19 +134,21 @@ def carry_pipeline_inputs(pf, pb, rf, raw_base, pin):
 def _carry_pipeline(cp: CompiledPipeline, prev: PipelineArrays, prev_world: core.StepArrays
                     ) -> PipelineArrays:
     """The pipeline's inputs copied from the previous step's outputs (as :func:`_pack_pipeline`
-    of the state it returned; :func:`carry_pipeline_inputs`), fresh outputs."""
-    B, n = prev.pf.shape[:2]
-    pin = np.empty_like(prev.pin)
-    carry_pipeline_inputs(prev.pf, prev.pb, prev_world.rf, cp.raw_base, pin)
-    return _pipeline_outputs(cp, pin, prev.hist_out, B, n)
+    of the state it returned; :func:`carry_pipeline_inputs`) into ``prev``'s own ``pin`` (the
+    kernel only reads it and nothing a step returns views it), ``prev``'s selection scratch,
+    fresh outputs."""
+    carry_pipeline_inputs(prev.pf, prev.pb, prev_world.rf, cp.raw_base, prev.pin)
+    return _pipeline_outputs(cp, prev.pin, prev.hist_out, *prev.pf.shape[:2], prev.sel)
 
 
-def _pipeline_outputs(cp: CompiledPipeline, pin, hist_in, B: int, n: int) -> PipelineArrays:
+def _pipeline_outputs(cp: CompiledPipeline, pin, hist_in, B: int, n: int, sel=None
+                      ) -> PipelineArrays:
     hist_out = np.empty_like(hist_in) if cp.history else _NO_HISTORY
     return PipelineArrays(pin, hist_in, hist_out, np.empty((B, n, N_PF)),
                           np.empty((B, n, N_PB), dtype=np.bool_),
                           np.empty((B, n, int(cp.lay[L_SIZE])), dtype=np.float32),
-                          np.empty((B, n), dtype=np.int64), selection_scratch(cp.lay, B, n))
+                          np.empty((B, n), dtype=np.int64),
+                          selection_scratch(cp.lay, B, n) if sel is None else sel)
 
 
 def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
@@ -168,7 +170,8 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
     the base's eq (13) flag), the new residual base, its flags (None for the raw base), the
     history buffer (None without), the observations ``(..., N, D)`` float32, the clipped counts
     per environment, and the ``pf``/``pb`` rows (reward terms, flags; columns ``PF_*``, ``PB_*``).
-    Every array is a view into arrays this call allocated.
+    Every array is a view into arrays this call allocated (what the kernel only reads, and
+    the scratch, a workspace carries over from the previous call: nothing returned views it).
     """
     prep = cp.prep
     W = state.world
@@ -191,7 +194,7 @@ def env_step(cp: CompiledPipeline, state, actions, act_idx, rng,
         n_clipped = nclip.sum(axis=-1)
     else:
         pf, pb, obs = pf[0], pb[0], obs[0]
-        n_clipped = int(nclip.sum())
+        n_clipped = sum(nclip[0].tolist())  # (a Python int; for a few robots, cheaper)
     W2, sinfo, base, ctl = core.results(W, cmd, prep, arrays, batched, pb[..., PB_SATURATED])
     history = None
     if cp.history:

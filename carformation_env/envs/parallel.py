@@ -182,6 +182,7 @@ from __future__ import annotations
 
 import copy
 import itertools
+import operator
 from collections.abc import Mapping
 from typing import Any
 
@@ -197,6 +198,12 @@ from carformation_env.envs.spec import STATE_BOUND, EnvSpec, build_spec, make_co
 __all__ = ["CarFormationParallelEnv", "parallel_env", "make_config", "INFO_KEYS"]
 
 _TRAIL = 200
+_ENV_INFO_AT = INFO_KEYS.index(pipeline.ENV_INFO_KEYS[0])
+assert INFO_KEYS[_ENV_INFO_AT:_ENV_INFO_AT + len(pipeline.ENV_INFO_KEYS)] == \
+    pipeline.ENV_INFO_KEYS  # (the per-environment keys are contiguous in INFO_KEYS)
+_DTYPE = operator.attrgetter("dtype")
+_REAL_DTYPES = frozenset(np.dtype(c) for c in np.typecodes["AllFloat"] + np.typecodes["AllInteger"]
+                         if np.dtype(c).kind in "fiu")
 
 
 class CarFormationParallelEnv(ParallelEnv):
@@ -328,8 +335,13 @@ class CarFormationParallelEnv(ParallelEnv):
                 f"actions must have exactly one entry per live agent; missing: {missing}, "
                 f"unknown or not live: {unknown}; live agents: {self.agents}"
             )
-        values = [actions[k] for k in live]
-        checks.check_action_dtypes(live, values)
+        values = list(map(actions.__getitem__, live))
+        try:  # real arrays need no per-agent check
+            real = set(map(_DTYPE, values)) <= _REAL_DTYPES
+        except AttributeError:  # (lists, scalars)
+            real = False
+        if not real:
+            checks.check_action_dtypes(live, values)
         try:
             a = np.asarray(values, dtype=np.float64)
         except (ValueError, TypeError):
@@ -382,21 +394,15 @@ class CarFormationParallelEnv(ParallelEnv):
     def _agent_infos(self, out: pipeline.StepOutput, rows, W: world.WorldState) -> list[dict]:
         """The live agents' info dicts (``rows``: their robot rows, in ``self.agents`` order),
         keys in :data:`INFO_KEYS` order: Python floats and bools from one ``tolist`` per key,
-        the ``(2,)`` commands as rows of the step's arrays, the per-environment entries once."""
-        per_env = {"obs_clipped": int(out.n_clipped),
-                   "formation_mode": self.env_spec.mode_names[int(W.mode)], "time": float(W.t)}
+        the ``(2,)`` commands as rows of the step's arrays, the per-environment entries
+        (``pipeline.ENV_INFO_KEYS``) once."""
         every = isinstance(rows, slice)  # (a slice: slice the Python list, not the array)
-        columns = []
-        for k in INFO_KEYS:
-            if k in per_env:
-                columns.append(itertools.repeat(per_env[k]))
-                continue
-            v = out.infos[k]
-            if v.ndim == 2:
-                columns.append(list(v[rows]))
-            else:
-                columns.append(v.tolist()[rows] if every else v[rows].tolist())
-        return list(map(dict, map(zip, itertools.repeat(INFO_KEYS), zip(*columns, strict=False))))
+        columns: list = [list(v[rows]) if v.ndim == 2 else
+                         v.tolist()[rows] if every else v[rows].tolist()
+                         for v in map(out.infos.__getitem__, pipeline.ROBOT_INFO_KEYS)]
+        columns[_ENV_INFO_AT:_ENV_INFO_AT] = map(itertools.repeat, (
+            int(out.n_clipped), self.env_spec.mode_names[int(W.mode)], float(W.t)))
+        return [dict(zip(INFO_KEYS, v, strict=True)) for v in zip(*columns, strict=False)]
 
     # ---------------------------------------------------------------- observations / state
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:

@@ -11,7 +11,9 @@ One step (:func:`step`), in order:
 4. the reward terms (:func:`step_reward_terms`);
 5. the residual base at the new state (:func:`residual_base`);
 6. the observations (``envs.observations.observe``, :func:`observe_world`);
-7. every :data:`INFO_KEYS` array (:func:`info_arrays`).
+7. every per-robot :data:`INFO_KEYS` array (:func:`info_arrays`; the per-environment entries
+   :data:`ENV_INFO_KEYS` are the clipped counts, the world's mode and time, which each env
+   turns into its own container: :func:`env_info_arrays` for ``BatchedCore``).
 
 ``backend="numpy"`` runs those functions one after the other (the readable reference);
 ``backend="compiled"`` runs all of it in one numba call
@@ -37,8 +39,9 @@ from carformation_env.envs.config import EnvConfig
 from carformation_env.envs.observations import observe
 from carformation_env.envs.spec import EnvSpec
 
-__all__ = ["INFO_KEYS", "StepState", "StepOutput", "reset", "step", "workspace", "merge_saturation",
-           "step_reward_terms", "info_arrays", "push_history", "observe_world", "clip_actions"]
+__all__ = ["INFO_KEYS", "ENV_INFO_KEYS", "ROBOT_INFO_KEYS", "StepState", "StepOutput", "reset",
+           "step", "workspace", "merge_saturation", "step_reward_terms", "info_arrays",
+           "env_info_arrays", "push_history", "observe_world", "clip_actions"]
 
 INFO_KEYS: tuple[str, ...] = (
     "formation_error", "nearest_robot_distance", "nearest_obstacle_clearance", "collision",
@@ -47,6 +50,10 @@ INFO_KEYS: tuple[str, ...] = (
     "obs_clipped", "formation_mode", "time",
     *(f"reward_{t}" for t in rewards.REWARD_TERMS))
 """The per-agent info keys of ``step()``, in order (the ParallelEnv's manual, *Info*)."""
+ENV_INFO_KEYS: tuple[str, ...] = ("obs_clipped", "formation_mode", "time")
+"""The keys of :data:`INFO_KEYS` whose value is one per environment (the same for its agents)."""
+ROBOT_INFO_KEYS: tuple[str, ...] = tuple(k for k in INFO_KEYS if k not in ENV_INFO_KEYS)
+"""The others, one value per robot: :func:`info_arrays`' keys, in order."""
 
 
 class StepState(NamedTuple):
@@ -76,7 +83,8 @@ class StepOutput(NamedTuple):
     reward: np.ndarray
     """``(..., N)`` the sum of the reward terms."""
     infos: dict
-    """Every :data:`INFO_KEYS` entry, ``(..., N)`` or ``(..., N, 2)``."""
+    """Every :data:`ROBOT_INFO_KEYS` entry, ``(..., N)`` or ``(..., N, 2)`` (the
+    per-environment ones are ``n_clipped`` and the new world's ``mode`` and ``t``)."""
     collision: np.ndarray
     """``(..., N)`` bool (termination with ``terminate_on_collision``)."""
 
@@ -104,18 +112,12 @@ def step_reward_terms(cfg: EnvConfig, sinfo: world.StepInfo, rows, clipped_a, ba
     return terms, res_sat
 
 
-def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat,
-                terms: rewards.RewardTerms, n_clipped, mode, t) -> dict[str, np.ndarray]:
-    """Every :data:`INFO_KEYS` entry as an array over all robots, ``(..., N)`` or ``(..., N, 2)``
-    (``sinfo`` after :func:`merge_saturation`; ``n_clipped``, ``mode`` and ``t`` per
-    environment, broadcast to its robots; ``formation_mode`` the mode index). The ParallelEnv
-    and ``BatchedCore`` pick the agents' rows of the same arrays."""
-    shape = sinfo.formation_error.shape
-    per_env = {}
-    for k, v in (("obs_clipped", n_clipped), ("formation_mode", mode), ("time", t)):
-        v = np.asarray(v)
-        per_env[k] = np.empty(shape, v.dtype)
-        per_env[k][...] = v[..., None]
+def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat, terms
+                ) -> dict[str, np.ndarray]:
+    """Every :data:`ROBOT_INFO_KEYS` entry as an array over all robots, ``(..., N)`` or
+    ``(..., N, 2)`` (``sinfo`` after :func:`merge_saturation`; ``terms`` the reward terms in
+    ``rewards.REWARD_TERMS`` order). The ParallelEnv and ``BatchedCore`` pick the agents' rows
+    of the same arrays."""
     out = {
         "formation_error": sinfo.formation_error,
         "nearest_robot_distance": sinfo.nearest_robot_distance,
@@ -131,10 +133,23 @@ def info_arrays(sinfo: world.StepInfo, base_cmd, action_clipped, res_sat,
         "lagged": sinfo.lagged,
         "steering_limited": sinfo.steering_limited,
         "action_clipped": action_clipped,
-        **per_env,
     }
-    for name, v in zip(rewards.REWARD_TERMS, terms, strict=True):
-        out[f"reward_{name}"] = v
+    for name, v in zip(_REWARD_INFO_KEYS, terms, strict=True):
+        out[name] = v
+    return out
+
+
+_REWARD_INFO_KEYS = tuple(f"reward_{t}" for t in rewards.REWARD_TERMS)
+
+
+def env_info_arrays(n_clipped, mode, t, shape) -> dict[str, np.ndarray]:
+    """The :data:`ENV_INFO_KEYS` entries as arrays of ``shape`` ``(..., A)``: the clipped
+    counts, the mode index and the time of each environment, broadcast to its agents."""
+    out = {}
+    for k, v in zip(ENV_INFO_KEYS, (n_clipped, mode, t), strict=True):
+        v = np.asarray(v)
+        out[k] = np.empty(shape, v.dtype)
+        out[k][...] = v[..., None]
     return out
 
 
@@ -226,9 +241,9 @@ def compiled_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rn
         act_idx = workspace.action_index(spec.n_robots, rows)
     W, sinfo, base, ctl, base_used, pre_sat, history, obs, n_clipped, pf, pb = entry.env_step(
         spec.pipeline, state, actions, act_idx, rng, workspace)
-    terms = rewards.RewardTerms(*(pf[..., c] for c in range(len(rewards.REWARD_TERMS))))
+    terms = [pf[..., c] for c in range(len(_REWARD_INFO_KEYS))]  # (columns PF_*: the terms)
     infos = info_arrays(sinfo, state.base, pb[..., cp.PB_ACTION_CLIPPED], pb[..., cp.PB_RES_SAT],
-                        terms, n_clipped, W.mode, W.t)
+                        terms)
     out = StepOutput(obs, n_clipped, pf[..., cp.PF_TOTAL], infos, sinfo.collision)
     return StepState(W, ctl, base, base_used, pre_sat, history), out
 
@@ -254,8 +269,7 @@ def numpy_step(spec: EnvSpec, state: StepState, actions: np.ndarray, rows, rng
     obs, n_clipped = observe_world(spec, W2, ctl, base_used, pairs, history)
     clipped_by_row = np.zeros(sinfo.collision.shape, dtype=bool)
     clipped_by_row[..., rows] = action_clipped
-    infos = info_arrays(sinfo, state.base, clipped_by_row, res_sat, terms, n_clipped, W2.mode,
-                        W2.t)
+    infos = info_arrays(sinfo, state.base, clipped_by_row, res_sat, terms)
     out = StepOutput(obs, n_clipped, terms.total, infos, sinfo.collision)
     return StepState(W2, ctl, base, base_used, pre_sat, history), out
 

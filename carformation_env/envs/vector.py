@@ -227,7 +227,9 @@ class BatchedCore:
             terminated = out.collision[:, rows]
         else:
             terminated = np.zeros((self.num_envs, self.n_agents), dtype=bool)
-        infos = {k: v[:, rows] for k, v in out.infos.items()}
+        W = self.state.world
+        per_env = pipeline.env_info_arrays(out.n_clipped, W.mode, W.t, terminated.shape)
+        infos = {k: per_env[k] if k in per_env else out.infos[k][:, rows] for k in INFO_KEYS}
         return out.obs[:, rows], out.reward[:, rows], terminated, truncated, infos
 
     def agent_info(self, infos: dict, b: int, j: int) -> dict[str, Any]:
