@@ -99,6 +99,16 @@ class ControllerParams:
     """[s], the path rate is fed forward only where steady: its smallest magnitude at t,
     t - window/2 and t - window, and 0 where it changed sign in that window
     (:func:`carformation_env.control.guards.steady_path_rate`). 0: the rate at t."""
+    leader_wait: float = math.inf
+    """[s], the leader's reference waits for the leader (issue 15;
+    :func:`carformation_env.control.guards.leader_reference_time`): its path point, velocity
+    and acceleration in eq (8), the path's heading the heading guard judges against and the
+    path's turning rate are taken at min(t, s + leader_wait), s the path time of the point
+    nearest the leader, instead of at the clock's t (held up on a curve, the clock's point ran
+    on round the circle and the leader spun). The followers' slots follow the leader as
+    before. inf: the clock (the paper)."""
+    leader_wait_window: float = 30.0
+    """[s], how far back from t the path point nearest the leader is searched."""
 
     def __post_init__(self) -> None:
         for name in ("k1", "k2", "k3", "k4", "u_min"):
@@ -120,6 +130,9 @@ class ControllerParams:
         check_nonnegative("ControllerParams", "path_rate_window", self.path_rate_window)
         check_nonnegative("ControllerParams", "heading_guard_lookahead",
                           self.heading_guard_lookahead)
+        if self.leader_wait != math.inf or isinstance(self.leader_wait, bool):
+            check_nonnegative("ControllerParams", "leader_wait (or inf)", self.leader_wait)
+        check_positive("ControllerParams", "leader_wait_window", self.leader_wait_window)
 
 
 @dataclass(frozen=True)
@@ -326,7 +339,8 @@ PRESETS: dict[str, Preset] = {
         "paper-calibrated",
         controller=ControllerParams(heading_guard=30.0, heading_guard_width=40.0,
                                     heading_guard_lookahead=1.0, forward_guard=1.0,
-                                    path_rate_feedforward=1.0, path_rate_window=15.0),
+                                    path_rate_feedforward=1.0, path_rate_window=15.0,
+                                    leader_wait=5.0),
         field=FieldParams(obstacle_swirl=1.0),
         switching=SwitchingParams(release_time=3.0, predict_loosening=True),
     ),

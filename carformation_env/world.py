@@ -94,6 +94,7 @@ from carformation_env.control.formations import (
     world_offset,
 )
 from carformation_env.control.guards import (
+    leader_reference_time,
     obstacle_swirl,
     path_heading_rate,
     path_rate_terms,
@@ -553,6 +554,15 @@ def sensor_noise(state: WorldState, scenario: Scenario, rng, *,
     return z * std * follower[..., None]
 
 
+def _leader_time(c: ScenarioConstants, state: WorldState):
+    """The time ``(...)`` of the leader's reference on its path: ``state.t``, or with
+    ``ControllerParams.leader_wait`` held back to wait for the leader
+    (``guards.leader_reference_time``)."""
+    ctl = c.preset.controller
+    return leader_reference_time(c.scenario.leader_path, state.t, state.robots[..., 0, :2],
+                                 ctl.leader_wait, ctl.leader_wait_window)
+
+
 def _pairs_for(c: ScenarioConstants, robots, neighbors):
     """The neighbour pairs to use at ``robots`` (None: dense tables)."""
     if robots.shape[-2] <= SPARSE_ABOVE:
@@ -585,14 +595,15 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     vel = dynamics.center_velocity_unchecked(robots, tr)
     acc = _measured_acceleration(robots, state.applied, veh, tr)
     # Targets: the leader's path; each follower's (blended) slot on its predecessor.
-    lp, lv, la = path_eval(scenario.leader_path, state.t)
+    t_ref = _leader_time(c, state)
+    lp, lv, la = path_eval(scenario.leader_path, t_ref)
     psi = path_heading_rate(lv, la)[0]
     rate = blend_rate(vel[..., 0, :], lv, pre.switching)
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, rate, vel, acc, noise)
     if pre.controller.path_rate_feedforward > 0:  # the formation turning with the path
-        steady = steady_path_rate(scenario.leader_path, state.t,
+        steady = steady_path_rate(scenario.leader_path, t_ref,
                                   pre.controller.path_rate_window)
         dv, da = path_rate_terms(slot - meas[..., :2], steady,
                                  pre.controller.path_rate_feedforward)
@@ -633,7 +644,7 @@ def formation_slots(state: WorldState, scenario: Scenario, *,
     """The (blended) slots ``(..., N, 2)`` at ``state`` (leader row: its path position)."""
     c = _constants(scenario, constants)
     slot = _slot_targets(c, state.robots, state.mode, state.blend_offset, state.blend_elapsed)[0]
-    slot[..., 0, :] = path_eval(scenario.leader_path, state.t)[0]
+    slot[..., 0, :] = path_eval(scenario.leader_path, _leader_time(c, state))[0]
     return slot
 
 
@@ -771,7 +782,7 @@ def loosen_signal(state: WorldState, scenario: Scenario, *,
     sw = c.preset.switching
     mode = np.asarray(state.mode)
     robots = state.robots
-    _, lv, _ = path_eval(scenario.leader_path, state.t)
+    _, lv, _ = path_eval(scenario.leader_path, _leader_time(c, state))
     psi = np.arctan2(lv[..., 1], lv[..., 0])
     heading = np.broadcast_to(np.asarray(psi)[..., None], robots.shape[:-1])
     pts = robots[..., :1, :2] + world_offset(heading, c.rigid[np.maximum(mode - 1, 0)])
@@ -809,7 +820,7 @@ def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
         i = np.searchsorted(c.schedule_t, t_new + 1e-9, side="right") - 1
         forced = np.where(i >= 0, c.schedule_mode[np.maximum(i, 0)], c.init_mode)
     rate = _scalar(blend_rate(dynamics.center_velocity_unchecked(robots[..., 0, :]),
-                              path_eval(scenario.leader_path, state.t)[1],
+                              path_eval(scenario.leader_path, _leader_time(c, state))[1],
                               c.preset.switching), batched)
     loosen = None
     if c.preset.switching.predict_loosening and forced is None:

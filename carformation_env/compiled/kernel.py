@@ -68,6 +68,7 @@ from carformation_env.compiled.equations import (
     vehicle_command,
     wrap_angle,
 )
+from carformation_env.control.guards import NEAREST_NEWTON_STEPS, NEAREST_SAMPLES_SPACING
 
 # ----------------------------------------------------------------------------- layouts
 # par: the scenario's scalars (core.prepare)
@@ -79,7 +80,7 @@ from carformation_env.compiled.equations import (
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
- P_PREDICT, P_FORWARD, P_LOOKAHEAD, N_PAR) = range(57)
+ P_PREDICT, P_FORWARD, P_LOOKAHEAD, P_LEADER_WAIT, P_WAIT_WINDOW, N_PAR) = range(59)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
@@ -234,7 +235,9 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
     th, ph = robots[b, 0, 2], robots[b, 0, 3]
     lvx, lvy = center_velocity(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
                                robots[b, 0, 4])
-    p = path_eval(path_par[0], path_seg[0], path_nseg[0], env_in[b, V_T])
+    t_ref = leader_reference_time(par, path_par, path_seg, path_nseg, env_in[b, V_T],
+                                  robots[b, 0, 0], robots[b, 0, 1])
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], t_ref)
     rate = blend_rate(lvx, lvy, p[2], p[3], par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
     mode_time = env_in[b, V_MODE_TIME] + dt
     elapsed = env_in[b, V_ELAPSED] + dt * rate
@@ -333,10 +336,14 @@ def kinematics(par, robots_out, rf, b, i):
 
 # ----------------------------------------------------------------------------- phase 6
 @njit(cache=True, error_model="numpy", inline="always")
-def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
-    """The leader's path at t + dt, the blend rate at the new state and the blend progress."""
+def env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_out, b):
+    """The leader's reference on its path at the new state (at t + dt, or held back with
+    ``leader_wait``), the blend rate there and the blend progress."""
     e = env_out[b]
-    p = path_eval(path_par[0], path_seg[0], path_nseg[0], (env_in[b, V_STEP] + 1) * par[P_DT])
+    t_ref = leader_reference_time(par, path_par, path_seg, path_nseg,
+                                  (env_in[b, V_STEP] + 1) * par[P_DT], robots_out[b, 0, 0],
+                                  robots_out[b, 0, 1])
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], t_ref)
     for k in range(6):
         e[E_LEADER + k] = p[k]
     e[E_RATE] = blend_rate(rf[b, 0, R_VEL], rf[b, 0, R_VEL + 1], p[2], p[3],
@@ -347,12 +354,40 @@ def env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b):
     else:
         e[E_Q], e[E_DQ], e[E_DDQ] = 1.0, 0.0, 0.0
     e[E_BLEND] = e[E_Q]
-    e[E_OMEGA] = steady_path_rate(par, path_par, path_seg, path_nseg, p, env_in[b, V_STEP] + 1)
+    e[E_OMEGA] = steady_path_rate(par, path_par, path_seg, path_nseg, p, t_ref)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def steady_path_rate(par, path_par, path_seg, path_nseg, p, step):
-    """The leader path's turning rate at step ``step`` (``p``: the path there), kept where
+def leader_reference_time(par, path_par, path_seg, path_nseg, t, x, y):
+    """``guards.leader_reference_time``: min(t, s + leader_wait), s the path time of the point
+    nearest the leader's centre (x, y) over [t - window, t] (the nearest of the samples t,
+    t - h, ..., ties to the latest, then Newton steps clipped to +-h); t with leader_wait inf."""
+    wait = par[P_LEADER_WAIT]
+    if not wait < math.inf:
+        return t
+    window, h = par[P_WAIT_WINDOW], NEAREST_SAMPLES_SPACING
+    s, best = t, math.inf
+    for k in range(int(math.floor(window / h + 1e-9)) + 1):
+        tk = t - h * k
+        q = path_eval(path_par[0], path_seg[0], path_nseg[0], tk)
+        d2 = (q[0] - x) ** 2 + (q[1] - y) ** 2
+        if d2 < best:
+            s, best = tk, d2
+    for _ in range(NEAREST_NEWTON_STEPS):
+        q = path_eval(path_par[0], path_seg[0], path_nseg[0], s)
+        ex, ey = q[0] - x, q[1] - y
+        v2 = q[2] ** 2 + q[3] ** 2
+        f = ex * q[2] + ey * q[3]
+        df = max(v2 + ex * q[4] + ey * q[5], 0.5 * v2)
+        step = f / df if df > 0 else 0.0
+        s = s - min(max(step, -h), h)
+    s = min(max(s, t - window), t)
+    return min(t, s + wait)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def steady_path_rate(par, path_par, path_seg, path_nseg, p, t):
+    """The leader path's turning rate at time ``t`` (``p``: the path there), kept where
     steady: the smallest magnitude at t, t - window/2, t - window with the sign at t, 0 where
     the signs differ (``guards.steady_path_rate``)."""
     w0 = path_heading_rate(p[2], p[3], p[4], p[5])[1]
@@ -361,7 +396,7 @@ def steady_path_rate(par, path_par, path_seg, path_nseg, p, step):
         return w0
     mag = abs(w0)
     for f in (0.5, 1.0):
-        q = path_eval(path_par[0], path_seg[0], path_nseg[0], step * par[P_DT] - f * window)
+        q = path_eval(path_par[0], path_seg[0], path_nseg[0], t - f * window)
         w = path_heading_rate(q[2], q[3], q[4], q[5])[1]
         if not w * w0 > 0:
             return 0.0
@@ -650,7 +685,7 @@ def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_se
                robots, obs_in, env_in, env_out, b)
     kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, 0, n)
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
-    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
+    env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_out, b)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, b)
     command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out, env_out,
@@ -696,7 +731,7 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
         kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, lo,
                           min(n, lo + chunk))
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, 0)
-    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, 0)
+    env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_out, 0)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, 0)
     for c in prange(n_chunks):

@@ -22,6 +22,14 @@ them (docs/paper-reproduction.md: what each fixes, with numbers).
   for the heading h, is added again, times the gain, sideways (perpendicular to the heading) on
   the side the obstacle term already pushes to, the left when it pushes straight back.
 
+- :func:`leader_reference_time` (``ControllerParams.leader_wait``): the leader's reference
+  point on its path waits for the leader. Eq (8) has the leader track its path point at the
+  clock's time t; held up by an obstacle on a curve, that point runs on round the curve, the
+  position error turns towards a chord across it and the path's heading at t turns away from
+  the leader's, so the heading guard fades out the leader's escape (the shipped 5 m circle: the
+  leader stalled for 30 s and spun, docs/paper-reproduction.md). With ``leader_wait`` the
+  reference time is at most that far ahead of the path time of the point nearest the leader.
+
 All functions take leading batch axes.
 """
 
@@ -32,8 +40,13 @@ import numpy as np
 from carformation_env.control.paths import path_eval
 
 __all__ = ["wrap_angle", "path_heading_rate", "steady_path_rate", "heading_guard",
-           "path_rate_terms",
-           "obstacle_swirl"]
+           "path_rate_terms", "obstacle_swirl", "leader_reference_time",
+           "NEAREST_SAMPLES_SPACING", "NEAREST_NEWTON_STEPS"]
+
+NEAREST_SAMPLES_SPACING = 0.5
+"""[s], spacing of the path times sampled to find the path point nearest the leader."""
+NEAREST_NEWTON_STEPS = 3
+"""Newton steps refining the nearest sample's time (each clipped to one spacing)."""
 
 
 def wrap_angle(a):
@@ -117,3 +130,36 @@ def obstacle_swirl(obstacle_acc, cos_th, sin_th, gain: float):
     side = np.where(-a[..., 0] * sin_th + a[..., 1] * cos_th >= 0.0, 1.0, -1.0)
     k = gain * brake * side
     return np.stack((-k * sin_th, k * cos_th), axis=-1)
+
+
+def leader_reference_time(path, t, position, wait: float, window: float):
+    """The time ``(...)`` [s] at which the leader's reference is taken on ``path``
+    (``ControllerParams.leader_wait``): ``min(t, s + wait)``, s the path time of the point
+    nearest the leader's centre ``position (..., 2)`` over [t - window, t].
+
+    s: the nearest of the samples t, t - h, ..., t - window (h =
+    :data:`NEAREST_SAMPLES_SPACING`; ties to the latest), refined by
+    :data:`NEAREST_NEWTON_STEPS` Newton steps on (p(s) - x).v(s) = 0 (each clipped to +-h, the
+    derivative |v|^2 + (p - x).a floored at |v|^2 / 2) and clipped to [t - window, t]. While
+    the leader keeps within ``wait`` seconds of path of its point (every run that is not held
+    up) the result is t: the paper's reference. ``wait`` inf: t."""
+    t = np.asarray(t, dtype=np.float64)
+    if not np.isfinite(wait):
+        return t
+    x = np.asarray(position, dtype=np.float64)
+    h = NEAREST_SAMPLES_SPACING
+    n = int(np.floor(window / h + 1e-9)) + 1
+    ts = t[..., None] - h * np.arange(n)
+    p = path_eval(path, ts)[0]
+    d2 = (p[..., 0] - x[..., None, 0]) ** 2 + (p[..., 1] - x[..., None, 1]) ** 2
+    s = np.take_along_axis(ts, np.argmin(d2, axis=-1)[..., None], axis=-1)[..., 0]
+    for _ in range(NEAREST_NEWTON_STEPS):
+        ps, vs, acs = path_eval(path, s)
+        ex, ey = ps[..., 0] - x[..., 0], ps[..., 1] - x[..., 1]
+        v2 = vs[..., 0] ** 2 + vs[..., 1] ** 2
+        f = ex * vs[..., 0] + ey * vs[..., 1]
+        df = np.maximum(v2 + ex * acs[..., 0] + ey * acs[..., 1], 0.5 * v2)
+        step = np.where(df > 0, f / np.where(df > 0, df, 1.0), 0.0)
+        s = s - np.clip(step, -h, h)
+    s = np.clip(s, t - window, t)
+    return np.minimum(t, s + wait)
