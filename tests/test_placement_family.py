@@ -154,6 +154,32 @@ def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_
     assert world.loosen_signal(world.reset(arrow, np.random.default_rng(0)), arrow) == 0.0
 
 
+def test_leader_wait_stops_the_circle_run_spinning(monkeypatch):
+    # the shipped 5 m circle, obstacle 0.2 m outside the path at t = 16 s: with the clock's
+    # reference the leader was pinned at the obstacle while its point ran on round the circle,
+    # passed the heading guard's angle and turned round (388 deg), the followers with it (404);
+    # the reference that waits (ControllerParams.leader_wait) keeps every robot within 180 deg
+    import dataclasses
+
+    from baselines import stress_family as sf
+    from baselines.paper_run import heading_deviation
+    from carformation_env import presets
+
+    label = "circle   t=16s dy=-0.20"
+    sc = next(m for m in sf.family("tuned") if m[0] == label)[2]
+    waits = rollout_batch([sc])[0]
+    pre = presets.get_preset()
+    assert math.isfinite(pre.controller.leader_wait)
+    off = dataclasses.replace(pre, controller=dataclasses.replace(pre.controller,
+                                                                  leader_wait=math.inf))
+    monkeypatch.setitem(presets.PRESETS, pre.name, off)
+    clock = rollout_batch([sc])[0]
+    dev_wait = np.degrees(np.abs(heading_deviation(waits, sc))).max(axis=0)
+    dev_clock = np.degrees(np.abs(heading_deviation(clock, sc))).max(axis=0)
+    assert dev_clock.max() > 360.0 and dev_clock[0] > 360.0  # the leader turned round
+    assert dev_wait.max() < 180.0 and dev_wait[0] < 120.0
+
+
 def test_the_stress_family_covers_the_kinds_a_user_would_try():
     from baselines import stress_family as sf
 

@@ -16,7 +16,7 @@ import pytest
 
 from carformation_env import batched, compiled, world
 from carformation_env.control import switching
-from carformation_env.control.paths import PathSpec
+from carformation_env.control.paths import PathSpec, path_eval
 from carformation_env.envs.parallel import make_config
 from carformation_env.params import ActuatorParams, VehicleParams
 from carformation_env.presets import get_preset
@@ -251,6 +251,23 @@ def test_forward_guard_on_robots_started_turned_away(monkeypatch):
     for _ in range(120):
         U = world.step(U, world.scripted_command(U, sc)[0], sc)[0]
     assert np.abs(U.robots - W.robots).max() > 1e-3
+
+
+def test_leader_wait_on_a_circle_blocked_ahead():
+    """A 0.5 m obstacle on the 5 m circle 2 m ahead of the leader holds it up: from about 8 s
+    on its reference waits for it (ControllerParams.leader_wait, the default preset's 5 s),
+    i.e. the nearest-point search and its Newton steps run in both backends."""
+    from carformation_env.control.guards import leader_reference_time
+
+    path = PathSpec("circle", center=(0.0, 5.0), radius=5.0, speed=0.4)
+    ahead = tuple(float(v) for v in np.asarray(path_eval(path, 5.0)[0]))
+    sc = paper_scenario(leader_path=path, obstacles=(ObstacleSpec(ahead, 0.5),),
+                        perturbation=_PERTURBED)
+    W, _ = run_lockstep(sc, 240, seeds=(5,))
+    ctl = get_preset(sc.preset).controller
+    t_ref = float(leader_reference_time(path, W.t, W.robots[0, :2], ctl.leader_wait,
+                                        ctl.leader_wait_window))
+    assert t_ref < W.t - 2.0
 
 
 def test_paper_literal_preset():

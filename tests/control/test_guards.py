@@ -1,4 +1,5 @@
-"""The robustness terms of issue 15: heading guard, steady path-rate feed-forward, swirl."""
+"""The robustness terms of issue 15: heading guard, steady path-rate feed-forward, swirl, the
+leader reference that waits."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 
 from carformation_env.control.guards import (
     heading_guard,
+    leader_reference_time,
     obstacle_swirl,
     path_heading_rate,
     path_rate_terms,
@@ -129,3 +131,36 @@ def test_steady_path_rate_is_the_arc_rate_and_zero_on_a_wavering_path():
 def test_wrap_angle():
     assert np.allclose(wrap_angle([0.0, 3 * math.pi / 2, -3 * math.pi / 2, 7.0]),
                        [0.0, -math.pi / 2, math.pi / 2, 7.0 - 2 * math.pi])
+
+
+def test_leader_reference_waits_for_a_leader_held_behind_its_point():
+    circle = PathSpec("circle", center=(0.0, 5.0), radius=5.0, speed=0.4)
+    p10 = np.asarray(path_eval(circle, 10.0)[0])
+    outward = (p10 - np.array([0.0, 5.0])) / 5.0
+    # held up at the path point of t = 10 (or 0.3 m outside it) while the clock is at 30:
+    # the reference is 5 s of path ahead of the leader, not 20
+    assert float(leader_reference_time(circle, 30.0, p10, 5.0, 30.0)) == pytest.approx(15.0,
+                                                                                        abs=1e-9)
+    assert float(leader_reference_time(circle, 30.0, p10 + 0.3 * outward, 5.0, 30.0)) == \
+        pytest.approx(15.0, abs=1e-9)
+    # a leader on (or near) its point: the clock, the paper's reference
+    p30 = np.asarray(path_eval(circle, 30.0)[0])
+    assert float(leader_reference_time(circle, 30.0, p30, 5.0, 30.0)) == 30.0
+    assert float(leader_reference_time(circle, 30.0, p10, math.inf, 30.0)) == 30.0  # off
+    # batch axes; the search reaches back only over the window
+    line = PathSpec("line", speed=0.5)
+    got = leader_reference_time(line, np.array([10.0, 10.0, 40.0]),
+                                np.array([[2.0, 0.1], [4.9, 0.0], [0.0, 0.0]]), 2.0, 30.0)
+    assert np.allclose(got, [6.0, 10.0, 12.0], atol=1e-9)
+
+
+def test_leader_wait_parameters_are_checked():
+    for bad in (-1.0, math.nan):
+        with pytest.raises(ValueError, match="leader_wait"):
+            ControllerParams(leader_wait=bad)
+    with pytest.raises(TypeError, match="leader_wait"):
+        ControllerParams(leader_wait="5")
+    with pytest.raises(ValueError, match="leader_wait_window"):
+        ControllerParams(leader_wait_window=0.0)
+    assert ControllerParams(leader_wait=0.0).leader_wait == 0.0
+    assert ControllerParams().leader_wait == math.inf  # off unless a preset sets it
