@@ -12,8 +12,9 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead) with
     its forward guard (no reversing while turned away, 1 1/s), a 3 s
     release time on loosening and a prediction of the looser formation's signal, the obstacle
-    term's braking part turned sideways (swirl 1) and the path's steady turning rate fed forward
-    (15 s window). With them the paper's claims hold in 120 of 140 placements of
+    term's braking part turned sideways (swirl 1), the path's steady turning rate fed forward
+    (15 s window) and a leader reference that waits for the leader (at most 5 s of path ahead
+    of its nearest path point). With them the paper's claims hold in 120 of 140 placements of
     ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
     Spec section 7's calibration alone (the project's previous default): the same without the

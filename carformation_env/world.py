@@ -40,7 +40,9 @@ findings; every deviation is listed in docs/paper-reproduction.md):
   velocity and acceleration of a formation turning with the leader path's steady rate
   (``ControllerParams.path_rate_feedforward``), and the heading guard on V
   (``ControllerParams.heading_guard``, with ``forward_guard``), judged against the leader
-  path's heading.
+  path's heading; with ``ControllerParams.leader_wait`` the leader's reference (and the path
+  heading and rate used above, in the blend clock and in :func:`loosen_signal`) is taken at the
+  path time ``guards.leader_reference_time`` (held back to wait for a leader held up), not t.
 
 ``step`` is five named phases, each a function of its own (``step_and_command`` runs the same
 ones, then the controller at the new state)::
