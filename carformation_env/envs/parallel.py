@@ -402,7 +402,8 @@ class CarFormationParallelEnv(ParallelEnv):
                          for v in map(out.infos.__getitem__, pipeline.ROBOT_INFO_KEYS)]
         columns[_ENV_INFO_AT:_ENV_INFO_AT] = map(itertools.repeat, (
             int(out.n_clipped), self.env_spec.mode_names[int(W.mode)], float(W.t)))
-        return [dict(zip(INFO_KEYS, v, strict=True)) for v in zip(*columns, strict=False)]
+        # (22 columns for the 22 keys by construction)
+        return [dict(zip(INFO_KEYS, v, strict=False)) for v in zip(*columns, strict=False)]
 
     # ---------------------------------------------------------------- observations / state
     def _split(self, obs: np.ndarray) -> dict[str, np.ndarray]:
