@@ -77,7 +77,9 @@ class Workspace:
     starts from exactly those objects (the ``StepState`` that step built), its inputs are
     copied from the kept arrays (``core.carry_step``) instead of re-packed from the
     NamedTuples; any other state (a reset, a state assembled or replaced by hand) is packed.
-    Each step's outputs are fresh arrays: nothing a step returned is written by a later one.
+    Each step's outputs are fresh arrays: nothing a step returned is written by a later one
+    (a carried step writes its inputs over the last step's inputs, which nothing returned
+    views, and reuses its scratch).
     Also the agents' action index (:func:`action_index`) for the last ``rows`` object."""
 
     __slots__ = ("kept", "world", "pipe", "rows", "act_idx")
