@@ -32,10 +32,12 @@ formations), :mod:`.core` the packing of the scenario (:func:`prepare`) and of t
 The results equal the numpy core's to about 1e-12 relative, not bit for bit (other summation
 orders, libm instead of numpy's vector sin/cos; ``tests/compiled``).
 
-**Warm-up.** The first call in a fresh environment compiles the kernels (one to two minutes
-per driver on the development machine: the serial one for small calls, the threaded ones for
+**Warm-up.** The first call in a fresh environment compiles the kernels: the serial driver
+(for small calls) in one to two minutes on the development machine, each threaded one (for
 batches of B x N >= ``BATCH_PARALLEL_FROM`` robots and one environment of N >= ``PARALLEL_FROM``;
-``core.driver`` chooses).
+``core.driver`` chooses) in seconds to half a minute more, since the threaded drivers call the
+serial one's compiled per-environment and per-robot-range functions (on int64 arguments, never
+a literal: ``tests/compiled/test_core.py``).
 The machine code is cached on disk (``cache=True``, in ``__pycache__`` next to the sources or
 in ``NUMBA_CACHE_DIR``), so later processes load it in about a second. Call :func:`warm_up` to
 pay that cost up front. ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python (slow; for

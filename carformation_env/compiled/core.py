@@ -35,7 +35,7 @@ from carformation_env.scenario import Scenario
 
 __all__ = ["CompiledScenario", "StepArrays", "prepare", "step_and_command", "kernel_args",
            "pack_step", "carry_step", "carry_inputs", "run_step", "results", "kernel_array",
-           "PARALLEL_FROM", "BATCH_PARALLEL_FROM", "CHUNK", "driver"]
+           "cell_slots", "PARALLEL_FROM", "BATCH_PARALLEL_FROM", "CHUNK", "driver"]
 
 PARALLEL_FROM = 16384
 """Robots of one environment (B = 1) from which its step runs on numba's threads over robot
@@ -277,8 +277,11 @@ class StepArrays(NamedTuple):
     env_out: np.ndarray
     keys: np.ndarray
     order: np.ndarray
+    starts: np.ndarray
     """(outputs: the new robots, the per-robot float and flag rows, the obstacles' centres and
-    velocities, the per-environment row, the cell lists)"""
+    velocities, the per-environment row, the cell lists: ``(B, N)`` cell keys and robots by
+    slot, ``(B, S + 1)`` the cell-start table of :func:`cell_slots` S slots,
+    ``kernel.build_cells``)"""
 
 
 def kernel_args(prep: CompiledScenario, arrays: StepArrays) -> tuple:
@@ -331,14 +334,21 @@ def run_step(args: tuple) -> None:
         kernel.step_batch_parallel(*args)
 
 
+def cell_slots(n: int) -> int:
+    """Slots of the cell-start table of n robots: the power of two >= 2 n (``kernel.cell_slot``
+    hashes a cell to one; at most half of them hold robots)."""
+    return 1 << max(1, (2 * n - 1).bit_length())
+
+
 def _outputs(prep: CompiledScenario, B: int, n: int, k: int) -> tuple:
-    """Fresh output arrays of one step (robots_out, rf, rb, obs_out, env_out, keys, order)."""
+    """Fresh output arrays of one step (robots_out, rf, rb, obs_out, env_out, keys, order,
+    starts)."""
     K = kernel
-    cells = n if prep.sparse else 1
+    cells, slots = (n, cell_slots(n)) if prep.sparse else (1, 1)
     return (np.empty((B, n, 5)), np.empty((B, n, K.N_RF)),
             np.empty((B, n, K.N_RB), dtype=np.bool_), np.empty((B, k, 4)),
             np.empty((B, K.N_ENV)), np.empty((B, cells), dtype=np.int64),
-            np.empty((B, cells), dtype=np.int64))
+            np.empty((B, cells), dtype=np.int64), np.empty((B, slots + 1), dtype=np.int64))
 
 
 def pack_step(state: world.WorldState, command, prep: CompiledScenario,

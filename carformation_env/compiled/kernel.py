@@ -10,7 +10,7 @@ One step is the phases of ``world.step_and_command``, in its order:
 4. per environment: obstacle motion (constant velocity or a path) to t + dt;
 5. per robot: centre velocity and measured acceleration at the new state;
 6. per environment: the leader's path at t + dt, the blend rate and progress q; and, for large
-   formations, the sorted cell lists of the robots;
+   formations, the cell lists of the robots;
 7. per robot: contact reports (body overlap, nearest robot, obstacle clearance), the slot and
    formation error, the potential field (eq 21, corrected) and the tracking command (eq 8-10);
 8. per environment: the switching signal of the new state.
@@ -18,8 +18,9 @@ One step is the phases of ``world.step_and_command``, in its order:
 Small formations (N <= ``world.SPARSE_ABOVE``, or an unlimited robot cut-off) visit every other
 robot of the environment in increasing index, as the numpy reference's dense tables do; larger
 ones visit the 3 x 3 neighbouring cells of a grid of side ``max(robot_cutoff, body diagonal)``
-(the robots sorted by cell key, a cell found by binary search: O(N log N) per environment, with
-the numpy core's range cut-offs), and find the exact nearest robot by growing rings of cells
+(a counting sort of the robots into a cell-start table of hashed cell slots, ``build_cells``,
+so a cell's robots are found without a search: O(N) per environment, with the numpy core's
+range cut-offs), and find the exact nearest robot by growing rings of cells
 (all robots of the environment beyond ``NEAREST_RINGS`` rings, as the numpy core's fallback).
 
 The per-robot functions are inlined into per-phase loops over a robot range
@@ -34,7 +35,9 @@ environments), :func:`step_batch_parallel` (``prange`` over environments) and
 :func:`step_env_parallel` (one environment, ``prange`` over robot chunks in every per-robot
 phase). Nothing is allocated per robot. ``prange``'s index is unsigned: the threaded drivers
 cast it to int64, so that they call the serial driver's compiled copies (an unsigned b or
-robot range would compile the whole step again).
+robot range would compile the whole step again); for the same reason every driver passes b and
+the first robot of a range as an int64 variable, never the literal 0 (numba types a literal
+argument as a type of its own and compiles the callee again for it).
 """
 
 from __future__ import annotations
@@ -377,9 +380,19 @@ def cell_of(par, env_out, b, x, y):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def build_cells(par, robots_out, env_out, keys, order, b):
-    """Sorted cell lists of environment b: key column * rows + row of each robot, sorted in
-    ``keys[b]``, ``order[b]`` the robots in that order."""
+def cell_slot(cx, cy, mask):
+    """The slot of cell (cx, cy) in a cell-start table of ``mask + 1`` (a power of two) slots:
+    the spatial hash (cx p1 xor cy p2) mod size of Teschner et al. (2003), so that the table
+    grows with the robots, not with the area they cover. Cells that share a slot are told apart
+    by their keys."""
+    return ((cx * 73856093) ^ (cy * 19349663)) & mask
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def build_cells(par, robots_out, env_out, keys, order, starts, b):
+    """Cell lists of environment b by a counting sort into the cell-start table ``starts[b]``
+    (no allocation): the robots of slot s (:func:`cell_slot`) are ``order[b, starts[b, s]:
+    starts[b, s + 1]]`` in increasing index, ``keys[b]`` their cell keys column * rows + row."""
     n = robots_out.shape[1]
     x0, y0, y1 = robots_out[b, 0, 0], robots_out[b, 0, 1], robots_out[b, 0, 1]
     for i in range(n):
@@ -388,30 +401,33 @@ def build_cells(par, robots_out, env_out, keys, order, b):
         y1 = max(y1, robots_out[b, i, 1])
     rows = int((y1 - y0) / par[P_CELL]) + 3
     env_out[b, E_GRID], env_out[b, E_GRID + 1], env_out[b, E_GRID + 2] = x0, y0, rows
-    for i in range(n):
+    size = starts.shape[1] - 1
+    for s in range(size + 1):
+        starts[b, s] = 0
+    for i in range(n):  # robots per slot, counted at the next slot's entry
         cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
-        keys[b, i] = cx * rows + cy
-    srt = np.argsort(keys[b], kind="mergesort")
-    sorted_keys = keys[b][srt]
-    for r in range(n):
-        order[b, r] = srt[r]
-        keys[b, r] = sorted_keys[r]
+        starts[b, cell_slot(cx, cy, size - 1) + 1] += 1
+    for s in range(size):  # the running sum: each slot's first position
+        starts[b, s + 1] += starts[b, s]
+    for i in range(n):  # in increasing index, each robot to its slot's next free position
+        cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
+        s = cell_slot(cx, cy, size - 1)
+        r = starts[b, s]
+        order[b, r] = i
+        keys[b, r] = cx * rows + cy
+        starts[b, s] = r + 1
+    for s in range(size, 0, -1):  # each entry now holds the next slot's start: shift back
+        starts[b, s] = starts[b, s - 1]
+    starts[b, 0] = 0
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def cell_run(keys, b, key):
-    """``[lo, hi)``: the positions of cell ``key`` among environment b's sorted robots."""
-    lo, hi = 0, keys.shape[1]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if keys[b, mid] < key:
-            lo = mid + 1
-        else:
-            hi = mid
-    end = lo
-    while end < keys.shape[1] and keys[b, end] == key:
-        end += 1
-    return lo, end
+def cell_run(starts, b, cx, cy, rows):
+    """``(key, lo, hi)``: the key of cell (cx, cy) of a grid of ``rows`` rows and the
+    positions ``[lo, hi)`` of its slot among environment b's robots (:func:`build_cells`; keep
+    those of that key)."""
+    s = cell_slot(cx, cy, starts.shape[1] - 2)
+    return cx * rows + cy, starts[b, s], starts[b, s + 1]
 
 
 # ----------------------------------------------------------------------------- phase 7
@@ -450,7 +466,7 @@ def nearer(robots_out, b, i, j, best):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i):
+def robot_neighbours(par, robots_out, rf, env_out, keys, order, starts, b, i):
     """Robot i's sums over every other robot (dense) or over those of the 3 x 3 cells around
     it (sparse), then the exact nearest robot by growing rings of cells (sparse):
     ``(nearest, overlap, spring x, spring y, damping weight, damping x, damping y)``."""
@@ -472,10 +488,10 @@ def robot_neighbours(par, robots_out, rf, env_out, keys, order, b, i):
             for oy in range(-ring, ring + 1):
                 if max(abs(ox), abs(oy)) != ring or not 0 <= cy + oy < rows:
                     continue
-                lo, hi = cell_run(keys, b, (cx + ox) * rows + cy + oy)
+                key, lo, hi = cell_run(starts, b, cx + ox, cy + oy, rows)
                 for r in range(lo, hi):
                     j = order[b, r]
-                    if j == i:
+                    if j == i or keys[b, r] != key:
                         continue
                     if ring <= 1:
                         near, overlap, fx, fy, ws, fdx, fdy = visit_pair(
@@ -520,13 +536,13 @@ def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
-                              obs_out, env_out, keys, order, b, i):
+                              obs_out, env_out, keys, order, starts, b, i):
     """Robot i of environment b at the new state: reports, slot, field and command."""
     px, py = robots_out[b, i, 0], robots_out[b, i, 1]
     vx, vy = rf[b, i, R_VEL], rf[b, i, R_VEL + 1]
     # robots: contacts, nearest distance, eq (21) agent term
     near, overlap, frx, fry, ws, fdx, fdy = robot_neighbours(par, robots_out, rf, env_out, keys,
-                                                             order, b, i)
+                                                             order, starts, b, i)
     if par[P_K_D] > 0:
         frx = frx + fdx - ws * vx
         fry = fry + fdy - ws * vy
@@ -632,29 +648,30 @@ def kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, 
 
 @njit(cache=True, error_model="numpy")
 def command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out, env_out,
-                   keys, order, b, lo, hi):
+                   keys, order, starts, b, lo, hi):
     """Phase 7 for robots lo, ..., hi - 1 of environment b."""
     for i in range(lo, hi):
         robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in,
-                                  obs_out, env_out, keys, order, b, i)
+                                  obs_out, env_out, keys, order, starts, b, i)
 
 
 @njit(cache=True, error_model="numpy")
 def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg,
              obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in, robots_out, rf, rb,
-             obs_out, env_out, keys, order, b):
+             obs_out, env_out, keys, order, starts, b):
     """Every phase of environment b, robot by robot."""
     n = robots.shape[1]
-    integrate_robots(par, robots, rin, robots_out, rf, rb, b, 0, n)
+    lo = np.int64(0)  # (an int64, not the literal 0: the phases' copies of the chunk driver)
+    integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, n)
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
                robots, obs_in, env_in, env_out, b)
-    kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, 0, n)
+    kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo, n)
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
     env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
     if par[P_SPARSE] != 0:
-        build_cells(par, robots_out, env_out, keys, order, b)
+        build_cells(par, robots_out, env_out, keys, order, starts, b)
     command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out, env_out,
-                   keys, order, b, 0, n)
+                   keys, order, starts, b, lo, n)
     signal_sum(rf, env_out, b)
 
 
@@ -681,29 +698,30 @@ def step_batch_parallel(*args):
 @njit(cache=True, error_model="numpy", parallel=True)
 def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
                       path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
-                      robots_out, rf, rb, obs_out, env_out, keys, order, chunk):
+                      robots_out, rf, rb, obs_out, env_out, keys, order, starts, chunk):
     """One large environment (b = 0): every per-robot phase in parallel over robot chunks (the
     phases' compiled copies of :func:`env_step`, on int64 robot ranges)."""
     n = robots.shape[1]
+    b = np.int64(0)  # (not the literal 0: numba would compile every phase again for it)
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk
-        integrate_robots(par, robots, rin, robots_out, rf, rb, 0, lo, min(n, lo + chunk))
+        integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, min(n, lo + chunk))
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
-               robots, obs_in, env_in, env_out, 0)
+               robots, obs_in, env_in, env_out, b)
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk
-        kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, 0, lo,
+        kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo,
                           min(n, lo + chunk))
-    move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, 0)
-    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, 0)
+    move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
+    env_targets(par, path_par, path_seg, path_nseg, env_in, rf, env_out, b)
     if par[P_SPARSE] != 0:
-        build_cells(par, robots_out, env_out, keys, order, 0)
+        build_cells(par, robots_out, env_out, keys, order, starts, b)
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk
         command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out,
-                       env_out, keys, order, 0, lo, min(n, lo + chunk))
-    signal_sum(rf, env_out, 0)
+                       env_out, keys, order, starts, b, lo, min(n, lo + chunk))
+    signal_sum(rf, env_out, b)
 
 
 @njit(cache=True, error_model="numpy")

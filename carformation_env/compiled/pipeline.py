@@ -71,6 +71,7 @@ from carformation_env.compiled.kernel import (
     R_VD,
     R_VEL,
     cell_of,
+    cell_run,
     surface_at,
 )
 
@@ -303,32 +304,20 @@ def observe_obstacles(q, lay, low, high, obs_in, obs_out, sel, obs, b, i, px, py
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def key_run(keys, b, k0, k1):
-    """``[lo, hi)``: the positions of the cell keys in ``[k0, k1]`` among environment b's
-    sorted robots (one run of consecutive cells of a grid column)."""
-    lo, hi = 0, keys.shape[1]
-    while lo < hi:  # first key >= k0
-        mid = (lo + hi) // 2
-        if keys[b, mid] < k0:
-            lo = mid + 1
-        else:
-            hi = mid
-    end, hi = lo, keys.shape[1]
-    while end < hi:  # first key > k1
-        mid = (end + hi) // 2
-        if keys[b, mid] <= k1:
-            end = mid + 1
-        else:
-            hi = mid
-    return lo, end
+def cell_gap(p, origin, h, c):
+    """The distance along one axis from the coordinate p to the cells c of a grid of side h
+    from ``origin`` (``kernel.cell_of``: cell c spans [origin + (c - 1) h, origin + c h)); 0
+    inside."""
+    return max(origin + (c - 1) * h - p, p - (origin + c * h), 0.0)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def nearest_robots(q, par, robots_out, env_out, keys, order, sel, b, i, kk):
+def nearest_robots(q, par, robots_out, env_out, keys, order, starts, sel, b, i, kk):
     """Robot i's kk nearest robots within range (by distance, then index) into ``sel``
     (:func:`insert_nearest`); returns how many. All robots of a small formation; for a large
-    one the robots of the cells within range, from the kernel's cell lists (a column's cells
-    are one run of keys)."""
+    one the robots of the cells within range (those nearer than the range, :func:`cell_gap`),
+    from the kernel's cell lists (each cell's slot of the cell-start table,
+    ``kernel.cell_run``)."""
     n = robots_out.shape[1]
     rng = q[Q_ROBOT_RANGE]
     rings = int(q[Q_RINGS])
@@ -340,25 +329,32 @@ def nearest_robots(q, par, robots_out, env_out, keys, order, sel, b, i, kk):
                 count = insert_nearest(sel, b, i, kk, count, key, j)
         return count
     rows = int(env_out[b, E_GRID + 2])
-    cx, cy = cell_of(par, env_out, b, robots_out[b, i, 0], robots_out[b, i, 1])
-    y0, y1 = max(cy - rings, 0), min(cy + rings, rows - 1)
-    for ox in range(-rings, rings + 1):
-        col = (cx + ox) * rows
-        lo, hi = key_run(keys, b, col + y0, col + y1)
-        for r in range(lo, hi):
-            j = order[b, r]
-            key, _, _ = robot_entry(robots_out, b, i, j, rng)
-            if key < math.inf:
-                count = insert_nearest(sel, b, i, kk, count, key, j)
+    px, py, h = robots_out[b, i, 0], robots_out[b, i, 1], par[P_CELL]
+    gx, gy = env_out[b, E_GRID], env_out[b, E_GRID + 1]
+    cx, cy = cell_of(par, env_out, b, px, py)
+    reach = rng + 1e-6 * h  # (a margin for the rounding of a robot's cell)
+    for x in range(cx - rings, cx + rings + 1):
+        ex = cell_gap(px, gx, h, x)
+        for y in range(max(cy - rings, 0), min(cy + rings, rows - 1) + 1):
+            ey = cell_gap(py, gy, h, y)
+            if ex * ex + ey * ey > reach * reach:
+                continue  # the whole cell is out of range
+            cell, lo, hi = cell_run(starts, b, x, y, rows)
+            for r in range(lo, hi):
+                if keys[b, r] == cell:
+                    j = order[b, r]
+                    key, _, _ = robot_entry(robots_out, b, i, j, rng)
+                    if key < math.inf:
+                        count = insert_nearest(sel, b, i, kk, count, key, j)
     return count
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, sel, obs, b, i,
-                   vx, vy, ct, st):
+def observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, starts, sel,
+                   obs, b, i, vx, vy, ct, st):
     """The K nearest robots within range (ties by index), zero-padded."""
     d0, kk = lay[L_ROBOTS], lay[L_K_ROBOTS]
-    count = nearest_robots(q, par, robots_out, env_out, keys, order, sel, b, i, kk)
+    count = nearest_robots(q, par, robots_out, env_out, keys, order, starts, sel, b, i, kk)
     n_clip = 0
     for r in range(kk):
         d = d0 + 6 * r
@@ -413,7 +409,7 @@ def rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out, env_out, keys,
-                order, pf, hist_out, sel, obs, b, i):
+                order, starts, pf, hist_out, sel, obs, b, i):
     """Robot i's observation row (``envs/observations.py``); returns the clipped entries."""
     lim1, lim2 = par[P_LIM1], par[P_LIM2]
     px, py, th = robots_out[b, i, 0], robots_out[b, i, 1], robots_out[b, i, 2]
@@ -446,8 +442,8 @@ def observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out, e
         n += observe_obstacles(q, lay, low, high, obs_in, obs_out, sel, obs, b, i, px, py, vx,
                                vy, ct, st)
     if lay[L_K_ROBOTS] > 0:
-        n += observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order, sel,
-                            obs, b, i, vx, vy, ct, st)
+        n += observe_robots(q, par, lay, low, high, robots_out, rf, env_out, keys, order,
+                            starts, sel, obs, b, i, vx, vy, ct, st)
     for m in range(int(par[P_N_MODES])):
         obs[b, i, lay[L_MODE] + m] = float32(1.0 if m == mode else 0.0)
     if lay[L_BASE] >= 0:
@@ -478,7 +474,7 @@ def before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, p
 
 @njit(cache=True, error_model="numpy")
 def after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
-               keys, order, pin, pf, pb, hist_out, sel, obs, nclip, b, lo, hi):
+               keys, order, starts, pin, pf, pb, hist_out, sel, obs, nclip, b, lo, hi):
     """Part 3 for robots lo, ..., hi - 1 of environment b. (This and :func:`before_step` are
     called, not inlined, once per environment or robot chunk: compiled once for the three
     drivers, which keeps their compile time down; a call per robot would cost more than the
@@ -486,24 +482,25 @@ def after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out
     for i in range(lo, hi):
         rewards_and_base(q, par, rf, rb, pin, pf, pb, b, i)
         nclip[b, i] = observation(q, par, lay, low, high, pred, robots_out, rf, obs_in, obs_out,
-                                  env_out, keys, order, pf, hist_out, sel, obs, b, i)
+                                  env_out, keys, order, starts, pf, hist_out, sel, obs, b, i)
 
 
 @njit(cache=True, error_model="numpy")
 def pipeline_env(q, lay, low, high, act_idx, actions, pin, hist_in, hist_out, pf, pb, obs,
                  nclip, sel, par, pred, offs, thresholds, sched_t, sched_mode, path_par,
                  path_seg, path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
-                 robots_out, rf, rb, obs_out, env_out, keys, order, b):
+                 robots_out, rf, rb, obs_out, env_out, keys, order, starts, b):
     """Every part of environment b, robot by robot. Everything it writes is row b of its
     outputs (and of the scratch ``sel``, ``keys``, ``order``), so environments may run on
     several threads at once."""
     n = robots.shape[1]
-    before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, b, 0, n)
+    lo = np.int64(0)  # (an int64, not the literal 0: the parts' copies of the chunk driver)
+    before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, b, lo, n)
     kernel.env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_seg,
                     path_nseg, obs_row, rigid, robots, rin, noise, noisy, obs_in, env_in,
-                    robots_out, rf, rb, obs_out, env_out, keys, order, b)
+                    robots_out, rf, rb, obs_out, env_out, keys, order, starts, b)
     after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out, keys,
-               order, pin, pf, pb, hist_out, sel, obs, nclip, b, 0, n)
+               order, starts, pin, pf, pb, hist_out, sel, obs, nclip, b, lo, n)
 
 
 ROBOTS_ARG = 25
@@ -531,23 +528,24 @@ def pipeline_env_parallel(q, lay, low, high, act_idx, actions, pin, hist_in, his
                           obs, nclip, sel, par, pred, offs, thresholds, sched_t, sched_mode,
                           path_par, path_seg, path_nseg, obs_row, rigid, robots, rin, noise,
                           noisy, obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys,
-                          order, chunk):
+                          order, starts, chunk):
     """One large environment (b = 0): parts 1 and 3 in parallel over robot chunks around the
     world step's robot-chunk driver."""
     n = robots.shape[1]
+    b = np.int64(0)  # (not the literal 0: numba would compile parts 1 and 3 again for it)
     n_chunks = (n + chunk - 1) // chunk
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk  # (int64 ranges: the serial driver's compiled copies)
-        before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, 0,
+        before_step(q, par, act_idx, actions, robots, rin, pin, hist_in, hist_out, pb, pf, b,
                     lo, min(n, lo + chunk))
     kernel.step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par,
                              path_seg, path_nseg, obs_row, rigid, robots, rin, noise, noisy,
                              obs_in, env_in, robots_out, rf, rb, obs_out, env_out, keys, order,
-                             chunk)
+                             starts, chunk)
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk
         after_step(q, lay, low, high, par, pred, robots_out, rf, rb, obs_in, obs_out, env_out,
-                   keys, order, pin, pf, pb, hist_out, sel, obs, nclip, 0, lo,
+                   keys, order, starts, pin, pf, pb, hist_out, sel, obs, nclip, b, lo,
                    min(n, lo + chunk))
 
 

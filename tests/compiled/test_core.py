@@ -107,3 +107,29 @@ def test_one_machine_code_per_driver_however_the_env_was_made():
     W.robots.setflags(write=False)
     compiled.step_and_command(W, base, pickle.loads(pickle.dumps(compiled.prepare(sc))), ctl)
     assert _types(kernel.step_serial) == seen
+
+
+@pytest.mark.parametrize("module", ["kernel", "pipeline"])
+def test_compiled_callees_get_no_literal_integer(module):
+    """numba types a literal argument (``f(..., 0, n)``) as a type of its own and compiles the
+    callee, with everything it inlines, again for it: a driver that called the phases with
+    a literal robot or environment index compiled the whole step a second time (about two
+    minutes cold). Every call of a called (not inlined) kernel function passes variables."""
+    import ast
+    import inspect
+
+    from numba.core.registry import CPUDispatcher
+
+    from carformation_env.compiled import kernel, pipeline
+
+    mod = {"kernel": kernel, "pipeline": pipeline}[module]
+    called = {name for name, f in vars(mod).items() if isinstance(f, CPUDispatcher)
+              and f.targetoptions.get("inline", "never") != "always"}
+    assert {"env_step", "after_step", "command_robots"} & called  # the phases are found
+    calls = [node for node in ast.walk(ast.parse(inspect.getsource(mod)))
+             if isinstance(node, ast.Call) and getattr(node.func, "id", None) in called
+             or isinstance(node, ast.Call) and getattr(node.func, "attr", None) in called]
+    assert len(calls) >= 4
+    literal = [(ast.unparse(c.func), c.lineno) for c in calls
+               if any(isinstance(a, ast.Constant) and isinstance(a.value, int) for a in c.args)]
+    assert literal == []
