@@ -137,7 +137,7 @@ def _local_surface(kind, x, y, p0, p1):
             np.where(rect, r_ny, c_ny))
 
 
-def surface(points, kind, shape, angle, position, velocity) -> Surface:
+def surface(points, kind, shape, angle, position, velocity, shift=None) -> Surface:
     """The :class:`Surface` of K obstacles at the query points.
 
     Args:
@@ -146,6 +146,8 @@ def surface(points, kind, shape, angle, position, velocity) -> Surface:
         shape: ``(..., K, 2)`` [m], the kinds' shape parameters.
         angle: ``(..., K)`` [rad], orientations.
         position, velocity: ``(..., K, 2)`` centres [m] and velocities [m/s].
+        shift: None, or ``(..., N, K, 2)`` [m]: obstacle k seen from point i as if its centre
+            were moved by ``shift[..., i, k, :]`` (a predicted position; translation only).
     """
     p = np.asarray(points, dtype=np.float64)
     o = np.asarray(position, dtype=np.float64)
@@ -153,6 +155,8 @@ def surface(points, kind, shape, angle, position, velocity) -> Surface:
     ang = np.asarray(angle, dtype=np.float64)[..., None, :]
     ca, sa = np.cos(ang), np.sin(ang)
     d = p[..., :, None, :] - o[..., None, :, :]  # (..., N, K, 2): p - o
+    if shift is not None:
+        d = d - np.asarray(shift, dtype=np.float64)
     x = ca * d[..., 0] + sa * d[..., 1]  # R(-angle)(p - o)
     y = ca * d[..., 1] - sa * d[..., 0]
     clear, nx, ny = _local_surface(np.asarray(kind)[..., None, :], x, y, par[..., 0],
@@ -162,11 +166,11 @@ def surface(points, kind, shape, angle, position, velocity) -> Surface:
     return Surface(clear, normal, np.broadcast_to(v, normal.shape))
 
 
-def surface_of(state, points) -> Surface:
+def surface_of(state, points, shift=None) -> Surface:
     """:func:`surface` of the obstacles of ``state`` (a ``world.WorldState``, single or
-    batched) at ``points (..., N, 2)``."""
+    batched) at ``points (..., N, 2)`` (``shift``: as in :func:`surface`)."""
     return surface(points, state.obstacle_kind, state.obstacle_shape, state.obstacle_angle,
-                   state.obstacle_positions, state.obstacle_velocities)
+                   state.obstacle_positions, state.obstacle_velocities, shift)
 
 
 def boundary_points(points, surf: Surface) -> np.ndarray:

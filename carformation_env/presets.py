@@ -12,8 +12,9 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     (:mod:`carformation_env.control.guards`): a heading guard (30-70 deg, 1 s lookahead) with
     its forward guard (no reversing while turned away, 1 1/s), a 3 s
     release time on loosening and a prediction of the looser formation's signal, the obstacle
-    term's braking part turned sideways (swirl 1) and the path's steady turning rate fed forward
-    (15 s window). With them the paper's claims hold in 120 of 140 placements of
+    term's braking part turned sideways (swirl 1), moving obstacles' springs evaluated at their
+    closest approach (4 s look-ahead) and the path's steady turning rate fed forward (15 s
+    window). With them the paper's claims hold in 133 of 140 placements of
     ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
     Spec section 7's calibration alone (the project's previous default): the same without the
@@ -168,9 +169,18 @@ class FieldParams:
     a robot under eq (21) (a saddle: the group stops, spec section 7); this gain times the
     braking acceleration is added perpendicular to the heading, on the side the term already
     pushes to (left when straight back). 0: off (the paper)."""
+    obstacle_lookahead: float = 0.0
+    """[s], look-ahead horizon of eq (21)'s obstacle spring for moving obstacles (issue 15,
+    deviation 37; :func:`carformation_env.control.field.lookahead_shift`): the spring, and so
+    the switching signal, is evaluated on the geometry of robot and obstacle moved on, each at
+    its own velocity, to their time of closest approach, at most this far ahead. An obstacle
+    closing at 0.6-0.8 m/s crosses the 1.5 m cut-off in under 3 s, too little for the field to
+    move the robots (bodies overlapped, clearances fell below R_o); so met, it pushes them out
+    of its way early, and the formation tightens in time. Static obstacles are unchanged.
+    0: off (the paper)."""
 
     def __post_init__(self) -> None:
-        for name in ("k_p", "k_d", "k_po", "k_do", "obstacle_swirl"):
+        for name in ("k_p", "k_d", "k_po", "k_do", "obstacle_swirl", "obstacle_lookahead"):
             check_nonnegative("FieldParams", name, getattr(self, name))
         for name in ("R_R", "R_o", "delta"):
             check_positive("FieldParams", name, getattr(self, name))
@@ -327,7 +337,7 @@ PRESETS: dict[str, Preset] = {
         controller=ControllerParams(heading_guard=30.0, heading_guard_width=40.0,
                                     heading_guard_lookahead=1.0, forward_guard=1.0,
                                     path_rate_feedforward=1.0, path_rate_window=15.0),
-        field=FieldParams(obstacle_swirl=1.0),
+        field=FieldParams(obstacle_swirl=1.0, obstacle_lookahead=4.0),
         switching=SwitchingParams(release_time=3.0, predict_loosening=True),
     ),
     "prototype": Preset("prototype"),

@@ -36,7 +36,9 @@ findings; every deviation is listed in docs/paper-reproduction.md):
 - eq (8)-(10) in closed form give the command (before the actuators), with the assumed vehicle
   parameters (as is the field's 1/M);
 - issue 15's robustness terms, each a preset parameter (:mod:`carformation_env.control.guards`):
-  the obstacle term's braking part added sideways (``FieldParams.obstacle_swirl``), the slot
+  the obstacle term's braking part added sideways (``FieldParams.obstacle_swirl``), moving
+  obstacles' springs (and the switching signal) evaluated at the time of closest approach
+  (``FieldParams.obstacle_lookahead``, :func:`obstacle_surfaces`), the slot
   velocity and acceleration of a formation turning with the leader path's steady rate
   (``ControllerParams.path_rate_feedforward``), and the heading guard on V
   (``ControllerParams.heading_guard``, with ``forward_guard``), judged against the leader
@@ -84,7 +86,7 @@ from typing import NamedTuple
 import numpy as np
 
 from carformation_env import actuators, dynamics, geometry, integrators, obstacles
-from carformation_env.control.field import field_acceleration, obstacle_signal
+from carformation_env.control.field import field_acceleration, lookahead_shift, obstacle_signal
 from carformation_env.control.formations import (
     FormationTable,
     body_offsets,
@@ -111,7 +113,7 @@ from carformation_env.control.switching import (
 )
 from carformation_env.control.tracking import tracking_command
 from carformation_env.neighbors import radius_pairs
-from carformation_env.presets import Preset, get_preset
+from carformation_env.presets import FieldParams, Preset, get_preset
 from carformation_env.scenario import ObstacleSpec, Scenario
 from carformation_env.vehicles import get_model
 
@@ -136,6 +138,8 @@ __all__ = [
     "report",
     "formation_slots",
     "loosen_signal",
+    "obstacle_surfaces",
+    "state_signal",
     "relative_errors",
     "measured_acceleration",
     "sensor_noise",
@@ -469,8 +473,7 @@ def reset(scenario: Scenario, rng: np.random.Generator,
     )
     pos, vel = _obstacles_at(c, proto, 0.0)
     proto = proto._replace(obstacle_positions=pos, obstacle_velocities=vel)
-    clear = obstacles.surface_of(proto, robots[:, :2]).clearance
-    return proto._replace(switch_signal=float(obstacle_signal(clear, c.preset.field)))
+    return proto._replace(switch_signal=float(state_signal(proto, robots, c.preset.field)))
 
 
 def measured_acceleration(robots, applied, vehicle) -> np.ndarray:
@@ -562,6 +565,27 @@ def _pairs_for(c: ScenarioConstants, robots, neighbors):
     return neighbors
 
 
+def obstacle_surfaces(state: WorldState, robots, velocities, params: FieldParams
+                      ) -> tuple[obstacles.Surface, obstacles.Surface | None]:
+    """The obstacles of ``state`` seen from ``robots (..., N, 5)`` moving at ``velocities
+    (..., N, 2)``, and (``FieldParams.obstacle_lookahead`` > 0) seen moved on by
+    ``field.lookahead_shift``, where eq (21)'s spring and the switching signal are evaluated
+    (None when off)."""
+    surface = obstacles.surface_of(state, robots[..., :2])
+    if params.obstacle_lookahead <= 0:
+        return surface, None
+    shift = lookahead_shift(surface, velocities, params.obstacle_lookahead)
+    return surface, obstacles.surface_of(state, robots[..., :2], shift)
+
+
+def state_signal(state: WorldState, robots, params: FieldParams):
+    """The switching signal ``(...)`` [1/m] of ``robots`` among the obstacles of ``state``
+    (``field.obstacle_signal``, with the look-ahead as in :func:`scripted_command`)."""
+    surface, ahead = obstacle_surfaces(state, robots, dynamics.center_velocity_unchecked(robots),
+                                       params)
+    return obstacle_signal((surface if ahead is None else ahead).clearance, params)
+
+
 def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=None, *,
                      constants: ScenarioConstants | None = None
                      ) -> tuple[np.ndarray, ControlInfo]:
@@ -602,8 +626,8 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     ad[..., 0, :] = la
     # The field of eq (21), then eq (8)-(10).
     pairs = _pairs_for(c, robots, neighbors) if c.sparse_field else None
-    surface = obstacles.surface_of(state, robots[..., :2])
-    fr = field_acceleration(robots[..., :2], vel, surface, pre.field, veh.mass, pairs)
+    surface, ahead = obstacle_surfaces(state, robots, vel, pre.field)
+    fr = field_acceleration(robots[..., :2], vel, surface, pre.field, veh.mass, pairs, ahead)
     field = fr.acc
     if pre.field.obstacle_swirl > 0:  # an obstacle dead ahead pushes sideways, not only back
         field = field + obstacle_swirl(fr.obstacle_acc, tr[0], tr[1], pre.field.obstacle_swirl)
@@ -802,8 +826,7 @@ def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
     if control_info is not None:
         signal = _scalar(control_info.switch_signal, batched)
     else:
-        clear = obstacles.surface_of(state, robots[..., :2]).clearance
-        signal = _scalar(obstacle_signal(clear, c.preset.field), batched)
+        signal = _scalar(state_signal(state, robots, c.preset.field), batched)
     forced = None
     if c.schedule_t.size:
         i = np.searchsorted(c.schedule_t, t_new + 1e-9, side="right") - 1

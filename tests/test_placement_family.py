@@ -38,7 +38,7 @@ def test_a_sample_of_the_family_meets_every_claim():
     want = {"dy=+0.00 r=0.35 flank=paper", "dy=-0.50 r=0.20 flank=none",
             "dy=+0.35 r=0.50 flank=paper", "dy=+0.05 r=0.25 flank=closer",
             "dy=-0.25 r=0.45 flank=none", "v=0.30 from left  t=19.0s",
-            "v=0.35 from right t=17.5s"}
+            "v=0.35 from right t=26.5s"}
     members = [m for m in pf.family() if m[0] in want]
     assert len(members) == len(want)
     rows = pf.evaluate(members)  # the compiled backend (tests/compiled checks it)
@@ -68,16 +68,42 @@ def test_forward_guard_stops_the_crossing_robot_spinning(monkeypatch):
 
     from carformation_env import presets
 
+    # guarded and unguarded both without the obstacle look-ahead (deviation 37), as when the
+    # spin was found: with it the field pushes the robots out of the obstacle's way early and
+    # this robot is no longer pushed backwards (71 deg without the forward guard)
     member = [m for m in pf.family("tuned") if m[0] == "v=0.30 from left  t=22.0s"]
-    guarded = pf.evaluate(member)[0]
     pre = presets.get_preset()
-    off = dataclasses.replace(pre, controller=dataclasses.replace(pre.controller,
+    now = dataclasses.replace(pre, field=dataclasses.replace(pre.field, obstacle_lookahead=0.0))
+    monkeypatch.setitem(presets.PRESETS, pre.name, now)
+    guarded = pf.evaluate(member)[0]
+    off = dataclasses.replace(now, controller=dataclasses.replace(pre.controller,
                                                                   forward_guard=0.0))
     monkeypatch.setitem(presets.PRESETS, pre.name, off)
     unguarded = pf.evaluate(member)[0]
     assert unguarded["max_heading_deviation_deg"] > 360.0
     assert guarded["max_heading_deviation_deg"] < 120.0
     assert guarded["round_trips"] == 1
+
+
+def test_lookahead_keeps_a_head_on_obstacle_clear(monkeypatch):
+    # an obstacle coming head-on at 0.2 m/s, 0.1 m left of the path: closing at 0.7 m/s it
+    # crossed the 1.5 m cut-off less than 3 s before contact, and the robots ran into it
+    # (clearance below 0 without FieldParams.obstacle_lookahead, deviation 37)
+    import dataclasses
+
+    from baselines import stress_family as sf
+    from carformation_env import presets
+
+    member = [m for m in sf.family("tuned") if m[0] == "head-on v=0.20 dy=+0.10"]
+    met = pf.evaluate(member)[0]
+    pre = presets.get_preset()
+    off = dataclasses.replace(pre, field=dataclasses.replace(pre.field, obstacle_lookahead=0.0))
+    monkeypatch.setitem(presets.PRESETS, pre.name, off)
+    late = pf.evaluate(member)[0]
+    R_o = pre.field.R_o
+    assert late["min_obstacle_clearance_m"] < 0.0 and not late["all_claims_met"]
+    assert met["min_obstacle_clearance_m"] > R_o + 0.3
+    assert met["all_claims_met"] and met["max_heading_deviation_deg"] < 90
 
 
 def test_markdown_and_write_docs(tmp_path):

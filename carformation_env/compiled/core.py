@@ -172,7 +172,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_PATH_RATE, ctl.path_rate_feedforward),
                  (K.P_PATH_WINDOW, ctl.path_rate_window), (K.P_SWIRL, fp.obstacle_swirl),
                  (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening),
-                 (K.P_LOOKAHEAD, sw.loosen_lookahead)):
+                 (K.P_LOOKAHEAD, sw.loosen_lookahead),
+                 (K.P_OBS_LOOKAHEAD, fp.obstacle_lookahead)):
         par[i] = float(v)
     # Every table a fresh, writable C array: numba compiles one specialization per argument
     # type, and a read-only array (formations' cached tables are) is another type, so a

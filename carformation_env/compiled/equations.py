@@ -307,6 +307,17 @@ def obstacle_surface(kind, p0, p1, ca, sa, dx, dy):
     return c, ca * nx - sa * ny, sa * nx + ca * ny
 
 
+@njit(cache=True, error_model="numpy")
+def lookahead_time(clear, nx, ny, okx, oky, wx, wy, horizon):
+    """tau [s] of ``field.lookahead_shift`` for one robot and obstacle: clip(c (n . w) / |w|^2,
+    0, horizon), w = (wx, wy) the obstacle's velocity (okx, oky) relative to the robot; 0 for a
+    static obstacle (deviation 37)."""
+    w2 = wx * wx + wy * wy
+    if okx * okx + oky * oky > 0 and w2 > 1e-12:
+        return min(max(clear * (nx * wx + ny * wy) / w2, 0.0), horizon)
+    return 0.0
+
+
 # ----------------------------------------------------------------------------- switching
 @njit(cache=True, error_model="numpy")
 def smooth_step(x):

@@ -52,6 +52,7 @@ from carformation_env.compiled.equations import (
     heading_guard,
     lag_component,
     limit_steering,
+    lookahead_time,
     obstacle_surface,
     obstacle_swirl,
     outer_loop,
@@ -79,7 +80,7 @@ from carformation_env.compiled.equations import (
  P_N_MODES, P_INIT_MODE, P_HYSTERESIS, P_DWELL, P_BLEND_TIME, P_LEADER_PROGRESS,
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
- P_PREDICT, P_FORWARD, P_LOOKAHEAD, N_PAR) = range(57)
+ P_PREDICT, P_FORWARD, P_LOOKAHEAD, P_OBS_LOOKAHEAD, N_PAR) = range(58)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 6): per environment inputs
@@ -165,11 +166,46 @@ def point_signal(par, obs_in, b, px, py, T):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def spring_surface(par, obs_in, b, k, ox, oy, okx, oky, px, py, vx, vy):
+    """``(clearance, spring clearance, nx, ny)`` of obstacle k of environment b (centre
+    (ox, oy), velocity (okx, oky)) at a robot at (px, py) moving at (vx, vy): the clearance,
+    and the clearance and normal where eq (21)'s spring is evaluated, on the obstacle moved on
+    relative to the robot by ``field.lookahead_shift`` (``FieldParams.obstacle_lookahead``,
+    deviation 37; unmoved when off, static or moving away)."""
+    kind, p0, p1 = int(obs_in[b, k, O_KIND]), obs_in[b, k, O_P0], obs_in[b, k, O_P1]
+    ca, sa = obs_in[b, k, O_COS], obs_in[b, k, O_SIN]
+    dx, dy = px - ox, py - oy
+    clear, nx, ny = obstacle_surface(kind, p0, p1, ca, sa, dx, dy)
+    horizon = par[P_OBS_LOOKAHEAD]
+    if horizon > 0:
+        wx, wy = okx - vx, oky - vy
+        tau = lookahead_time(clear, nx, ny, okx, oky, wx, wy, horizon)
+        if tau > 0:
+            sc, snx, sny = obstacle_surface(kind, p0, p1, ca, sa, dx - wx * tau, dy - wy * tau)
+            return clear, sc, snx, sny
+    return clear, clear, nx, ny
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def obstacle_signal(par, robots, obs_in, b):
-    """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7)."""
+    """The switching signal sum_i sum_k g(c_ik - R_o) [1/m] of environment b (section 7; with
+    the look-ahead, c_ik the spring clearance of :func:`spring_surface`)."""
     total = 0.0
+    if par[P_OBS_LOOKAHEAD] <= 0:
+        for i in range(robots.shape[1]):
+            total += point_signal(par, obs_in, b, robots[b, i, 0], robots[b, i, 1], 0.0)
+        return total
+    cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
     for i in range(robots.shape[1]):
-        total += point_signal(par, obs_in, b, robots[b, i, 0], robots[b, i, 1], 0.0)
+        th, ph = robots[b, i, 2], robots[b, i, 3]
+        vx, vy = center_velocity(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
+                                 robots[b, i, 4])
+        for k in range(obs_in.shape[1]):
+            sc = spring_surface(par, obs_in, b, k, obs_in[b, k, O_POS], obs_in[b, k, O_POS + 1],
+                                obs_in[b, k, O_VEL], obs_in[b, k, O_VEL + 1], robots[b, i, 0],
+                                robots[b, i, 1], vx, vy)[1]
+            if sc < cut:
+                total += repulsion_profile(sc - R_o, cut - R_o, par[P_DELTA])
     return total
 
 
@@ -499,19 +535,21 @@ def obstacle_terms(par, rf, obs_in, obs_out, b, i, px, py, vx, vy):
     cut, R_o = par[P_OBSTACLE_CUTOFF], par[P_R_O]
     k_do = par[P_K_DO]
     for k in range(obs_out.shape[1]):
-        clear, nx, ny = surface_at(obs_in, obs_out, b, k, px, py)
+        clear, sclear, nx, ny = spring_surface(par, obs_in, b, k, obs_out[b, k, 0],
+                                               obs_out[b, k, 1], obs_out[b, k, 2],
+                                               obs_out[b, k, 3], px, py, vx, vy)
         nearest = min(nearest, clear)
-        if clear < cut:
-            gap = clear - R_o
-            sx, sy, g = spring_force(nx, ny, 1.0, gap, cut - R_o, par[P_K_PO], par[P_DELTA])
+        if sclear < cut:
+            sx, sy, g = spring_force(nx, ny, 1.0, sclear - R_o, cut - R_o, par[P_K_PO],
+                                     par[P_DELTA])
             fx += sx
             fy += sy
             g_sum += g
-            if k_do > 0:
-                w = k_do * taper(max(gap, 0.0), cut - R_o)
-                ws += w
-                fdx += w * obs_out[b, k, 2]
-                fdy += w * obs_out[b, k, 3]
+        if k_do > 0 and clear < cut:
+            w = k_do * taper(max(clear - R_o, 0.0), cut - R_o)
+            ws += w
+            fdx += w * obs_out[b, k, 2]
+            fdy += w * obs_out[b, k, 3]
     if k_do > 0:
         fx = fx + fdx - ws * vx
         fy = fy + fdy - ws * vy

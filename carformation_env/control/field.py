@@ -44,7 +44,8 @@ from carformation_env import geometry
 from carformation_env.obstacles import Surface
 from carformation_env.presets import FieldParams
 
-__all__ = ["FieldResult", "field_acceleration", "obstacle_signal", "repulsion_profile"]
+__all__ = ["FieldResult", "field_acceleration", "lookahead_shift", "obstacle_signal",
+           "repulsion_profile"]
 
 
 class FieldResult(NamedTuple):
@@ -118,12 +119,35 @@ def _obstacle_profile(clearance, params: FieldParams):
     return ogap, oin, g
 
 
-def _obstacle_forces(v, surface: Surface, params: FieldParams):
+def lookahead_shift(surface: Surface, velocities, horizon: float):
+    """``(..., N, K, 2)`` [m], how far each moving obstacle is moved on, relative to each robot,
+    before eq (21)'s spring is evaluated (``FieldParams.obstacle_lookahead``, deviation 37):
+    ``w tau`` with ``w = v_k - v_i`` the obstacle's velocity relative to the robot and
+    ``tau = clip(c (n . w) / |w|^2, 0, horizon)`` the time at which the obstacle's nearest
+    boundary point (``p_i - c n``), moving at w, is closest to the robot. The spring then
+    acts on the relative geometry of that moment (an obstacle about to pass close pushes the
+    robot sideways out of its way, early); 0 for a static obstacle (its term is unchanged) and
+    for one moving away (tau = 0)."""
+    c, n, vk = surface.clearance, surface.normal, surface.velocity
+    w = vk - np.asarray(velocities, dtype=np.float64)[..., :, None, :]
+    w2 = w[..., 0] ** 2 + w[..., 1] ** 2
+    moving = (vk[..., 0] ** 2 + vk[..., 1] ** 2 > 0) & (w2 > 1e-12)
+    closest = c * (n[..., 0] * w[..., 0] + n[..., 1] * w[..., 1]) / np.where(moving, w2, 1.0)
+    tau = np.where(moving, np.clip(closest, 0.0, horizon), 0.0)
+    return w * tau[..., None]
+
+
+def _obstacle_forces(v, surface: Surface, params: FieldParams, ahead: Surface | None = None):
     """Obstacle forces ``(..., N, 2)`` [N] of eq (21) on robots of velocity ``v (..., N, 2)``
     from the obstacles' ``surface`` at them, and the per-robot switching signal ``(..., N)``
-    [1/m] (the summed profile g, i.e. |spring force| / k_po)."""
+    [1/m] (the summed profile g, i.e. |spring force| / k_po). ``ahead``: the surface of the
+    obstacles moved on by :func:`lookahead_shift`, where the spring (and so the signal) is
+    evaluated; the damping stays on ``surface``."""
     ogap, oin, g = _obstacle_profile(surface.clearance, params)
-    force = (params.k_po * g)[..., None] * surface.normal
+    spring = surface if ahead is None else ahead
+    if ahead is not None:
+        g = _obstacle_profile(ahead.clearance, params)[-1]
+    force = (params.k_po * g)[..., None] * spring.normal
     if params.k_do > 0:
         ocut = params.obstacle_cutoff - params.R_o
         wo = np.where(oin, params.k_do * _taper(np.maximum(ogap, 0.0), ocut), 0.0)
@@ -146,6 +170,7 @@ def field_acceleration(
     params: FieldParams,
     mass: float,
     pairs=None,
+    ahead: Surface | None = None,
 ) -> FieldResult:
     """Eq (21) corrected, for all robots at once.
 
@@ -160,13 +185,16 @@ def field_acceleration(
             pairs ``(i, j)`` over the flattened robots (row-major over ``(..., N)``, only pairs
             of one environment) containing every pair closer than ``params.robot_cutoff``
             (finite); pairs beyond it are ignored.
+        ahead: None, or the obstacles seen from the robots moved on by
+            :func:`lookahead_shift` (``FieldParams.obstacle_lookahead``): the obstacle spring
+            and the switching signal are evaluated there, the damping on ``obstacle_surface``.
     """
     p = np.asarray(positions, dtype=np.float64)
     v = np.asarray(velocities, dtype=np.float64)
     if pairs is None:
         pairs = _dense_pairs(p, params.robot_cutoff)
     f_robot = _robot_forces(p, v, pairs, params)
-    f_obs, per_robot = _obstacle_forces(v, obstacle_surface, params)
+    f_obs, per_robot = _obstacle_forces(v, obstacle_surface, params, ahead)
     ra = f_robot / mass
     oa = f_obs / mass
     return FieldResult(ra + oa, ra, oa, per_robot, per_robot.sum(-1))

@@ -181,6 +181,27 @@ def test_crossing_obstacle():
     run_lockstep(sc.replace(obstacles=(ObstacleSpec((3.0, -2.0), 0.3, (0.0, 0.3)),)), 200)
 
 
+def test_head_on_obstacle_with_the_lookahead(monkeypatch):
+    """An obstacle coming head-on at 0.2 m/s (FieldParams.obstacle_lookahead, deviation 37:
+    the spring and the signal on the geometry at closest approach): in lockstep, and the same
+    run without the look-ahead differs, so the lockstep went through it."""
+    import dataclasses
+
+    from carformation_env import presets
+
+    sc = paper_scenario(obstacles=(ObstacleSpec((4.0, 0.1), 0.3, (-0.2, 0.0)),))
+    W, seen = run_lockstep(sc, 200)
+    assert seen["switched"] >= 1
+    pre = presets.get_preset(sc.preset)
+    assert pre.field.obstacle_lookahead > 0
+    off = dataclasses.replace(pre, field=dataclasses.replace(pre.field, obstacle_lookahead=0.0))
+    monkeypatch.setitem(presets.PRESETS, sc.preset, off)
+    U = world.reset(sc, np.random.default_rng(0))
+    for _ in range(200):
+        U = world.step(U, world.scripted_command(U, sc)[0], sc)[0]
+    assert np.abs(U.robots - W.robots).max() > 1e-2
+
+
 def test_walls_funnel_and_corridor():
     """The rectangle kind (the shipped walls scenario, started 1 m before the funnel so that
     the walls act, switch the formation and push robots within 200 steps)."""

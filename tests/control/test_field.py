@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from carformation_env import obstacles
-from carformation_env.control.field import field_acceleration, obstacle_signal, repulsion_profile
+from carformation_env.control.field import (
+    field_acceleration,
+    lookahead_shift,
+    obstacle_signal,
+    repulsion_profile,
+)
 from carformation_env.presets import FieldParams
 from tests.tolerance import assert_close
 
@@ -106,3 +111,46 @@ def test_robot_on_an_obstacle_centre_and_coincident_robots_stay_finite():
         assert np.isfinite(x).all()
     assert r.obstacle_force[2] == pytest.approx(1.0 / FP.delta - 1.0 / (FP.obstacle_cutoff
                                                                           - FP.R_o))
+
+
+def _head_on(obstacle_velocity, robot_velocity=(0.5, 0.0), centre=(1.5, 0.0)):
+    p = np.array([[0.0, 0.0]])
+    v = np.array([robot_velocity])
+    surf = circles(p, np.array([centre]), np.array([obstacle_velocity]), np.array([0.3]))
+    return p, v, surf
+
+
+def test_lookahead_shift_is_the_relative_motion_to_closest_approach():
+    # FieldParams.obstacle_lookahead (deviation 37). Head-on, closing at 0.7 m/s from 1.2 m
+    # of clearance: the boundary point meets the robot after 1.2 / 0.7 s; shift w tau
+    p, v, surf = _head_on((-0.2, 0.0))
+    assert lookahead_shift(surf, v, 10.0)[0, 0] == pytest.approx([-1.2, 0.0])
+    assert lookahead_shift(surf, v, 1.0)[0, 0] == pytest.approx([-0.7, 0.0])  # the horizon
+    # a static obstacle and one moving away (faster than the robot) are not moved
+    assert np.all(lookahead_shift(_head_on((0.0, 0.0))[2], v, 4.0) == 0)
+    assert np.all(lookahead_shift(_head_on((0.8, 0.0))[2], v, 4.0) == 0)
+    # crossing from the right, 1 m ahead and 1 m to the side, robot at rest: the obstacle's
+    # nearest boundary point is closest to the robot when it reaches the robot's side line
+    p, v, surf = _head_on((0.0, 0.4), robot_velocity=(0.0, 0.0), centre=(1.0, -1.0))
+    c = np.hypot(1.0, 1.0) - 0.3
+    tau = c * (np.sqrt(0.5) * 0.4) / 0.16  # c (n . w) / |w|^2, n = (-1, 1)/sqrt(2)
+    assert lookahead_shift(surf, v, 10.0)[0, 0] == pytest.approx([0.0, 0.4 * tau])
+
+
+def test_lookahead_evaluates_the_spring_and_the_signal_on_the_predicted_geometry():
+    fp = FieldParams(obstacle_lookahead=1.0)
+    p, v, surf = _head_on((-0.2, 0.0))
+    ahead = obstacles.surface(p, np.zeros(1, dtype=np.intp), np.array([[0.3, 0.0]]),
+                              np.zeros(1), np.array([[1.5, 0.0]]), np.array([[-0.2, 0.0]]),
+                              lookahead_shift(surf, v, fp.obstacle_lookahead))
+    assert ahead.clearance[0, 0] == pytest.approx(0.5)  # 1.2 m now, 0.5 m in 1 s
+    now = field_acceleration(p, v, surf, fp, M)
+    met = field_acceleration(p, v, surf, fp, M, ahead=ahead)
+    g = 1 / (0.5 - fp.R_o) - 1 / (fp.obstacle_cutoff - fp.R_o)
+    damping = fp.k_do * (1 - (1.2 - fp.R_o) / (fp.obstacle_cutoff - fp.R_o)) * np.array(
+        [-0.7, 0.0])  # on the current clearance
+    assert met.obstacle_acc[0] == pytest.approx((-fp.k_po * g * np.array([1.0, 0.0])
+                                                 + damping) / M)
+    assert met.switch_signal == pytest.approx(g)
+    assert obstacle_signal(ahead.clearance, fp) == met.switch_signal
+    assert -met.obstacle_acc[0, 0] > 3 * -now.obstacle_acc[0, 0]  # met earlier, harder

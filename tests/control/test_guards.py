@@ -16,7 +16,7 @@ from carformation_env.control.guards import (
     wrap_angle,
 )
 from carformation_env.control.paths import PathSpec, path_eval
-from carformation_env.presets import ControllerParams
+from carformation_env.presets import ControllerParams, FieldParams
 
 
 def _guard(dev_deg, V=(0.0, 1.0), th=0.0, start=30.0, width=40.0, u=None, rate=0.0):
@@ -83,6 +83,12 @@ def test_heading_guard_parameters_are_checked():
         ControllerParams(heading_guard=30.0, forward_guard=-1.0)
     with pytest.raises(ValueError, match="forward_guard needs a finite heading_guard"):
         ControllerParams(forward_guard=1.0)  # the guard is off: nothing to fade with
+
+
+@pytest.mark.parametrize("name", ["obstacle_swirl", "obstacle_lookahead"])
+def test_field_robustness_parameters_are_checked(name):
+    with pytest.raises(ValueError, match=name):
+        FieldParams(**{name: -1.0})
 
 
 def test_swirl_turns_a_head_on_push_sideways_only_when_the_obstacle_is_ahead():
