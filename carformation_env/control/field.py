@@ -121,7 +121,7 @@ def _obstacle_profile(clearance, params: FieldParams):
 
 def lookahead_shift(surface: Surface, velocities, horizon: float):
     """``(..., N, K, 2)`` [m], how far each moving obstacle is moved on, relative to each robot,
-    before eq (21)'s spring is evaluated (``FieldParams.obstacle_lookahead``, deviation 37):
+    before eq (21)'s spring is evaluated (``FieldParams.obstacle_lookahead``, deviation 38):
     ``w tau`` with ``w = v_k - v_i`` the obstacle's velocity relative to the robot and
     ``tau = clip(c (n . w) / |w|^2, 0, horizon)`` the time at which the obstacle's nearest
     boundary point (``p_i - c n``), moving at w, is closest to the robot. The spring then

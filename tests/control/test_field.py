@@ -121,7 +121,7 @@ def _head_on(obstacle_velocity, robot_velocity=(0.5, 0.0), centre=(1.5, 0.0)):
 
 
 def test_lookahead_shift_is_the_relative_motion_to_closest_approach():
-    # FieldParams.obstacle_lookahead (deviation 37). Head-on, closing at 0.7 m/s from 1.2 m
+    # FieldParams.obstacle_lookahead (deviation 38). Head-on, closing at 0.7 m/s from 1.2 m
     # of clearance: the boundary point meets the robot after 1.2 / 0.7 s; shift w tau
     p, v, surf = _head_on((-0.2, 0.0))
     assert lookahead_shift(surf, v, 10.0)[0, 0] == pytest.approx([-1.2, 0.0])
