@@ -350,7 +350,7 @@ def _outputs(B: int, n: int, k: int) -> tuple:
 
 
 def _cell_scratch(prep: CompiledScenario, B: int, n: int) -> tuple:
-    """The cell lists' scratch of one step (keys, order, starts: ``kernel.build_cells``)."""
+    """The cell lists' scratch of one step (keys, order, starts)."""
     cells, slots = (n, cell_slots(n)) if prep.sparse else (1, 1)
     return (np.empty((B, cells), dtype=np.int64), np.empty((B, cells), dtype=np.int64),
             np.empty((B, slots + 1), dtype=np.int64))
