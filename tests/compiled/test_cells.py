@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from carformation_env.compiled import core, kernel
+from carformation_env.compiled import core, kernel, pipeline
 
 
 def _cells(points: np.ndarray, h: float, slots: int):
@@ -60,3 +60,21 @@ def test_slots_are_a_power_of_two_at_least_twice_the_robots():
     for n in (1, 2, 3, 64, 65, 1000, 4096, 100_000):
         s = core.cell_slots(n)
         assert s >= 2 * n and s & (s - 1) == 0 and s < 4 * max(n, 1)
+
+
+def test_cell_gap_is_the_distance_to_the_cell_and_bounds_its_robots():
+    """``pipeline.cell_gap``: the distance from a coordinate to a cell's span (0 inside); every
+    robot of that cell (``kernel.cell_of``) is at least that far, so the observation may skip a
+    cell whose gaps exceed its range."""
+    rng = np.random.default_rng(5)
+    h = 0.9
+    pts = rng.uniform(-10.0, 10.0, 200)
+    origin = pts.min()  # the grid's, as build_cells sets it
+    cells = ((pts - origin) / h).astype(int) + 1  # kernel.cell_of's column of each point
+    for p in rng.uniform(-10.0, 10.0, 20):
+        for c in range(int(cells.min()) - 1, int(cells.max()) + 2):
+            lo, hi = origin + (c - 1) * h, origin + c * h
+            gap = pipeline.cell_gap(p, origin, h, c)
+            assert gap == pytest.approx(max(lo - p, p - hi, 0.0), abs=1e-12)
+            inside = pts[cells == c]
+            assert (np.abs(inside - p) >= gap - 1e-9).all()
