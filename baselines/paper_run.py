@@ -25,11 +25,13 @@ import numpy as np
 
 from baselines.scripted import rollout
 from carformation_env.compiled import BACKENDS
+from carformation_env.control.guards import nearest_path_time
 from carformation_env.control.paths import path_eval
 from carformation_env.presets import DEFAULT_PRESET, PRESET_NAMES, get_preset
 from carformation_env.scenario import Scenario, paper_scenario
 
-__all__ = ["compute_metrics", "path_heading", "heading_deviation", "round_trips", "claims_table",
+__all__ = ["compute_metrics", "path_heading", "path_heading_at_robots", "heading_deviation",
+           "clock_heading_deviation", "HEADING_WINDOW", "round_trips", "claims_table",
            "TRAJECTORY_KEYS", "save_trajectory", "main"]
 
 TRAJECTORY_KEYS = (
@@ -52,11 +54,48 @@ def path_heading(scenario: Scenario, t) -> np.ndarray:
     return np.unwrap(np.arctan2(v[..., 1], v[..., 0]))
 
 
-def heading_deviation(log: dict[str, Any], scenario: Scenario) -> np.ndarray:
-    """``(T, N)`` [rad]: each robot's body angle minus the leader path's heading, unwrapped in
-    time (a robot spinning round accumulates 2 pi per turn), counted from the start's branch."""
-    dev = log["robots"][:, :, 2] - path_heading(scenario, log["t"])[:, None]
+HEADING_WINDOW = 40.0
+"""[s], how far behind the clock's time the path is searched for the point nearest a robot
+(:func:`heading_deviation`): the leader held up (it may trail its clock point by about 5 m)
+plus the formation's depth (4.8 m for the arrowhead, 6 m for the seven-robot convoy), at
+0.4-0.5 m/s, with room to spare; less than half the 5 m circle (78.5 s round at 0.4 m/s)."""
+
+
+def path_heading_at_robots(log: dict[str, Any], scenario: Scenario,
+                           window: float = HEADING_WINDOW) -> np.ndarray:
+    """``(T, N)`` [rad]: the leader path's heading at each robot's own place along the path, the
+    path time of the point nearest the robot over [t - window, t]
+    (:func:`carformation_env.control.guards.nearest_path_time`), unwrapped along t per robot.
+    A rigid formation turning with the path moves every robot along the tangent of its own
+    circle, i.e. along the path's heading at its own place, not the leader's; on a straight path
+    it is the path's one heading (equal to :func:`path_heading` bit for bit)."""
+    t = np.asarray(log["t"], dtype=np.float64)
+    xy = log["robots"][:, :, :2]
+    s = nearest_path_time(scenario.leader_path, np.broadcast_to(t[:, None], xy.shape[:2]), xy,
+                          window)
+    v = np.asarray(path_eval(scenario.leader_path, s)[1])
+    return np.unwrap(np.arctan2(v[..., 1], v[..., 0]), axis=0)
+
+
+def _from_start_branch(dev: np.ndarray) -> np.ndarray:
     return dev - 2 * np.pi * np.round(dev[:1] / (2 * np.pi))
+
+
+def heading_deviation(log: dict[str, Any], scenario: Scenario) -> np.ndarray:
+    """``(T, N)`` [rad]: each robot's body angle minus the path's heading at the robot's own
+    place along the path (:func:`path_heading_at_robots`), unwrapped in time (a robot spinning
+    round accumulates 2 pi per turn), counted from the start's branch. The measure of "drives
+    forward" and of "spinning" (issue 15): the same on any path; on a straight path it equals
+    :func:`clock_heading_deviation`."""
+    return _from_start_branch(log["robots"][:, :, 2] - path_heading_at_robots(log, scenario))
+
+
+def clock_heading_deviation(log: dict[str, Any], scenario: Scenario) -> np.ndarray:
+    """``(T, N)`` [rad]: each robot's body angle minus the leader path's heading at the clock's
+    time (:func:`path_heading`), unwrapped as :func:`heading_deviation`: the measure before
+    issue 15's item 4. On a curve it includes each robot's geometric angle in a formation
+    turning with the path (65 deg for the arrowhead's rear wing robot on the 5 m circle)."""
+    return _from_start_branch(log["robots"][:, :, 2] - path_heading(scenario, log["t"])[:, None])
 
 
 def round_trips(levels) -> int:
@@ -78,8 +117,11 @@ def compute_metrics(log: dict[str, Any], scenario: Scenario,
 
     Claims that mean the same on any path (issue 15):
 
-    - "drives forward" is judged on each robot's body angle relative to the leader *path's*
-      heading at the same time (on a straight path along +x that is abs(theta));
+    - "drives forward" (and the stress family's "spinning") is judged on each robot's body angle
+      relative to the leader *path's* heading at the robot's own place along the path
+      (:func:`heading_deviation`: the path time of the point nearest the robot, within
+      :data:`HEADING_WINDOW` behind the clock's time), so a rigid formation turning with the
+      path is 0 deg off everywhere; on a straight path along +x that is abs(theta);
     - "errors settle" is judged on the formation error in excess of ``reference``'s, the log of
       the same scenario without obstacles (on a curve the chain keeps a steady error of its own,
       docs/model.md); without a reference the excess is the error itself;
@@ -184,7 +226,7 @@ def claims_table(m: dict[str, Any]) -> str:
         ("one round trip of formation changes", f"{m['round_trips']} tightening(s)",
          "one_round_trip"),
         ("|phi| <= 60 deg", f"max {m['max_abs_phi_deg']:.1f} deg", "steering_within_limit"),
-        ("robots drive forward: heading within 90 deg of the path's",
+        ("robots drive forward: within 90 deg of the path's heading at their place",
          f"max {m['max_heading_deviation_deg']:.1f} deg",
          "drives_forward"),
         ("torques saturate several times", f"{100 * m['saturated_fraction']:.1f} % of "

@@ -239,8 +239,9 @@ def markdown(rows, preset: str, backend: str, command: str) -> str:
               "than R_R; body: bodies overlap; obst: clearance below R_o; seq: not arrowhead -> "
               "double line -> convoy -> back; trips: more than one round trip of formation "
               "changes; phi: steering past 60 deg; theta: a robot more than 90 deg off the "
-              "path's heading; sat: torques never saturate; settle: the error in excess of the "
-              "obstacle-free run's not below 5 cm within 30 s of the last switch.)", ""]
+              "path's heading at its own place along the path; sat: torques never saturate; "
+              "settle: the error in excess of the obstacle-free run's not below 5 cm within 30 s "
+              "of the last switch.)", ""]
     for p in PARTS:
         st = [r for r in rows if r["part"] == p and r["kind"] == "static"]
         if st:

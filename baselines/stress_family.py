@@ -35,9 +35,11 @@ allowed round trip per obstacle passage (``passages`` = the number of obstacles 
 As in :mod:`baselines.placement_family`, a **tuned** part was looked at while choosing the
 controller's parameters and a **held-out** part (other values of every axis) was not; both are
 reported. Besides the claims the command reports the two kinds of failure the issue names first:
-a robot *spinning* (heading more than 180 deg from the path's) and *chattering* (more than one
-round trip of formation changes per obstacle passage; the ``trips`` claim). ``--write-docs FILE``
-replaces the section between ``<!-- stress-family:begin -->`` and ``<!-- stress-family:end -->``.
+a robot *spinning* (heading more than 180 deg from the path's at its own place,
+:func:`baselines.paper_run.heading_deviation`, as the ``theta`` claim) and *chattering* (more
+than one round trip of formation changes per obstacle passage; the ``trips`` claim).
+``--write-docs FILE`` replaces the section between ``<!-- stress-family:begin -->`` and
+``<!-- stress-family:end -->``.
 """
 
 from __future__ import annotations
@@ -65,7 +67,8 @@ __all__ = ["KINDS", "TUNED", "HELD_OUT", "PATHS", "SPIN_DEG", "family", "markdow
 
 KINDS = ("robots", "moving", "curved", "sequence")
 SPIN_DEG = 180.0
-"""[deg], a robot whose heading gets further than this from the path's is *spinning*."""
+"""[deg], a robot whose heading gets further than this from the path's (at its own place) is
+*spinning*."""
 FLANK = ((10.5, 2.3), (10.5, -2.3))
 """[m], the paper run's flanking obstacles (r = 0.4 m)."""
 PATHS = {
@@ -184,7 +187,8 @@ def family(part: str = "all", preset: str = DEFAULT_PRESET
 
 
 def spinning(rows) -> int:
-    """How many rows have a robot more than :data:`SPIN_DEG` off the path's heading."""
+    """How many rows have a robot more than :data:`SPIN_DEG` off the path's heading (at its
+    place)."""
     return sum(r["max_heading_deviation_deg"] > SPIN_DEG for r in rows)
 
 

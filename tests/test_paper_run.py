@@ -8,9 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from baselines.paper_run import TRAJECTORY_KEYS, compute_metrics, main
+from baselines.paper_run import (
+    TRAJECTORY_KEYS,
+    clock_heading_deviation,
+    compute_metrics,
+    heading_deviation,
+    main,
+)
 from baselines.scripted import ScriptedPolicy, rollout
 from carformation_env import world
+from carformation_env.control.paths import PathSpec, path_eval
 from carformation_env.scenario import ObstacleSpec, PerturbationSpec, Scenario, paper_scenario
 
 
@@ -122,3 +129,58 @@ def test_cli_writes_metrics_and_trajectory(tmp_path):
         assert T == 40 and z["robots"].shape == (T, 7, 5) and z["obstacles"].shape == (T, 3, 3)
         assert z["saturated"].dtype == bool and z["mode_names"].shape == (3,)
         assert z["dist_error"].shape == (T, 7) and z["wheelbase"].shape == ()
+
+
+def _circle_log(offsets, turn=None, duration=60.0, dt=0.05):
+    """A constructed log of robots rigidly turning with the shipped 5 m circle: robot i at
+    ``offsets[i] = (ahead, left)`` [m] in the leader's path frame, heading along the tangent of
+    its own circle about the centre (the heading of a rigid rotation); ``turn[i]`` [rad/s]
+    adds a body rotation on top."""
+    sc = Scenario(name="circle", n_robots=len(offsets), leader_path=PathSpec(
+        "circle", center=(0.0, 5.0), radius=5.0, speed=0.4), obstacles=())
+    t = np.arange(0.0, duration, dt)
+    p, v, _ = (np.asarray(a) for a in path_eval(sc.leader_path, t))
+    tau = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    left = np.stack((-tau[:, 1], tau[:, 0]), axis=-1)
+    off = np.asarray(offsets, dtype=np.float64)
+    xy = p[:, None] + off[None, :, :1] * tau[:, None] + off[None, :, 1:] * left[:, None]
+    rad = xy - np.array([0.0, 5.0])
+    theta = np.unwrap(np.arctan2(rad[..., 1], rad[..., 0]), axis=0) + math.pi / 2
+    if turn is not None:
+        theta = theta + np.asarray(turn)[None, :] * t[:, None]
+    robots = np.zeros((len(t), len(offsets), 5))
+    robots[..., :2], robots[..., 2] = xy, theta
+    return sc, {"t": t, "robots": robots}
+
+
+def test_heading_is_judged_at_each_robots_own_place_on_a_circle():
+    # a rigid arrowhead turning with the 5 m circle moves every robot along its own circle's
+    # tangent: 0 deg off the path's heading at its own place; against the path's heading at the
+    # clock's time (the leader's place) it is off by its angle about the centre
+    offsets = [(0.0, 0.0), (-1.2, 0.85), (-1.2, -0.85), (-3.6, 2.55), (-3.6, -2.55),
+               (-4.8, 3.4), (-4.8, -3.4)]
+    sc, log = _circle_log(offsets)
+    dev = heading_deviation(log, sc)
+    assert np.abs(dev).max() < 1e-6
+    old = clock_heading_deviation(log, sc)
+    geo = np.array([math.atan2(a, 5.0 - b) for a, b in offsets])  # closed form, rigid rotation
+    assert np.allclose(old, geo[None, :], atol=1e-9)
+    assert math.degrees(abs(geo[5])) > 65.0  # the rear inner wing robot
+
+
+def test_a_robot_turned_round_on_a_circle_is_still_caught():
+    # robot 1 drives along its circle turned round (180 deg off), robot 2 spins at 1 turn per
+    # 10 s: both are judged off the path's heading as before; robot 0 is on the path
+    sc, log = _circle_log([(0.0, 0.0), (-1.2, 0.85), (-2.4, -0.3)])
+    log["robots"][:, 1, 2] += math.pi
+    log["robots"][:, 2, 2] += 2 * math.pi / 10.0 * log["t"]
+    dev = np.degrees(np.abs(heading_deviation(log, sc)))
+    assert dev[:, 0].max() < 1e-4
+    assert np.allclose(dev[:, 1], 180.0, atol=1e-4)
+    assert dev[-1, 2] == pytest.approx(36.0 * log["t"][-1], abs=1e-3) and dev[-1, 2] > 2000
+
+
+def test_heading_on_a_straight_path_is_the_clock_measure_bit_for_bit(paper):
+    sc, log, m = paper
+    assert np.array_equal(heading_deviation(log, sc), clock_heading_deviation(log, sc))
+    assert m["max_heading_deviation_deg"] == pytest.approx(m["max_abs_theta_deg"], abs=1e-9)

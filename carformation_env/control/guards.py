@@ -29,6 +29,8 @@ them (docs/paper-reproduction.md: what each fixes, with numbers).
   the leader's, so the heading guard fades out the leader's escape (the shipped 5 m circle: the
   leader stalled for 30 s and spun, docs/paper-reproduction.md). With ``leader_wait`` the
   reference time is at most that far ahead of the path time of the point nearest the leader.
+  That nearest-point search, :func:`nearest_path_time`, is also how
+  ``baselines.paper_run.heading_deviation`` finds each robot's own place along the path.
 
 All functions take leading batch axes.
 """
@@ -40,7 +42,7 @@ import numpy as np
 from carformation_env.control.paths import path_eval
 
 __all__ = ["wrap_angle", "path_heading_rate", "steady_path_rate", "heading_guard",
-           "path_rate_terms", "obstacle_swirl", "leader_reference_time",
+           "path_rate_terms", "obstacle_swirl", "nearest_path_time", "leader_reference_time",
            "NEAREST_SAMPLES_SPACING", "NEAREST_NEWTON_STEPS"]
 
 NEAREST_SAMPLES_SPACING = 0.5
@@ -132,20 +134,18 @@ def obstacle_swirl(obstacle_acc, cos_th, sin_th, gain: float):
     return np.stack((-k * sin_th, k * cos_th), axis=-1)
 
 
-def leader_reference_time(path, t, position, wait: float, window: float):
-    """The time ``(...)`` [s] at which the leader's reference is taken on ``path``
-    (``ControllerParams.leader_wait``): ``min(t, s + wait)``, s the path time of the point
-    nearest the leader's centre ``position (..., 2)`` over [t - window, t].
+def nearest_path_time(path, t, position, window: float):
+    """The path time ``(...)`` [s] of the point of ``path`` nearest ``position (..., 2)``,
+    searched over [t - window, t] (``t (...)``; a window behind t, so that a point near a
+    circle's centre or a path that doubles back cannot pick another branch of the path).
 
-    s: the nearest of the samples t, t - h, ..., t - window (h =
-    :data:`NEAREST_SAMPLES_SPACING`; ties to the latest), refined by
-    :data:`NEAREST_NEWTON_STEPS` Newton steps on (p(s) - x).v(s) = 0 (each clipped to +-h, the
-    derivative |v|^2 + (p - x).a floored at |v|^2 / 2) and clipped to [t - window, t]. While
-    the leader keeps within ``wait`` seconds of path of its point (every run that is not held
-    up) the result is t: the paper's reference. ``wait`` inf: t."""
+    The nearest of the samples t, t - h, ..., t - window (h = :data:`NEAREST_SAMPLES_SPACING`;
+    ties to the latest), refined by :data:`NEAREST_NEWTON_STEPS` Newton steps on
+    (p(s) - x).v(s) = 0 (each clipped to +-h, the derivative |v|^2 + (p - x).a floored at
+    |v|^2 / 2) and clipped to [t - window, t]. Used for the leader's reference
+    (:func:`leader_reference_time`) and by ``baselines.paper_run.heading_deviation`` (each
+    robot's heading against the path's at its own place)."""
     t = np.asarray(t, dtype=np.float64)
-    if not np.isfinite(wait):
-        return t
     x = np.asarray(position, dtype=np.float64)
     h = NEAREST_SAMPLES_SPACING
     n = int(np.floor(window / h + 1e-9)) + 1
@@ -161,5 +161,17 @@ def leader_reference_time(path, t, position, wait: float, window: float):
         df = np.maximum(v2 + ex * acs[..., 0] + ey * acs[..., 1], 0.5 * v2)
         step = np.where(df > 0, f / np.where(df > 0, df, 1.0), 0.0)
         s = s - np.clip(step, -h, h)
-    s = np.clip(s, t - window, t)
-    return np.minimum(t, s + wait)
+    return np.clip(s, t - window, t)
+
+
+def leader_reference_time(path, t, position, wait: float, window: float):
+    """The time ``(...)`` [s] at which the leader's reference is taken on ``path``
+    (``ControllerParams.leader_wait``): ``min(t, s + wait)``, s the path time of the point
+    nearest the leader's centre ``position (..., 2)`` over [t - window, t]
+    (:func:`nearest_path_time`). While the leader keeps within ``wait`` seconds of path of its
+    point (every run that is not held up) the result is t: the paper's reference. ``wait`` inf:
+    t."""
+    t = np.asarray(t, dtype=np.float64)
+    if not np.isfinite(wait):
+        return t
+    return np.minimum(t, nearest_path_time(path, t, position, window) + wait)

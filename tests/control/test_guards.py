@@ -11,6 +11,7 @@ import pytest
 from carformation_env.control.guards import (
     heading_guard,
     leader_reference_time,
+    nearest_path_time,
     obstacle_swirl,
     path_heading_rate,
     path_rate_terms,
@@ -152,6 +153,18 @@ def test_leader_reference_waits_for_a_leader_held_behind_its_point():
     got = leader_reference_time(line, np.array([10.0, 10.0, 40.0]),
                                 np.array([[2.0, 0.1], [4.9, 0.0], [0.0, 0.0]]), 2.0, 30.0)
     assert np.allclose(got, [6.0, 10.0, 12.0], atol=1e-9)
+
+
+def test_nearest_path_time_searches_only_the_window_behind_t():
+    circle = PathSpec("circle", center=(0.0, 5.0), radius=5.0, speed=0.4)
+    c = np.array([0.0, 5.0])
+    p10 = np.asarray(path_eval(circle, 10.0)[0])
+    inside = c + 0.2 * (p10 - c)  # 1 m from the centre, on p(10)'s radius
+    got = nearest_path_time(circle, np.array([30.0, 30.0, 12.0]),
+                            np.stack((p10, inside, inside)), 30.0)
+    assert np.allclose(got, [10.0, 10.0, 10.0], atol=1e-9)
+    # p(10) outside the window [15, 30]: the window's end nearest it, not the other branch
+    assert float(nearest_path_time(circle, 30.0, p10, 15.0)) == pytest.approx(15.0, abs=1e-9)
 
 
 def test_leader_wait_parameters_are_checked():
