@@ -162,7 +162,7 @@ def test_leader_wait_stops_the_circle_run_spinning(monkeypatch):
     import dataclasses
 
     from baselines import stress_family as sf
-    from baselines.paper_run import heading_deviation
+    from baselines.paper_run import clock_heading_deviation, heading_deviation
     from carformation_env import presets
 
     label = "circle   t=16s dy=-0.20"
@@ -174,10 +174,16 @@ def test_leader_wait_stops_the_circle_run_spinning(monkeypatch):
                                                                   leader_wait=math.inf))
     monkeypatch.setitem(presets.PRESETS, pre.name, off)
     clock = rollout_batch([sc])[0]
-    dev_wait = np.degrees(np.abs(heading_deviation(waits, sc))).max(axis=0)
-    dev_clock = np.degrees(np.abs(heading_deviation(clock, sc))).max(axis=0)
+    # against the path's heading at the clock's time (the measure these numbers were taken on)
+    dev_wait = np.degrees(np.abs(clock_heading_deviation(waits, sc))).max(axis=0)
+    dev_clock = np.degrees(np.abs(clock_heading_deviation(clock, sc))).max(axis=0)
     assert dev_clock.max() > 360.0 and dev_clock[0] > 360.0  # the leader turned round
     assert dev_wait.max() < 180.0 and dev_wait[0] < 120.0
+    # and against the path's heading at each robot's place (the claims' and spinning measure)
+    dev_wait = np.degrees(np.abs(heading_deviation(waits, sc))).max(axis=0)
+    dev_clock = np.degrees(np.abs(heading_deviation(clock, sc))).max(axis=0)
+    assert dev_clock.max() > sf.SPIN_DEG and dev_clock[0] > sf.SPIN_DEG
+    assert dev_wait.max() < 90.0 and dev_wait[0] < 90.0
 
 
 def test_the_stress_family_covers_the_kinds_a_user_would_try():
