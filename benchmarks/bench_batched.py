@@ -62,16 +62,16 @@ def _core(batch: int, backend: str, n_robots: int = 7):
 
 
 def bench_core(seconds: float, batch: int, backend: str, n_robots: int = 7) -> float:
-    """``BatchedCore.step`` calls per second with zero residuals (one call if it takes over
-    ``seconds``: the numpy backend's largest formations)."""
+    """``BatchedCore.step`` calls per second with zero residuals (one call if a call after the
+    first takes over a quarter of ``seconds``: the numpy backend's largest formations; the
+    first call may load cached kernels and is never timed)."""
     core, a = _core(batch, backend, n_robots)
+    core.step(a)
     t0 = time.perf_counter()
     core.step(a)
-    first = time.perf_counter() - t0
-    if first > seconds:
-        t0 = time.perf_counter()
-        core.step(a)
-        return 1.0 / (time.perf_counter() - t0)
+    second = time.perf_counter() - t0
+    if second > seconds / 4:
+        return 1.0 / second
     return call_rate(lambda: core.step(a), seconds, warmup=2)
 
 
