@@ -4,6 +4,7 @@ Usage::
 
     python -m benchmarks.bench_compiled [--seconds 0.5] [--batches 1,256,1024,4096]
         [--sizes 1000,10000,100000] [--no-compile-time]
+    python -m benchmarks.bench_compiled --robot-cost [--seconds 2]
 
 Prints one markdown table of rates (each the fastest window of ``--seconds`` of wall clock,
 ``benchmarks.bench_env.call_rate``; read the ratios on a shared machine):
@@ -19,7 +20,12 @@ Prints one markdown table of rates (each the fastest window of ``--seconds`` of 
 
 then the compile time (first call with an empty numba cache, in a subprocess) and the cached
 start-up time (a fresh process loading the cached machine code), unless ``--no-compile-time``.
-Timings never go into tests.
+
+``--robot-cost`` prints instead the time per robot-step of ``BatchedCore(512)`` x 7 robots
+(full pipeline, zero actions, one numba thread) for configurations that leave out parts of the
+step (obstacles, the issue-15 terms of the default preset, the action mode), beside the bare
+compiled RK4 of the same cars (``bench_batched.bench_bare_compiled``): where the batched rate's
+distance from the bare RK4 comes from (docs/performance.md). Timings never go into tests.
 """
 
 from __future__ import annotations
@@ -87,13 +93,56 @@ def _driver(B: int, n: int) -> str:
     return compiled.core.driver(B, n)
 
 
+ROBOT_COST_CASES = {
+    "paper scenario, default preset, residual actions": {},
+    "no obstacles": {"obstacles": []},
+    "preset paper-literal (no guards, leader wait, look-ahead, swirl)": {"preset": "paper-literal"},
+    "torque actions (the scripted command still runs: leader, base, info)":
+        {"action_mode": "torque"},
+}
+"""``--robot-cost``'s configurations: ``BatchedCore`` keyword arguments."""
+
+
+def robot_cost_table(seconds: float, batch: int = 512) -> list[tuple[str, float]]:
+    """``(case, us per robot-step)`` of :data:`ROBOT_COST_CASES` and the bare RK4, on one
+    numba thread (restored after)."""
+    import numba
+
+    from benchmarks.bench_batched import bench_bare_compiled
+    from carformation_env.envs.vector import BatchedCore
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        rows = []
+        for name, kw in ROBOT_COST_CASES.items():
+            core = BatchedCore(batch, max_episode_steps=10**9, **kw)
+            core.reset(list(range(batch)))
+            a = np.zeros((batch, core.n_agents, 2))
+            rate = call_rate(lambda core=core, a=a: core.step(a), seconds)
+            rows.append((name, 1e6 / (rate * batch * 7)))
+        rows.append(("bare compiled RK4 of the same cars",
+                     1e6 / (bench_bare_compiled(seconds, batch) * batch * 7)))
+    finally:
+        numba.set_num_threads(threads)
+    return rows
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--seconds", type=float, default=0.5)
     p.add_argument("--batches", default="1,256,1024,4096")
     p.add_argument("--sizes", default="1000,10000,100000")
     p.add_argument("--no-compile-time", action="store_true")
+    p.add_argument("--robot-cost", action="store_true",
+                   help="only the time per robot-step by configuration, one thread")
     args = p.parse_args(argv)
+    if args.robot_cost:
+        print("BatchedCore(512) x 7 robots, one numba thread, fastest windows of "
+              f"{args.seconds} s\n\n| case | us per robot-step |\n|---|---:|")
+        for name, us in robot_cost_table(args.seconds):
+            print(f"| {name} | {us:.2f} |")
+        return
     import numba
 
     from carformation_env import batched, compiled, world
