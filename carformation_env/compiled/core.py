@@ -242,6 +242,7 @@ def _check_command(command, shape) -> np.ndarray:
 
 
 _NO_NOISE = np.zeros((1, 1, 7))
+_PATHS = slice(5, 8)  # prep.tables' path rows, polyline segments, segment counts
 _OBS_ROW = 8
 """Position of the obstacles' path rows among ``CompiledScenario.tables``."""
 
@@ -271,7 +272,8 @@ class StepArrays(NamedTuple):
     obs_in: np.ndarray
     """``(B, K, N_OBS_IN)`` the obstacles' origin, velocity, geometry and centre."""
     env_in: np.ndarray
-    """``(B, N_ENV_IN)`` time, step, mode, mode time, blend time, switching signal."""
+    """``(B, N_ENV_IN)`` time, step, mode, mode time, blend time, switching signal, the
+    leader's reference time (``kernel.reference_times``)."""
     robots_out: np.ndarray
     rf: np.ndarray
     rb: np.ndarray
@@ -384,18 +386,19 @@ def pack_step(state: world.WorldState, command, prep: CompiledScenario,
                              state.obstacle_positions), axis=-1)
     if batched:
         env_in = np.stack((state.t, state.step_count, state.mode, state.mode_time,
-                           state.blend_elapsed, state.switch_signal),
+                           state.blend_elapsed, state.switch_signal, state.t),
                           axis=-1).astype(np.float64, copy=False)
     else:
         rin, obs_in = rin[None], obs_in[None]
         env_in = np.array([[state.t, state.step_count, state.mode, state.mode_time,
-                            state.blend_elapsed, 0.0]])
+                            state.blend_elapsed, 0.0, state.t]])
     if control_info is not None:
         env_in[:, K.V_SIGNAL] = control_info.switch_signal
     else:
         signal = np.empty(B)
         K.signals(prep.par, robots, np.reshape(obs_in, (B, k, K.N_OBS_IN)), signal)
         env_in[:, K.V_SIGNAL] = signal
+    K.reference_times(prep.par, *prep.tables[_PATHS], robots, env_in)
     noisy = prep.noise_std is not None
     noise = _noise(prep, rng, B, n, batched) if noisy else _NO_NOISE
     arrays = StepArrays(robots, np.ascontiguousarray(rin), noise, noisy,
@@ -412,7 +415,9 @@ def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in
     input, the command (the scripted one at the new state; the env pipeline's action part
     overwrites the agents' rows), the blend offset; the obstacles' geometry, their new
     velocities and centres; the step count and t = step dt, the mode, its time, the blend time
-    and the signal (``ControlInfo.switch_signal``)."""
+    and the signal (``ControlInfo.switch_signal``), the leader's reference time (the one
+    ``kernel.env_targets`` found at the new state, as :func:`pack_step`'s
+    ``kernel.reference_times`` finds it at that state)."""
     K = kernel
     for b in range(rf.shape[0]):
         for i in range(rf.shape[1]):
@@ -438,6 +443,7 @@ def carry_inputs(rf, obs_out, env_out, obs_in_prev, env_in_prev, dt, rin, obs_in
         env_in[b, K.V_MODE_TIME] = env_out[b, K.E_MODE_TIME]
         env_in[b, K.V_ELAPSED] = env_out[b, K.E_ELAPSED]
         env_in[b, K.V_SIGNAL] = env_out[b, K.E_FSUM]
+        env_in[b, K.V_T_REF] = env_out[b, K.E_T_REF]
 
 
 def carry_step(prev: StepArrays, prep: CompiledScenario, rng, batched: bool) -> StepArrays:

@@ -88,8 +88,10 @@ from carformation_env.control.guards import NEAREST_NEWTON_STEPS, NEAREST_SAMPLE
  N_PAR) = range(60)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
-# env_in (B, 6): per environment inputs
-(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, N_ENV_IN) = range(7)
+# env_in (B, 7): per environment inputs (V_T_REF: the leader's reference time at t,
+# ``leader_reference_time``, carried from the step before's E_T_REF or packed by
+# ``reference_times``)
+(V_T, V_STEP, V_MODE, V_MODE_TIME, V_ELAPSED, V_SIGNAL, V_T_REF, N_ENV_IN) = range(8)
 # obs_in (B, K, 11): origin (x, y), velocity (x, y), kind, shape parameters (p0, p1), cos and
 # sin of the orientation (the geometry of ``obstacles.surface``), centre (x, y) at t;
 # obs_out (B, K, 4): centre, velocity at t + dt
@@ -102,8 +104,8 @@ O_ORIGIN, O_VEL, O_KIND, O_P0, O_P1, O_COS, O_SIN, O_POS, N_OBS_IN = 0, 2, 4, 5,
 (F_SAT, F_LAGGED, F_LIMITED, F_OVERLAP, F_CLOSE, F_OBSTACLE, F_COLLISION, N_RB) = range(8)
 # env_out (B, N_ENV): per environment outputs and scratch
 (E_MODE, E_MODE_TIME, E_ELAPSED, E_SIGNAL, E_SWITCHED, E_FSUM, E_BLEND, E_RATE_PRE, E_EL_PRE,
- E_LEADER, E_RATE, E_Q, E_DQ, E_DDQ, E_GRID, E_OMEGA, N_ENV) = (
-    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 18, 19, 22, 23)
+ E_LEADER, E_RATE, E_Q, E_DQ, E_DDQ, E_GRID, E_OMEGA, E_T_REF, N_ENV) = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 15, 16, 17, 18, 19, 22, 23, 24)
 
 NEAREST_RINGS = 6
 """Rings of cells searched for the nearest robot before falling back to all robots."""
@@ -275,8 +277,7 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
     th, ph = robots[b, 0, 2], robots[b, 0, 3]
     lvx, lvy = center_velocity(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
                                robots[b, 0, 4])
-    t_ref = leader_reference_time(par, path_par, path_seg, path_nseg, env_in[b, V_T],
-                                  robots[b, 0, 0], robots[b, 0, 1])
+    t_ref = env_in[b, V_T_REF]  # leader_reference_time at this state (env_in's packing)
     p = path_eval(path_par[0], path_seg[0], path_nseg[0], t_ref)
     rate = blend_rate(lvx, lvy, p[2], p[3], par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
     mode_time = env_in[b, V_MODE_TIME] + dt
@@ -395,6 +396,7 @@ def env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_
         e[E_Q], e[E_DQ], e[E_DDQ] = 1.0, 0.0, 0.0
     e[E_BLEND] = e[E_Q]
     e[E_OMEGA] = steady_path_rate(par, path_par, path_seg, path_nseg, p, t_ref)
+    e[E_T_REF] = t_ref  # the next step's V_T_REF
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -796,6 +798,17 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
         command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out,
                        env_out, keys, order, starts, b, lo, min(n, lo + chunk))
     signal_sum(rf, env_out, b)
+
+
+@njit(cache=True, error_model="numpy")
+def reference_times(par, path_par, path_seg, path_nseg, robots, env_in):
+    """``env_in[:, V_T_REF]``: :func:`leader_reference_time` of every environment at its time
+    ``env_in[:, V_T]`` and leader ``robots[:, 0]`` (a step packed from a state; a carried step
+    takes the previous step's E_T_REF, the same value)."""
+    for b in range(robots.shape[0]):
+        env_in[b, V_T_REF] = leader_reference_time(par, path_par, path_seg, path_nseg,
+                                                   env_in[b, V_T], robots[b, 0, 0],
+                                                   robots[b, 0, 1])
 
 
 @njit(cache=True, error_model="numpy")
