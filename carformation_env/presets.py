@@ -255,6 +255,21 @@ class SwitchingParams:
     """[-], floor of the leader-progress clock's rate, in [0, 1]: the blend always completes
     (with 0 it can stall in front of the flanking obstacles: chatter and collisions in the paper
     run)."""
+    blend_slot_angle: float = math.inf
+    """[deg], blend speed limit (issue 15; :func:`carformation_env.control.switching.blend_limit`):
+    the blend clock's rate is lowered, per environment and step, so that no slot of the
+    formation, placed on the path's heading behind a leader driving at its path speed, moves
+    more than this angle off the path's heading; in (0, 90] (90: no slot moves backwards along
+    the path). A long formation's rear slots move back along the chain faster than the leader
+    moves forward at the quintic's peak (arrowhead -> convoy at N = 12: 101 deg off the path),
+    and a car-like robot cannot follow a slot moving backwards (theta 96-114 deg). Blends whose
+    slots stay within the angle (every blend of N <= 6 at 70 deg) are not slowed. Derived for a
+    straight path; it fades out where the path turns (``blend_limit_turn``). inf: off."""
+    blend_limit_turn: float = 30.0
+    """[deg], the blend speed limit (``blend_slot_angle``) fades out linearly as the path's
+    heading change over one blend (|psi-dot| blend_time, at the leader's reference) grows to
+    this: on a curve the held world-frame d_from swings the slots by itself, more the longer the
+    blend lasts (with the limit on the 5 m circle, followers stopped and turned round)."""
 
     def __post_init__(self) -> None:
         th = self.thresholds
@@ -286,6 +301,13 @@ class SwitchingParams:
         if self.min_blend_rate > 1:
             raise ValueError(f"SwitchingParams.min_blend_rate must be <= 1, "
                              f"got {self.min_blend_rate!r}")
+        check_positive("SwitchingParams", "blend_slot_angle", self.blend_slot_angle,
+                       allow_inf=True)
+        if math.isfinite(self.blend_slot_angle) and self.blend_slot_angle > 90.0:
+            raise ValueError("SwitchingParams.blend_slot_angle must be in (0, 90] deg or inf, "
+                             f"got {self.blend_slot_angle!r}")
+        check_positive("SwitchingParams", "blend_limit_turn", self.blend_limit_turn,
+                       allow_inf=True)
 
 
 @dataclass(frozen=True)
@@ -353,7 +375,8 @@ PRESETS: dict[str, Preset] = {
                                     path_rate_feedforward=1.0, path_rate_window=15.0,
                                     leader_wait=5.0),
         field=FieldParams(obstacle_swirl=1.0, obstacle_lookahead=4.0),
-        switching=SwitchingParams(release_time=3.0, predict_loosening=True),
+        switching=SwitchingParams(release_time=3.0, predict_loosening=True,
+                                  blend_slot_angle=70.0),
     ),
     "prototype": Preset("prototype"),
     "paper-literal": Preset(

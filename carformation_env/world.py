@@ -108,6 +108,7 @@ from carformation_env.control.guards import (
 from carformation_env.control.paths import path_eval
 from carformation_env.control.switching import (
     SwitchState,
+    blend_limit,
     blend_rate,
     blend_targets,
     reanchor,
@@ -523,6 +524,22 @@ def _slot_targets(c: ScenarioConstants, robots, mode, blend_offset, blend_elapse
     return slot, vd, ad, meas
 
 
+def _blend_clock_rate(c: ScenarioConstants, state: WorldState, leader_velocity, path_velocity,
+                      path_acceleration):
+    """d(blend clock)/dt ``(...)`` at ``state`` (the leader path's velocity and acceleration at
+    its reference): the leader-progress rate (``switching.blend_rate``), with
+    ``SwitchingParams.blend_slot_angle`` times ``switching.blend_limit`` (no slot moving
+    backwards along a straight path)."""
+    sw = c.preset.switching
+    rate = blend_rate(leader_velocity, path_velocity, sw)
+    if math.isfinite(sw.blend_slot_angle):
+        mode = np.asarray(state.mode)
+        rate = rate * blend_limit(state.blend_offset, c.tables.predecessor[mode], c.rigid[mode],
+                                  state.blend_elapsed, path_velocity,
+                                  path_heading_rate(path_velocity, path_acceleration)[1], sw)
+    return rate
+
+
 def _check_rng(rng) -> np.random.Generator:
     if not isinstance(rng, np.random.Generator):
         raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
@@ -624,7 +641,7 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     t_ref = _leader_time(c, state)
     lp, lv, la = path_eval(scenario.leader_path, t_ref)
     psi = path_heading_rate(lv, la)[0]
-    rate = blend_rate(vel[..., 0, :], lv, pre.switching)
+    rate = _blend_clock_rate(c, state, vel[..., 0, :], lv, la)
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, rate, vel, acc, noise)
@@ -844,9 +861,10 @@ def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
     if c.schedule_t.size:
         i = np.searchsorted(c.schedule_t, t_new + 1e-9, side="right") - 1
         forced = np.where(i >= 0, c.schedule_mode[np.maximum(i, 0)], c.init_mode)
-    rate = _scalar(blend_rate(dynamics.center_velocity_unchecked(robots[..., 0, :]),
-                              path_eval(scenario.leader_path, _leader_time(c, state))[1],
-                              c.preset.switching), batched)
+    _, lv, la = path_eval(scenario.leader_path, _leader_time(c, state))
+    rate = _scalar(_blend_clock_rate(c, state,
+                                     dynamics.center_velocity_unchecked(robots[..., 0, :]), lv,
+                                     la), batched)
     loosen = None
     if c.preset.switching.predict_loosening and forced is None:
         loosen = loosen_signal(state, scenario, constants=c)

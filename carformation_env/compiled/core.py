@@ -27,7 +27,7 @@ from carformation_env.compiled.equations import (
     PATH_SINUSOID,
     VEHICLE_KINDS,
 )
-from carformation_env.control.formations import stack_tables
+from carformation_env.control.formations import chain_sums, stack_tables
 from carformation_env.control.paths import PathSpec, compile_polyline
 from carformation_env.dynamics import check_array
 from carformation_env.presets import get_preset
@@ -174,7 +174,11 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening),
                  (K.P_LOOKAHEAD, sw.loosen_lookahead), (K.P_LEADER_WAIT, ctl.leader_wait),
                  (K.P_WAIT_WINDOW, ctl.leader_wait_window),
-                 (K.P_OBS_LOOKAHEAD, fp.obstacle_lookahead)):
+                 (K.P_OBS_LOOKAHEAD, fp.obstacle_lookahead),
+                 (K.P_BLEND_COT, 1.0 / np.tan(np.radians(sw.blend_slot_angle))
+                  if math.isfinite(sw.blend_slot_angle) else -1.0),
+                 (K.P_CHAIN_PASSES, _chain_passes(tab.predecessor)),
+                 (K.P_BLEND_TURN, np.radians(sw.blend_limit_turn))):
         par[i] = float(v)
     # Every table a fresh, writable C array: numba compiles one specialization per argument
     # type, and a read-only array (formations' cached tables are) is another type, so a
@@ -194,6 +198,15 @@ def prepare(scenario: Scenario) -> CompiledScenario:
         std = np.array([sn.position, sn.position, sn.heading, sn.velocity, sn.velocity,
                         sn.acceleration, sn.acceleration])
     return CompiledScenario(scenario, par, tables, std, sparse)
+
+
+def _chain_passes(predecessor) -> int:
+    """Passes over the robots in index order that ``kernel.blend_limit``'s chain sums need:
+    1 plus the most links along any chain whose predecessor has the higher index (0 for the
+    built-in formations)."""
+    pred = np.asarray(predecessor)
+    later = (pred > np.arange(pred.shape[-1])).astype(np.float64)[..., None]
+    return 1 + int(round(float(chain_sums(later, pred).max(initial=0.0))))
 
 
 def _noise(prep: CompiledScenario, rng, B: int, n: int, batched: bool) -> np.ndarray:

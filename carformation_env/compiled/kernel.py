@@ -85,7 +85,7 @@ from carformation_env.control.guards import NEAREST_NEWTON_STEPS, NEAREST_SAMPLE
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
  P_PREDICT, P_FORWARD, P_LOOKAHEAD, P_LEADER_WAIT, P_WAIT_WINDOW, P_OBS_LOOKAHEAD,
- N_PAR) = range(60)
+ P_BLEND_COT, P_CHAIN_PASSES, P_BLEND_TURN, N_PAR) = range(63)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 7): per environment inputs (V_T_REF: the leader's reference time at t,
@@ -98,8 +98,9 @@ I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 O_ORIGIN, O_VEL, O_KIND, O_P0, O_P1, O_COS, O_SIN, O_POS, N_OBS_IN = 0, 2, 4, 5, 6, 7, 8, 9, 11
 # rf (B, N, N_RF): per robot float outputs (pairs: x, y)
 (R_LAG_OUT, R_LAG_IN, R_APPLIED, R_OFFSET, R_NEAR, R_CLEAR, R_FERR, R_RSLOT, R_SLOT, R_VD,
- R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, N_RF) = (
-    0, 2, 4, 6, 8, 9, 10, 11, 13, 15, 17, 19, 21, 23, 25, 26, 28, 30, 32, 39, 43)
+ R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, R_CHAIN, N_RF) = (
+    0, 2, 4, 6, 8, 9, 10, 11, 13, 15, 17, 19, 21, 23, 25, 26, 28, 30, 32, 39, 43, 45)
+# (R_CHAIN: scratch, the chain sums of d_from in blend_limit)
 # rb (B, N, N_RB): per robot flags
 (F_SAT, F_LAGGED, F_LIMITED, F_OVERLAP, F_CLOSE, F_OBSTACLE, F_COLLISION, N_RB) = range(8)
 # env_out (B, N_ENV): per environment outputs and scratch
@@ -268,8 +269,38 @@ def loosen_signal(par, rigid, robots, obs_in, b, mode, lvx, lvy):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def blend_limit(par, pred, rigid, src, col, rf, b, mode, elapsed, pvx, pvy, omega):
+    """``switching.blend_limit``: the factor on the blend clock's rate (``blend_slot_angle``,
+    faded out with the path's turning rate ``omega``), from d_from ``src[b, :, col:col + 2]``;
+    the chain sums in ``rf[b, :, R_CHAIN]`` (robots in index order, ``P_CHAIN_PASSES`` times:
+    1 where every predecessor precedes its follower)."""
+    cot, bt = par[P_BLEND_COT], par[P_BLEND_TIME]
+    if cot < 0 or bt <= 0:
+        return 1.0
+    sp = math.hypot(pvx, pvy)
+    dq = smooth_step(elapsed / bt)[1]
+    tx, ty = pvx / (sp if sp > 0 else 1.0), pvy / (sp if sp > 0 else 1.0)
+    n = src.shape[1]
+    for _ in range(int(par[P_CHAIN_PASSES])):
+        for i in range(n):
+            j = pred[mode, i]
+            ax, ay = (rf[b, j, R_CHAIN], rf[b, j, R_CHAIN + 1]) if j > 0 else (0.0, 0.0)
+            rf[b, i, R_CHAIN], rf[b, i, R_CHAIN + 1] = ax + src[b, i, col], \
+                ay + src[b, i, col + 1]
+    worst = -math.inf
+    for i in range(n):
+        Dx, Dy = rf[b, i, R_CHAIN], rf[b, i, R_CHAIN + 1]
+        along = rigid[mode, i, 0] - (tx * Dx + ty * Dy)
+        across = rigid[mode, i, 1] - (tx * Dy - ty * Dx)
+        worst = max(worst, cot * abs(across) - along)
+    need, room = dq * worst, sp * bt
+    f0 = room / (need if need > 0 else 1.0) if need > room and sp > 1e-6 else 1.0
+    return 1.0 - (1.0 - f0) * max(1.0 - abs(omega) * bt / par[P_BLEND_TURN], 0.0)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
-               robots, obs_in, env_in, env_out, b):
+               pred, robots, rin, obs_in, env_in, rf, env_out, b):
     """The formation at t + dt (section 7, or the schedule) and the advanced timers."""
     e, dt = env_out[b], par[P_DT]
     signal = env_in[b, V_SIGNAL]
@@ -279,10 +310,14 @@ def switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_ns
                                robots[b, 0, 4])
     t_ref = env_in[b, V_T_REF]  # leader_reference_time at this state (env_in's packing)
     p = path_eval(path_par[0], path_seg[0], path_nseg[0], t_ref)
+    mode = int(env_in[b, V_MODE])
     rate = blend_rate(lvx, lvy, p[2], p[3], par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
+    if par[P_BLEND_COT] >= 0:  # no slot backwards along the path (switching.blend_limit)
+        rate = rate * blend_limit(par, pred, rigid, rin, I_OFFSET, rf, b, mode,
+                                  env_in[b, V_ELAPSED], p[2], p[3],
+                                  path_heading_rate(p[2], p[3], p[4], p[5])[1])
     mode_time = env_in[b, V_MODE_TIME] + dt
     elapsed = env_in[b, V_ELAPSED] + dt * rate
-    mode = int(env_in[b, V_MODE])
     if sched_t.shape[0] > 0:  # a schedule replaces the automatic switching
         n_le = 0
         while n_le < sched_t.shape[0] and sched_t[n_le] <= t_new + 1e-9:
@@ -377,7 +412,8 @@ def kinematics(par, robots_out, rf, b, i):
 
 # ----------------------------------------------------------------------------- phase 6
 @njit(cache=True, error_model="numpy", inline="always")
-def env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_out, b):
+def env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf, env_out,
+                b):
     """The leader's reference on its path at the new state (at t + dt, or held back with
     ``leader_wait``), the blend rate there and the blend progress."""
     e = env_out[b]
@@ -389,6 +425,10 @@ def env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_
         e[E_LEADER + k] = p[k]
     e[E_RATE] = blend_rate(rf[b, 0, R_VEL], rf[b, 0, R_VEL + 1], p[2], p[3],
                            par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
+    if par[P_BLEND_COT] >= 0:  # (switching.blend_limit, on the new state's d_from)
+        e[E_RATE] = e[E_RATE] * blend_limit(par, pred, rigid, rf, R_OFFSET, rf, b,
+                                            int(e[E_MODE]), e[E_ELAPSED], p[2], p[3],
+                                            path_heading_rate(p[2], p[3], p[4], p[5])[1])
     bt = par[P_BLEND_TIME]
     if bt > 0:
         e[E_Q], e[E_DQ], e[E_DDQ] = smooth_step(e[E_ELAPSED] / bt)
@@ -740,10 +780,11 @@ def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_se
     lo = np.int64(0)  # (an int64, not the literal 0: the phases' copies of the chunk driver)
     integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, n)
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
-               robots, obs_in, env_in, env_out, b)
+               pred, robots, rin, obs_in, env_in, rf, env_out, b)
     kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo, n)
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
-    env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_out, b)
+    env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf,
+                env_out, b)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, starts, b)
     command_robots(par, pred, offs, robots_out, rf, rb, noise, noisy, obs_in, obs_out, env_out,
@@ -784,13 +825,14 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
         lo = np.int64(c) * chunk
         integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, min(n, lo + chunk))
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
-               robots, obs_in, env_in, env_out, b)
+               pred, robots, rin, obs_in, env_in, rf, env_out, b)
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk
         kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo,
                           min(n, lo + chunk))
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
-    env_targets(par, path_par, path_seg, path_nseg, robots_out, env_in, rf, env_out, b)
+    env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf,
+                env_out, b)
     if par[P_SPARSE] != 0:
         build_cells(par, robots_out, env_out, keys, order, starts, b)
     for c in prange(n_chunks):

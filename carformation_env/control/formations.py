@@ -51,6 +51,7 @@ __all__ = [
     "slot_positions",
     "chain_targets",
     "rigid_offsets",
+    "chain_sums",
 ]
 
 FormationBuilder = Callable[[int, FormationParams], tuple]
@@ -237,10 +238,20 @@ def rigid_offsets(table: FormationTable, heading) -> np.ndarray:
     ``heading`` has shape ``(...)``; ``table`` has ``(N,)`` arrays.
     """
     heading = np.asarray(heading, dtype=np.float64)[..., None]
-    off = world_offset(heading, body_offsets(table))
-    anc = np.where(table.predecessor < 0, 0, table.predecessor)
-    n = anc.shape[0]
-    for _ in range(int(np.ceil(np.log2(max(n, 2)))) + 1):
-        off = off + off[..., anc, :] * (anc != 0)[:, None]
-        anc = anc[anc]
+    return chain_sums(world_offset(heading, body_offsets(table)), table.predecessor)
+
+
+def chain_sums(values, predecessor) -> np.ndarray:
+    """``(..., N, k)``: each follower's row of ``values (..., N, k)`` plus those of its
+    predecessors up its chain, the leader's excluded (the leader's row is returned as given).
+
+    ``predecessor`` ``(..., N)`` (broadcast against ``values``' leading axes; -1 for the
+    leader). By pointer jumping: ceil(log2 N) + 1 vectorised doublings, no loop over robots.
+    """
+    off = np.asarray(values, dtype=np.float64)
+    pred = np.asarray(predecessor)
+    anc = np.broadcast_to(np.where(pred < 0, 0, pred), off.shape[:-1])
+    for _ in range(int(np.ceil(np.log2(max(anc.shape[-1], 2)))) + 1):
+        off = off + np.take_along_axis(off, anc[..., None], axis=-2) * (anc != 0)[..., None]
+        anc = np.take_along_axis(anc, anc, axis=-1)
     return off

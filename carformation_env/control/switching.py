@@ -32,7 +32,9 @@ not swing with the predecessor's heading; and because every robot blends with th
 holding its heading moves along straight world-frame lines from the old shape to the new one (by
 induction along the chain). The blend clock ``tau`` runs with the leader's progress along its
 path (:func:`blend_rate`): while an obstacle holds the group up, the slots do not keep morphing
-sideways, which would turn slow robots past 90 deg. Only the predecessor's current state and a
+sideways, which would turn slow robots past 90 deg; with ``blend_slot_angle`` it is slowed
+further where a long formation's slots would move backwards along the path (:func:`blend_limit`).
+Only the predecessor's current state and a
 stored offset are used: the information stays local. (This form is the project's reading of spec
 section 7's "smooth step in the world frame"; see docs/paper-reproduction.md.)
 
@@ -45,11 +47,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from carformation_env.control.formations import world_offset
+from carformation_env.control.formations import chain_sums, world_offset
 from carformation_env.presets import SwitchingParams
 
-__all__ = ["SwitchState", "smooth_step", "blend_targets", "blend_rate", "next_mode",
-           "loosen_threshold", "switch_update", "reanchor"]
+__all__ = ["SwitchState", "smooth_step", "blend_targets", "blend_rate", "blend_limit",
+           "next_mode", "loosen_threshold", "switch_update", "reanchor"]
 
 
 class SwitchState(NamedTuple):
@@ -154,6 +156,47 @@ def blend_rate(leader_velocity, path_velocity, params: SwitchingParams):
     sp2 = pv[..., 0] ** 2 + pv[..., 1] ** 2
     proj = (lv[..., 0] * pv[..., 0] + lv[..., 1] * pv[..., 1]) / np.where(sp2 > 0, sp2, 1.0)
     return np.where(sp2 > 1e-12, np.minimum(np.maximum(proj, params.min_blend_rate), 1.0), 1.0)
+
+
+def blend_limit(offset_from, predecessor, rigid_to, elapsed, path_velocity, path_turn_rate,
+                params: SwitchingParams):
+    """The factor ``(...)`` in (0, 1] on the blend clock's rate (``blend_slot_angle``; 1 when
+    off, outside a blend or where the path speed is 0).
+
+    With every robot on its slot and on the path's heading, the chain's slots all blend with
+    the same q, so robot i's slot is the leader's position plus ``D_from_i + q dD_i``, where
+    ``D_from_i`` is the chain sum of ``offset_from`` (d_from, world frame) down i's chain in the
+    new formation (:func:`carformation_env.control.formations.chain_sums`) and
+    ``dD_i = R(psi) rigid_to_i - D_from_i`` (``rigid_to``: the new formation's offsets from
+    the leader at heading 0, psi the path's heading). A leader at its path speed v moves at
+    ``rate * v`` along the path (the leader-progress clock), so on a straight path the slot
+    moves at ``rate (v t + q' f dD_i / blend_time)`` (t the path's tangent, f this factor):
+    with ``a_i = dD_i . t`` and ``n_i = dD_i . t_perp``, the slot is within
+    ``blend_slot_angle`` (A) of the path's heading while
+    ``q' f (-a_i + cot(A) |n_i|) <= v blend_time``; hence
+    ``f0 = min(1, v blend_time / (q' max_i(-a_i + cot(A) |n_i|)))``.
+
+    On a turning path (``path_turn_rate`` (...) [rad/s], the path's heading rate) the held
+    world-frame d_from swings the slots against the path by itself, more the longer the blend
+    lasts, so slowing the blend there makes it worse (on the 5 m circle the followers stopped
+    and turned round): the slowing fades out as the path's heading change over one blend
+    grows, ``f = 1 - (1 - f0) max(0, 1 - |psi-dot| blend_time / blend_limit_turn)``.
+    """
+    pv = np.asarray(path_velocity, dtype=np.float64)
+    sp = np.hypot(pv[..., 0], pv[..., 1])
+    if not np.isfinite(params.blend_slot_angle) or params.blend_time <= 0:
+        return np.ones(sp.shape)
+    dq = smooth_step(np.asarray(elapsed) / params.blend_time)[1]
+    tx, ty = pv[..., 0] / np.where(sp > 0, sp, 1.0), pv[..., 1] / np.where(sp > 0, sp, 1.0)
+    D = chain_sums(offset_from, predecessor)
+    along = rigid_to[..., 0] - (tx[..., None] * D[..., 0] + ty[..., None] * D[..., 1])
+    across = rigid_to[..., 1] - (tx[..., None] * D[..., 1] - ty[..., None] * D[..., 0])
+    cot = 1.0 / np.tan(np.radians(params.blend_slot_angle))
+    need = dq * np.max(cot * np.abs(across) - along, axis=-1)
+    room = sp * params.blend_time
+    f0 = np.where((need > room) & (sp > 1e-6), room / np.where(need > 0, need, 1.0), 1.0)
+    turn = np.abs(np.asarray(path_turn_rate, dtype=np.float64)) * params.blend_time
+    return 1.0 - (1.0 - f0) * np.maximum(1.0 - turn / np.radians(params.blend_limit_turn), 0.0)
 
 
 def switch_update(sw: SwitchState, signal, dt: float, params: SwitchingParams, n_modes: int,

@@ -346,3 +346,43 @@ def test_same_seed_same_backend_is_bit_identical():
     b, Wb = run()
     assert np.array_equal(a, b)
     assert Wa.mode == Wb.mode and math.isfinite(Wa.t)
+
+
+def _reversed_convoy(n, p):
+    """A convoy listed backwards: robot n - 1 follows the leader, robot i < n - 1 follows
+    i + 1 (every predecessor has the higher index)."""
+    idx = np.arange(n)
+    pred = np.where(idx == n - 1, 0, idx + 1)
+    pred[0] = -1
+    dist = np.where(idx == 0, 0.0, p.convoy_distance)
+    return pred, dist, np.where(idx == 0, 0.0, np.pi)
+
+
+@pytest.mark.parametrize("formation,n", [("convoy", 12), ("test_reversed_convoy", 6)])
+def test_blend_slot_angle_slows_a_long_blend(formation, n):
+    """SwitchingParams.blend_slot_angle (the default preset's 70 deg): an arrowhead -> convoy
+    switch at 1 s (a schedule) slows the blend clock below the leader's progress (the
+    chain's last slots would move backwards), in lockstep; also with a formation listed out of
+    order, whose chain sums take 5 passes in the kernel (kernel.blend_limit)."""
+    from carformation_env.compiled import kernel
+    from carformation_env.control.formations import register_formation
+
+    register_formation("test_reversed_convoy", _reversed_convoy, overwrite=True)
+    sc = paper_scenario(n_robots=n, obstacles=(), formations=("arrowhead", formation),
+                        schedule=((1.0, formation),))
+    assert get_preset(sc.preset).switching.blend_slot_angle == 70.0
+    if n == 6:
+        assert compiled.prepare(sc).par[kernel.P_CHAIN_PASSES] == 5
+    W, seen = run_lockstep(sc, 200)
+    assert seen["switched"] == 1
+    assert W.blend_elapsed < 0.9 * (W.t - 1.0)  # the leader at its path speed: progress 1
+
+
+def test_paper_literal_has_no_blend_limit():
+    """paper-literal (no blend, the limit off): the kernel's limit flag is off and the step is
+    the printed one (``test_paper_literal_preset`` runs it in lockstep)."""
+    from carformation_env.compiled import kernel
+
+    sc = paper_scenario(preset="paper-literal")
+    assert get_preset(sc.preset).switching.blend_slot_angle == math.inf
+    assert compiled.prepare(sc).par[kernel.P_BLEND_COT] < 0

@@ -7,6 +7,7 @@ import pytest
 
 from carformation_env.control.formations import (
     FormationTable,
+    chain_sums,
     chain_targets,
     formation_names,
     formation_table,
@@ -16,6 +17,7 @@ from carformation_env.control.formations import (
     stack_tables,
     validate_table,
 )
+from tests.tolerance import assert_close
 
 
 @pytest.mark.parametrize("name", ["arrowhead", "double_line", "convoy"])
@@ -91,3 +93,21 @@ def test_register_custom_formation_and_errors():
         validate_table(FormationTable(np.array([0, 0]), np.ones(2), np.zeros(2)))
     with pytest.raises(ValueError, match=">= 2"):
         formation_table("convoy", 1)
+
+
+def test_chain_sums_equal_a_walk_up_each_chain():
+    """formations.chain_sums (pointer jumping) against walking up each robot's chain, for a
+    table listed out of order, a batch of two tables, and the built-in rigid offsets."""
+    rng = np.random.default_rng(7)
+    pred = np.array([[-1, 3, 1, 0, 2, 4], [-1, 0, 1, 2, 3, 4]])
+    vals = rng.normal(size=(2, 6, 2))
+    got = chain_sums(vals, pred)
+    for b in range(2):
+        for i in range(1, 6):
+            want, j = np.zeros(2), i
+            while j > 0:
+                want, j = want + vals[b, j], pred[b, j]
+            assert_close(got[b, i], want)
+    assert np.array_equal(got[:, 0], vals[:, 0])  # the leader's row as given
+    conv = formation_table("convoy", 5)
+    assert_close(rigid_offsets(conv, 0.0)[:, 0], -np.arange(5.0))

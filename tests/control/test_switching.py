@@ -5,8 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from carformation_env.control.formations import (
+    body_offsets,
+    formation_table,
+    rigid_offsets,
+    world_offset,
+)
 from carformation_env.control.switching import (
     SwitchState,
+    blend_limit,
     blend_rate,
     blend_targets,
     next_mode,
@@ -175,3 +182,122 @@ def test_loosening_waits_for_the_looser_formations_predicted_signal():
     assert next_mode(0, 0.0, 0.3, params, 3, loosen_signal=5.0) == 1  # tightening unaffected
     with pytest.raises(TypeError, match="predict_loosening"):
         SwitchingParams(predict_loosening=1)
+
+
+def _blend_run(n, names, angle, psi=0.4, v=0.5, dt=0.05, T=12.0):
+    """A blend from the finished formation ``names[0]`` to ``names[1]`` of n robots on their
+    slots and on the path's heading psi, the leader at its path speed v (leader-progress rate
+    1): per step the blend-limit factor and each slot's velocity along and across the path
+    (each slot's velocity its predecessor's plus the blend term of ``blend_targets``)."""
+    params = SwitchingParams(blend_time=T, blend_slot_angle=angle)
+    frm, to = (formation_table(nm, n) for nm in names)
+    r_from, r_to = rigid_offsets(frm, 0.0), rigid_offsets(to, 0.0)
+    pred = np.maximum(to.predecessor, 0)
+    heading = np.full(n, psi)
+    tangent = np.array([np.cos(psi), np.sin(psi)])
+    normal = np.array([-tangent[1], tangent[0]])
+    d_from = world_offset(heading, r_from - r_from[pred])
+    d_from[0] = 0.0
+    mu_to = body_offsets(to)
+    el, factors, along, across = 0.0, [], [], []
+    while el < T:
+        f = float(blend_limit(d_from, to.predecessor, r_to, el, v * tangent, 0.0, params))
+        vel = np.tile(v * tangent, (n, 1))
+        for _ in range(n):  # down the chain: each slot's velocity on its predecessor's
+            vel = blend_targets(np.zeros((n, 2)), heading, vel[pred], np.zeros((n, 2)),
+                                d_from, mu_to, el, T, f)[1]
+            vel[0] = v * tangent
+        factors.append(f)
+        along.append(vel @ tangent)
+        across.append(vel @ normal)
+        el += dt * f
+    return np.array(factors), np.array(along), np.array(across)
+
+
+@pytest.mark.parametrize("n", range(3, 21))
+def test_blend_slot_angle_no_slot_moves_backwards(n):
+    """SwitchingParams.blend_slot_angle: over every blend between the paper's formations
+    (loosest to tightest and back) of 3 ... 20 robots on a straight path, with the limit at
+    70 deg (the default preset's) no slot moves backwards along the path or more than 70 deg
+    off its heading; at 90 deg none moves backwards."""
+    names = ("arrowhead", "double_line", "convoy")
+    for a, b in [(0, 2), (0, 1), (1, 2), (2, 0), (1, 0), (2, 1)]:
+        for angle in (70.0, 90.0):
+            f, along, across = _blend_run(n, (names[a], names[b]), angle)
+            assert np.all(along > -1e-9), (n, a, b, angle)
+            cot = 1.0 / np.tan(np.radians(angle))
+            assert np.all(along - cot * np.abs(across) > -1e-9), (n, a, b, angle)
+            assert f.min() > 0.0
+
+
+def test_blend_slot_angle_is_needed_and_spares_the_short_formations():
+    """Without the limit the N = 12 arrowhead -> convoy blend moves the last slots backwards
+    (at the quintic's peak); with it that blend is slowed (longer than 12 s); up to N = 6 no
+    blend between the paper's formations is slowed at 70 deg (factor 1 throughout)."""
+    f, along, _ = _blend_run(12, ("arrowhead", "convoy"), np.inf)
+    assert along.min() < -0.1 and np.all(f == 1.0)
+    f, along, _ = _blend_run(12, ("arrowhead", "convoy"), 70.0)
+    assert f.min() < 0.6 and len(f) * 0.05 > 14.0
+    for n in range(2, 7):
+        for names in [("arrowhead", "convoy"), ("arrowhead", "double_line"),
+                      ("double_line", "convoy")]:
+            assert np.all(_blend_run(n, names, 70.0)[0] == 1.0), (n, names)
+
+
+def test_blend_limit_fades_out_on_a_turning_path():
+    """SwitchingParams.blend_limit_turn: the slowing fades linearly with the path's heading
+    change over one blend, and is gone from blend_limit_turn (30 deg) on."""
+    n = 12
+    to = formation_table("convoy", n)
+    r_from, r_to = rigid_offsets(formation_table("arrowhead", n), 0.0), rigid_offsets(to, 0.0)
+    d_from = r_from - r_from[np.maximum(to.predecessor, 0)]
+    d_from[0] = 0.0
+    params = SwitchingParams(blend_slot_angle=70.0)
+    args = (d_from, to.predecessor, r_to, 6.0, np.array([0.5, 0.0]))
+    f0 = float(blend_limit(*args, 0.0, params))
+    assert f0 < 0.6
+    full = np.radians(params.blend_limit_turn) / params.blend_time  # [rad/s]
+    for frac in (0.25, 0.5, 0.75):
+        for sign in (1.0, -1.0):
+            got = float(blend_limit(*args, sign * frac * full, params))
+            assert got == pytest.approx(1.0 - (1.0 - f0) * (1.0 - frac), rel=1e-12)
+    assert float(blend_limit(*args, full, params)) == 1.0
+    assert float(blend_limit(*args, 3.0 * full, params)) == 1.0
+    with pytest.raises(ValueError, match="blend_limit_turn"):
+        SwitchingParams(blend_limit_turn=0.0)
+
+
+def test_blend_limit_batch_equals_single_and_is_off_outside_a_blend():
+    rng = np.random.default_rng(5)
+    B, N = 5, 9
+    params = SwitchingParams(blend_slot_angle=75.0)
+    d_from = rng.normal(size=(B, N, 2)) * 2.0
+    rigid = rigid_offsets(formation_table("convoy", N), 0.0)
+    pred = np.stack([formation_table(nm, N).predecessor for nm in
+                     ("convoy", "arrowhead", "double_line", "convoy", "arrowhead")])
+    el = rng.uniform(0.0, 12.0, B)
+    pv = rng.normal(size=(B, 2))
+    w = rng.uniform(-0.02, 0.02, B)
+    out = blend_limit(d_from, pred, rigid, el, pv, w, params)
+    assert out.shape == (B,) and np.all((out > 0) & (out <= 1)) and np.any(out < 1)
+    for b in range(B):
+        assert_close(out[b], blend_limit(d_from[b], pred[b], rigid, el[b], pv[b], w[b], params))
+    assert np.all(blend_limit(d_from, pred, rigid, np.inf, pv, w, params) == 1.0)  # finished
+    assert np.all(blend_limit(d_from, pred, rigid, el, np.zeros(2), w, params) == 1.0)  # v = 0
+    assert np.all(blend_limit(d_from, pred, rigid, el, pv, w, SP) == 1.0)  # off (inf)
+
+
+@pytest.mark.parametrize("value", [0.0, -10.0, 90.5, 180.0, float("nan"), -float("inf")])
+def test_blend_slot_angle_out_of_range_names_it(value):
+    with pytest.raises(ValueError, match="blend_slot_angle"):
+        SwitchingParams(blend_slot_angle=value)
+    with pytest.raises(TypeError, match="blend_slot_angle"):
+        SwitchingParams(blend_slot_angle="80")
+
+
+def test_blend_slot_angle_in_the_presets():
+    from carformation_env.presets import get_preset
+
+    assert get_preset("paper-calibrated").switching.blend_slot_angle == 70.0
+    assert get_preset("paper-literal").switching.blend_slot_angle == np.inf
+    assert get_preset("prototype").switching.blend_slot_angle == np.inf
