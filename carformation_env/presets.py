@@ -15,8 +15,9 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     term's braking part turned sideways (swirl 1), moving obstacles' springs evaluated at their
     closest approach (4 s look-ahead), the path's steady turning rate fed forward (15 s window)
     and a leader reference that waits for the leader (at most 5 s of path ahead of its nearest
-    path point). With them the paper's claims hold in 133 of 140 placements of
-    ``baselines.placement_family`` (docs/paper-reproduction.md).
+    path point), and a blend speed limit (no slot more than 70 deg off a straight path's
+    heading during a blend; long formations). With them the paper's claims hold in 133 of
+    140 placements of ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
     Spec section 7's calibration alone (the project's previous default): the same without the
     issue-15 terms (36 of 140 placements).

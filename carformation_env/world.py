@@ -44,7 +44,9 @@ findings; every deviation is listed in docs/paper-reproduction.md):
   (``ControllerParams.heading_guard``, with ``forward_guard``), judged against the leader
   path's heading; with ``ControllerParams.leader_wait`` the leader's reference (and the path
   heading and rate used above, in the blend clock and in :func:`loosen_signal`) is taken at the
-  path time ``guards.leader_reference_time`` (held back to wait for a leader held up), not t.
+  path time ``guards.leader_reference_time`` (held back to wait for a leader held up), not t;
+  and with ``SwitchingParams.blend_slot_angle`` the blend clock slowed so that no slot of a
+  long formation moves backwards along a straight path (``switching.blend_limit``).
 
 ``step`` is five named phases, each a function of its own (``step_and_command`` runs the same
 ones, then the controller at the new state)::
