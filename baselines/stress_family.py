@@ -32,6 +32,11 @@ allowed round trip per obstacle passage (``passages`` = the number of obstacles 
     two or three obstacles along the straight path, ``spacing`` apart from x = 8.4 m, with
     alternating offsets.
 
+Every run lasts until at least :data:`AFTER_MEETING` (60 s) after its leader meets the (last)
+obstacle (at least the paper run's 70 s; the ``robots`` members 100 s, overtaking 90 s), so the
+return to the arrowhead and the 30 s settling window after the last switch fit in the run: a run
+cut off 20 s after its last switch could not show settling within 30 s.
+
 As in :mod:`baselines.placement_family`, a **tuned** part was looked at while choosing the
 controller's parameters and a **held-out** part (other values of every axis) was not; both are
 reported. Besides the claims the command reports the two kinds of failure the issue names first:
@@ -103,6 +108,18 @@ CROSS_X = 10.0
 """[m], where a crossing obstacle crosses the (straight) leader path."""
 LEADER_SPEED = 0.5
 """[m/s], the paper's leader speed (straight paths)."""
+AFTER_MEETING = 60.0
+"""[s], every run lasts at least this long after its leader meets the (last) obstacle, so that
+the formation's return and the 30 s settling window after the last switch fit in the run (the
+paper run's 70 s leave 53 s; a later obstacle or a longer formation needs more)."""
+ROBOTS_DURATION = 100.0
+"""[s], the ``robots`` members' duration: a 12-robot formation passes the obstacle later and
+loosens back to arrowhead up to 51 s in."""
+
+
+def _duration(t_meet: float) -> float:
+    """[s], the run's duration for a leader meeting its last obstacle at ``t_meet``."""
+    return max(70.0, t_meet + AFTER_MEETING)
 
 
 def _grid(axes: dict[str, tuple]) -> Iterator[dict[str, Any]]:
@@ -117,7 +134,7 @@ def _robots(axes) -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
                                                          if flank)
         yield (f"N={g['n']:<2} dy={g['dy']:+.2f} r={r:.2f} flank={'paper' if flank else 'none'}",
                {"kind": "robots", "n": g["n"], "dy": g["dy"], "radius": r, "flank": flank},
-               {"n_robots": g["n"], "obstacles": obs})
+               {"n_robots": g["n"], "obstacles": obs, "duration": ROBOTS_DURATION})
 
 
 def _moving(axes_c, axes_h, axes_o) -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
@@ -127,13 +144,15 @@ def _moving(axes_c, axes_h, axes_o) -> Iterator[tuple[str, dict[str, Any], dict[
         start = (CROSS_X - vel[0] * g["t_cross"], -vel[1] * g["t_cross"])
         yield (f"crossing {g['angle']:+4d} deg v={g['speed']:.2f} t={g['t_cross']:.0f}s",
                {"kind": "moving", "motion": "crossing", **g},
-               {"obstacles": (ObstacleSpec(start, 0.3, velocity=vel),)})
+               {"obstacles": (ObstacleSpec(start, 0.3, velocity=vel),),
+                "duration": _duration(g["t_cross"])})
     t_meet = 16.0
     for g in _grid(axes_h):  # met by the leader at t_meet
         start = ((LEADER_SPEED + g["speed"]) * t_meet, g["dy"])
         yield (f"head-on v={g['speed']:.2f} dy={g['dy']:+.2f}",
                {"kind": "moving", "motion": "head-on", **g},
-               {"obstacles": (ObstacleSpec(start, 0.3, velocity=(-g["speed"], 0.0)),)})
+               {"obstacles": (ObstacleSpec(start, 0.3, velocity=(-g["speed"], 0.0)),),
+                "duration": _duration(t_meet)})
     for g in _grid(axes_o):  # 6 m ahead, slower than the formation
         yield (f"overtaking v={g['speed']:.2f} dy={g['dy']:+.2f}",
                {"kind": "moving", "motion": "overtaking", **g},
@@ -149,7 +168,8 @@ def _curved(axes) -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
         pos = tuple(float(c) for c in p + g["dy"] * normal)
         yield (f"{g['path']:<8} t={g['t_obstacle']:.0f}s dy={g['dy']:+.2f}",
                {"kind": "curved", **g},
-               {"leader_path": path, "obstacles": (ObstacleSpec(pos, 0.3),)})
+               {"leader_path": path, "obstacles": (ObstacleSpec(pos, 0.3),),
+                "duration": _duration(g["t_obstacle"])})
 
 
 def _sequence(axes) -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
@@ -160,7 +180,7 @@ def _sequence(axes) -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:
         yield (f"{g['count']} obstacles {g['spacing']:.0f} m apart dy={dys}",
                {"kind": "sequence", "count": g["count"], "spacing": g["spacing"],
                 "dy": g["dy"][: g["count"]], "passages": g["count"]},
-               {"obstacles": obs, "duration": max(70.0, xs[-1] / LEADER_SPEED + 50.0)})
+               {"obstacles": obs, "duration": _duration(xs[-1] / LEADER_SPEED)})
 
 
 def _members(grid) -> Iterator[tuple[str, dict[str, Any], dict[str, Any]]]:

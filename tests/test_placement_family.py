@@ -235,6 +235,29 @@ def test_the_stress_family_covers_the_kinds_a_user_would_try():
         sf.family("test")
 
 
+def test_stress_runs_last_long_enough_to_judge_settling():
+    """A run cut off less than the settling window after its last switch cannot show settling:
+    every member lasts AFTER_MEETING past its leader's (last) meeting, and the late members'
+    last switch is at least SETTLE_WINDOW before the end."""
+    from baselines import stress_family as sf
+    from baselines.paper_run import SETTLE_WINDOW
+
+    members = sf.family("all")
+    for _, p, sc in members:
+        assert sc.duration >= 70.0
+        if p["kind"] == "curved":
+            assert sc.duration == pytest.approx(p["t_obstacle"] + sf.AFTER_MEETING)
+        if p["kind"] == "robots":
+            assert sc.duration == sf.ROBOTS_DURATION
+    late = [m for m in members if m[1]["kind"] == "curved" and m[1]["t_obstacle"] == 30.0
+            and m[1]["path"] != "circle"] + \
+        [m for m in members if m[1]["kind"] == "robots" and m[1]["n"] == 12][:2]
+    for row, (_, _, sc) in zip(pf.evaluate(late), late, strict=True):
+        switch = row["mode_sequence"][-1][1]
+        assert row["mode_sequence"][-1][0] == "arrowhead"
+        assert switch + SETTLE_WINDOW <= sc.duration, row["label"]
+
+
 def test_obstacles_in_sequence_allow_one_round_trip_each():
     # two obstacles 10 m apart, passed in two round trips: within the two passages
     from baselines import stress_family as sf
