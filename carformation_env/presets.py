@@ -15,7 +15,7 @@ project's model-and-errata spec where the value departs from the paper. Three pr
     term's braking part turned sideways (swirl 1), moving obstacles' springs evaluated at their
     closest approach (4 s look-ahead), the path's steady turning rate fed forward (15 s window)
     and a leader reference that waits for the leader (at most 5 s of path ahead of its nearest
-    path point), and a blend speed limit (no slot more than 70 deg off a straight path's
+    path point), and a blend speed limit (no slot more than 65 deg off a straight path's
     heading during a blend; long formations). With them the paper's claims hold in 133 of
     140 placements of ``baselines.placement_family`` (docs/paper-reproduction.md).
 ``"prototype"``
@@ -264,7 +264,7 @@ class SwitchingParams:
     the path). A long formation's rear slots move back along the chain faster than the leader
     moves forward at the quintic's peak (arrowhead -> convoy at N = 12: 101 deg off the path),
     and a car-like robot cannot follow a slot moving backwards (theta 96-114 deg). Blends whose
-    slots stay within the angle (every blend of N <= 6 at 70 deg) are not slowed. Derived for a
+    slots stay within the angle (every blend of N <= 6 at 65 deg) are not slowed. Derived for a
     straight path; it fades out where the path turns (``blend_limit_turn``). inf: off."""
     blend_limit_turn: float = 30.0
     """[deg], the blend speed limit (``blend_slot_angle``) fades out linearly as the path's
@@ -377,7 +377,7 @@ PRESETS: dict[str, Preset] = {
                                     leader_wait=5.0),
         field=FieldParams(obstacle_swirl=1.0, obstacle_lookahead=4.0),
         switching=SwitchingParams(release_time=3.0, predict_loosening=True,
-                                  blend_slot_angle=70.0),
+                                  blend_slot_angle=65.0),
     ),
     "prototype": Preset("prototype"),
     "paper-literal": Preset(

@@ -360,7 +360,7 @@ def _reversed_convoy(n, p):
 
 @pytest.mark.parametrize("formation,n", [("convoy", 12), ("test_reversed_convoy", 6)])
 def test_blend_slot_angle_slows_a_long_blend(formation, n):
-    """SwitchingParams.blend_slot_angle (the default preset's 70 deg): an arrowhead -> convoy
+    """SwitchingParams.blend_slot_angle (the default preset's 65 deg): an arrowhead -> convoy
     switch at 1 s (a schedule) slows the blend clock below the leader's progress (the
     chain's last slots would move backwards), in lockstep; also with a formation listed out of
     order, whose chain sums take 5 passes in the kernel (kernel.blend_limit)."""
@@ -370,7 +370,7 @@ def test_blend_slot_angle_slows_a_long_blend(formation, n):
     register_formation("test_reversed_convoy", _reversed_convoy, overwrite=True)
     sc = paper_scenario(n_robots=n, obstacles=(), formations=("arrowhead", formation),
                         schedule=((1.0, formation),))
-    assert get_preset(sc.preset).switching.blend_slot_angle == 70.0
+    assert get_preset(sc.preset).switching.blend_slot_angle == 65.0
     if n == 6:
         assert compiled.prepare(sc).par[kernel.P_CHAIN_PASSES] == 5
     W, seen = run_lockstep(sc, 200)

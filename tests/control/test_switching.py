@@ -218,11 +218,11 @@ def _blend_run(n, names, angle, psi=0.4, v=0.5, dt=0.05, T=12.0):
 def test_blend_slot_angle_no_slot_moves_backwards(n):
     """SwitchingParams.blend_slot_angle: over every blend between the paper's formations
     (loosest to tightest and back) of 3 ... 20 robots on a straight path, with the limit at
-    70 deg (the default preset's) no slot moves backwards along the path or more than 70 deg
+    65 deg (the default preset's) no slot moves backwards along the path or more than 65 deg
     off its heading; at 90 deg none moves backwards."""
     names = ("arrowhead", "double_line", "convoy")
     for a, b in [(0, 2), (0, 1), (1, 2), (2, 0), (1, 0), (2, 1)]:
-        for angle in (70.0, 90.0):
+        for angle in (65.0, 90.0):
             f, along, across = _blend_run(n, (names[a], names[b]), angle)
             assert np.all(along > -1e-9), (n, a, b, angle)
             cot = 1.0 / np.tan(np.radians(angle))
@@ -233,15 +233,15 @@ def test_blend_slot_angle_no_slot_moves_backwards(n):
 def test_blend_slot_angle_is_needed_and_spares_the_short_formations():
     """Without the limit the N = 12 arrowhead -> convoy blend moves the last slots backwards
     (at the quintic's peak); with it that blend is slowed (longer than 12 s); up to N = 6 no
-    blend between the paper's formations is slowed at 70 deg (factor 1 throughout)."""
+    blend between the paper's formations is slowed at 65 deg (factor 1 throughout)."""
     f, along, _ = _blend_run(12, ("arrowhead", "convoy"), np.inf)
     assert along.min() < -0.1 and np.all(f == 1.0)
-    f, along, _ = _blend_run(12, ("arrowhead", "convoy"), 70.0)
-    assert f.min() < 0.6 and len(f) * 0.05 > 14.0
+    f, along, _ = _blend_run(12, ("arrowhead", "convoy"), 65.0)
+    assert f.min() < 0.5 and len(f) * 0.05 > 16.0
     for n in range(2, 7):
         for names in [("arrowhead", "convoy"), ("arrowhead", "double_line"),
                       ("double_line", "convoy")]:
-            assert np.all(_blend_run(n, names, 70.0)[0] == 1.0), (n, names)
+            assert np.all(_blend_run(n, names, 65.0)[0] == 1.0), (n, names)
 
 
 def test_blend_limit_fades_out_on_a_turning_path():
@@ -252,7 +252,7 @@ def test_blend_limit_fades_out_on_a_turning_path():
     r_from, r_to = rigid_offsets(formation_table("arrowhead", n), 0.0), rigid_offsets(to, 0.0)
     d_from = r_from - r_from[np.maximum(to.predecessor, 0)]
     d_from[0] = 0.0
-    params = SwitchingParams(blend_slot_angle=70.0)
+    params = SwitchingParams(blend_slot_angle=65.0)
     args = (d_from, to.predecessor, r_to, 6.0, np.array([0.5, 0.0]))
     f0 = float(blend_limit(*args, 0.0, params))
     assert f0 < 0.6
@@ -298,6 +298,6 @@ def test_blend_slot_angle_out_of_range_names_it(value):
 def test_blend_slot_angle_in_the_presets():
     from carformation_env.presets import get_preset
 
-    assert get_preset("paper-calibrated").switching.blend_slot_angle == 70.0
+    assert get_preset("paper-calibrated").switching.blend_slot_angle == 65.0
     assert get_preset("paper-literal").switching.blend_slot_angle == np.inf
     assert get_preset("prototype").switching.blend_slot_angle == np.inf
