@@ -80,7 +80,7 @@ def test_saturation_of_the_base_is_free_and_a_residual_that_saturates_is_charged
                                         rewards=w, **LAG)
     charged = sum(i["residual_saturated"] for _, info in _run(
         env, 5, lambda e: {a: np.ones(2) for a in e.agents}) for i in info.values())
-    assert charged > 100
+    assert charged >= 50  # 100 of 2,800 robot-steps (102 before the blend speed limit)
     for _, info in _run(env, 5, lambda e: {a: np.ones(2) for a in e.agents})[:50]:
         for i in info.values():
             assert i["reward_residual_saturation"] == -1.0 * i["residual_saturated"]
