@@ -238,6 +238,13 @@ class SwitchingParams:
     """Loosen only if the looser formation, placed rigidly around the leader on the path's
     heading, would have a signal below the loosening threshold too, now and
     ``loosen_lookahead`` ahead (issue 15; ``world.loosen_signal``). False: the paper's rule."""
+    passage_clearance: float = 0.0
+    """[m], with ``predict_loosening``: the formation does not loosen while any robot is within
+    this clearance of an obstacle and closing on it (``world.passage_pending``; issue 15,
+    deviation 39). The rigid prediction places the looser shape on the leader's heading, and on
+    a curve the rear robots are elsewhere: on the sinusoid the convoy loosened while its last
+    two robots still had the obstacle 0.3-1.1 m ahead at 1.1-1.9 m clearance, and tightened
+    again. 0: off."""
     loosen_lookahead: float = 6.0
     """[s], how far ahead (the leader along its path velocity, obstacles along theirs) the
     looser formation's signal is also predicted."""
@@ -255,7 +262,6 @@ class SwitchingParams:
     """[-], floor of the leader-progress clock's rate, in [0, 1]: the blend always completes
     (with 0 it can stall in front of the flanking obstacles: chatter and collisions in the paper
     run)."""
-
     def __post_init__(self) -> None:
         th = self.thresholds
         if not isinstance(th, tuple) or not all(
@@ -275,6 +281,7 @@ class SwitchingParams:
         check_nonnegative("SwitchingParams", "dwell_time", self.dwell_time)
         check_nonnegative("SwitchingParams", "release_time", self.release_time)
         check_nonnegative("SwitchingParams", "loosen_lookahead", self.loosen_lookahead)
+        check_nonnegative("SwitchingParams", "passage_clearance", self.passage_clearance)
         if not isinstance(self.predict_loosening, bool):
             raise TypeError("SwitchingParams.predict_loosening must be a bool, "
                             f"got {self.predict_loosening!r}")
@@ -353,7 +360,8 @@ PRESETS: dict[str, Preset] = {
                                     path_rate_feedforward=1.0, path_rate_window=15.0,
                                     leader_wait=5.0),
         field=FieldParams(obstacle_swirl=1.0, obstacle_lookahead=4.0),
-        switching=SwitchingParams(release_time=3.0, predict_loosening=True),
+        switching=SwitchingParams(release_time=3.0, predict_loosening=True,
+                                  passage_clearance=2.0),
     ),
     "prototype": Preset("prototype"),
     "paper-literal": Preset(

@@ -796,6 +796,18 @@ def move_obstacles(state: WorldState, t, scenario: Scenario, *,
     return _obstacles_at(_constants(scenario, constants), state, t)
 
 
+def passage_pending(state: WorldState, clearance: float):
+    """``(...)`` bool: some robot is within ``clearance`` [m] of an obstacle and closing on it
+    (its clearance rate n . (v_i - v_k) < 0, n the surface normal from the obstacle towards the
+    robot, v_k the obstacle's velocity there): the formation is still passing an obstacle
+    (``SwitchingParams.passage_clearance``)."""
+    robots = state.robots
+    surf = obstacles.surface_of(state, robots[..., :2])
+    rel = dynamics.center_velocity_unchecked(robots)[..., :, None, :] - surf.velocity
+    closing = np.einsum("...d,...d->...", surf.normal, rel) < 0.0
+    return ((surf.clearance < clearance) & closing).any(axis=(-2, -1))
+
+
 def loosen_signal(state: WorldState, scenario: Scenario, *,
                   constants: ScenarioConstants | None = None):
     """The switching signal ``(...)`` [1/m] the next looser formation would have (issue 15,
@@ -820,6 +832,8 @@ def loosen_signal(state: WorldState, scenario: Scenario, *,
                                   state.obstacle_velocities).clearance
         sig = obstacle_signal(clear, c.preset.field)
         out = sig if out is None else np.maximum(out, sig)
+    if sw.passage_clearance > 0:  # a robot still closing on an obstacle: not passed yet
+        out = np.where(passage_pending(state, sw.passage_clearance), np.inf, out)
     return np.where(mode > 0, out, 0.0)
 
 

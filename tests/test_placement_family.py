@@ -180,6 +180,48 @@ def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_
     assert world.loosen_signal(world.reset(arrow, np.random.default_rng(0)), arrow) == 0.0
 
 
+def test_passage_pending_while_a_robot_closes_on_an_obstacle():
+    """``world.passage_pending``: within the clearance and closing (static: ahead along the
+    robot's motion; moving: the relative velocity), not once the robot is past or the obstacle
+    moves away faster than the robot follows."""
+    from carformation_env import batched, world
+    from carformation_env.scenario import ObstacleSpec
+
+    sc = paper_scenario(obstacles=(ObstacleSpec((3.0, 1.0), 0.3),), initial_formation="convoy")
+    st = world.reset(sc, np.random.default_rng(0))  # robots at x <= 0 moving +x at 0.5 m/s
+    d = np.hypot(*(np.asarray(sc.obstacles[0].position) - st.robots[0, :2])) - 0.3
+    assert world.passage_pending(st, d + 0.05) and not world.passage_pending(st, d - 0.05)
+    behind = sc.replace(obstacles=(ObstacleSpec((-9.0, 1.0), 0.3),))
+    sb = world.reset(behind, np.random.default_rng(0))
+    assert not world.passage_pending(sb, 50.0)  # every robot is moving away from it
+    fleeing = sc.replace(obstacles=(ObstacleSpec((3.0, 1.0), 0.3, velocity=(0.8, 0.0)),))
+    sf_ = world.reset(fleeing, np.random.default_rng(0))
+    assert not world.passage_pending(sf_, 50.0)  # it outruns the robots: the gap opens
+    assert world.passage_pending(batched.stack([st, sb]), d + 0.05).tolist() == [True, False]
+
+
+def test_passage_clearance_stops_the_sinusoid_chattering(monkeypatch):
+    """The shipped sinusoid with an obstacle at t = 30 s, 0.2 m right of the path: the rigid
+    double line on the leader's heading predicted a quiet signal while the convoy's last two
+    robots still closed on the obstacle; it loosened and tightened again (two round trips).
+    With ``passage_clearance`` it loosens once, after the last robot is past."""
+    import dataclasses
+
+    from baselines import stress_family as sf
+    from carformation_env import presets
+
+    member = [m for m in sf.family("tuned") if m[0] == "sinusoid t=30s dy=-0.20"]
+    pre = presets.get_preset()
+    assert pre.switching.passage_clearance > 0
+    met = pf.evaluate(member)[0]
+    off = dataclasses.replace(pre, switching=dataclasses.replace(pre.switching,
+                                                                 passage_clearance=0.0))
+    monkeypatch.setitem(presets.PRESETS, pre.name, off)
+    old = pf.evaluate(member)[0]
+    assert old["round_trips"] == 2 and not old["claims"]["one_round_trip"]
+    assert met["round_trips"] == 1 and met["all_claims_met"]
+
+
 def test_leader_wait_stops_the_circle_run_spinning(monkeypatch):
     # the shipped 5 m circle, obstacle 0.2 m outside the path at t = 16 s: with the clock's
     # reference the leader was pinned at the obstacle while its point ran on round the circle,
@@ -259,11 +301,12 @@ def test_stress_runs_last_long_enough_to_judge_settling():
 
 
 def test_obstacles_in_sequence_allow_one_round_trip_each():
-    # two obstacles 10 m apart, passed in two round trips: within the two passages
+    # two obstacles 12 m apart, passed in two round trips: within the two passages (10 m
+    # apart the passage clearance now holds the convoy between them: one round trip)
     from baselines import stress_family as sf
 
-    member = [m for m in sf.family("tuned")
-              if m[0] == "2 obstacles 10 m apart dy=-0.30,+0.20"]
+    member = [m for m in sf.family("held-out")
+              if m[0] == "2 obstacles 12 m apart dy=+0.25,-0.15"]
     row = pf.evaluate(member)[0]
     assert row["passages"] == 2 and row["round_trips"] == 2
     assert row["claims"]["one_round_trip"] and row["all_claims_met"]
@@ -272,4 +315,4 @@ def test_obstacles_in_sequence_allow_one_round_trip_each():
                          "claims": {**row["claims"], "drives_forward": False}}],
                        "paper-calibrated", "compiled", "python -m baselines.stress_family")
     assert "| tuned | sequence | 1 | 0 (0 %) | 0 |" in text
-    assert "| tuned | 2 obstacles 10 m apart dy=-0.30,+0.20 | theta | 2 / 2 |" in text
+    assert "| tuned | 2 obstacles 12 m apart dy=+0.25,-0.15 | theta | 2 / 2 |" in text

@@ -174,7 +174,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_RELEASE, sw.release_time), (K.P_PREDICT, sw.predict_loosening),
                  (K.P_LOOKAHEAD, sw.loosen_lookahead), (K.P_LEADER_WAIT, ctl.leader_wait),
                  (K.P_WAIT_WINDOW, ctl.leader_wait_window),
-                 (K.P_OBS_LOOKAHEAD, fp.obstacle_lookahead)):
+                 (K.P_OBS_LOOKAHEAD, fp.obstacle_lookahead),
+                 (K.P_PASSAGE, sw.passage_clearance)):
         par[i] = float(v)
     # Every table a fresh, writable C array: numba compiles one specialization per argument
     # type, and a read-only array (formations' cached tables are) is another type, so a

@@ -85,7 +85,7 @@ from carformation_env.control.guards import NEAREST_NEWTON_STEPS, NEAREST_SAMPLE
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
  P_PREDICT, P_FORWARD, P_LOOKAHEAD, P_LEADER_WAIT, P_WAIT_WINDOW, P_OBS_LOOKAHEAD,
- N_PAR) = range(60)
+ P_PASSAGE, N_PAR) = range(61)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 7): per environment inputs (V_T_REF: the leader's reference time at t,
@@ -246,14 +246,36 @@ def next_mode(par, thresholds, mode, mode_time, signal):
     return mode
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def passage_pending(par, robots, obs_in, b):
+    """``world.passage_pending``: some robot of environment b is within ``passage_clearance``
+    of an obstacle and closing on it (n . (v_i - v_k) < 0)."""
+    for i in range(robots.shape[1]):
+        th, ph = robots[b, i, 2], robots[b, i, 3]
+        vx, vy = center_velocity(math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
+                                 robots[b, i, 4])
+        for k in range(obs_in.shape[1]):
+            clear, nx, ny = obstacle_surface(
+                int(obs_in[b, k, O_KIND]), obs_in[b, k, O_P0], obs_in[b, k, O_P1],
+                obs_in[b, k, O_COS], obs_in[b, k, O_SIN],
+                robots[b, i, 0] - obs_in[b, k, O_POS], robots[b, i, 1] - obs_in[b, k, O_POS + 1])
+            if clear < par[P_PASSAGE] and \
+                    nx * (vx - obs_in[b, k, O_VEL]) + ny * (vy - obs_in[b, k, O_VEL + 1]) < 0.0:
+                return True
+    return False
+
+
 @njit(cache=True, error_model="numpy")
 def loosen_signal(par, rigid, robots, obs_in, b, mode, lvx, lvy):
     """``world.loosen_signal`` of environment b at level ``mode`` > 0 (issue 15,
     ``predict_loosening``): the switching signal of formation ``mode - 1``'s slots placed
     rigidly (``rigid``, heading 0) around the leader's centre, turned to the leader path's
     heading atan2(lvy, lvx), now and ``loosen_lookahead`` ahead (the leader moved by its path
-    velocity (lvx, lvy), every obstacle by its own), the larger of the two. (Called, not
-    inlined: only where a loosening is otherwise due.)"""
+    velocity (lvx, lvy), every obstacle by its own), the larger of the two; inf while a passage
+    is pending (``passage_clearance``). (Called, not inlined: only where a loosening is
+    otherwise due.)"""
+    if par[P_PASSAGE] > 0 and passage_pending(par, robots, obs_in, b):
+        return math.inf
     psi = math.atan2(lvy, lvx)
     c, s = math.cos(psi), math.sin(psi)
     out = 0.0

@@ -142,17 +142,51 @@ def test_paper_run_from_the_start():
     run_lockstep(paper_scenario(), 200)
 
 
-def test_predicted_loosening_holds_the_formation():
+def test_predicted_loosening_holds_the_formation(monkeypatch):
     """``predict_loosening`` (the default preset): a convoy past its dwell and release time on a
     quiet signal (from step 60) would loosen, but the double line's slots placed around the
     leader would meet the obstacle beside its path (``world.loosen_signal``): the prediction
     holds the convoy until the obstacle is behind them, then it loosens once; the kernel's own
-    prediction (``kernel.loosen_signal``) decides the same at every step."""
+    prediction (``kernel.loosen_signal``) decides the same at every step. (The rigid
+    prediction alone: ``passage_clearance`` off, it is tested below.)"""
+    import dataclasses
+
+    from carformation_env import presets
+
     sc = paper_scenario(initial_formation="convoy",
                         obstacles=(ObstacleSpec(position=(1.0, 1.2), radius=0.3),))
-    assert get_preset(sc.preset).switching.predict_loosening
+    pre = get_preset(sc.preset)
+    assert pre.switching.predict_loosening
+    monkeypatch.setitem(presets.PRESETS, sc.preset, dataclasses.replace(
+        pre, switching=dataclasses.replace(pre.switching, passage_clearance=0.0)))
     W, seen = run_lockstep(sc, 250, count_vetoes=True)
     assert seen["vetoed"] >= 100 and seen["switched"] == 1 and W.mode == 1
+
+
+def test_passage_clearance_holds_the_formation(monkeypatch):
+    """``SwitchingParams.passage_clearance`` (deviation 39): a convoy past its dwell and release
+    time (from step 60), quiet (the obstacle 3.5 m beside the path, out of every cut-off and of
+    the rigid prediction's reach), but its robots closing on the obstacle within the passage
+    clearance (5 m here): ``world.passage_pending`` and ``kernel.passage_pending`` hold the
+    convoy alike at every step; without the clearance it loosens."""
+    import dataclasses
+
+    from carformation_env import presets
+
+    sc = paper_scenario(initial_formation="convoy",
+                        obstacles=(ObstacleSpec(position=(4.0, 3.5), radius=0.3),))
+    pre = presets.get_preset(sc.preset)
+    assert pre.switching.passage_clearance > 0
+    wide = dataclasses.replace(pre, switching=dataclasses.replace(pre.switching,
+                                                                  passage_clearance=5.0))
+    monkeypatch.setitem(presets.PRESETS, sc.preset, wide)
+    W, seen = run_lockstep(sc, 120, count_vetoes=True)
+    assert seen["vetoed"] >= 40 and seen["switched"] == 0 and W.mode == 2
+    off = dataclasses.replace(pre, switching=dataclasses.replace(pre.switching,
+                                                                 passage_clearance=0.0))
+    monkeypatch.setitem(presets.PRESETS, sc.preset, off)
+    _, seen = run_lockstep(sc, 120, count_vetoes=True)
+    assert seen["vetoed"] == 0 and seen["switched"] == 1
 
 
 @pytest.mark.parametrize("mode,tf", [("paper", 0.2), ("exact", 0.3), ("none", 0.1)])

@@ -175,3 +175,7 @@ def test_loosening_waits_for_the_looser_formations_predicted_signal():
     assert next_mode(0, 0.0, 0.3, params, 3, loosen_signal=5.0) == 1  # tightening unaffected
     with pytest.raises(TypeError, match="predict_loosening"):
         SwitchingParams(predict_loosening=1)
+    # a pending passage is an infinite predicted signal: it holds any level
+    assert next_mode(2, 10.0, 0.0, params, 3, loosen_signal=np.inf) == 2
+    with pytest.raises(ValueError, match="passage_clearance"):
+        SwitchingParams(passage_clearance=-0.5)
