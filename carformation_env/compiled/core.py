@@ -175,6 +175,7 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_LOOKAHEAD, sw.loosen_lookahead), (K.P_LEADER_WAIT, ctl.leader_wait),
                  (K.P_WAIT_WINDOW, ctl.leader_wait_window),
                  (K.P_OBS_LOOKAHEAD, fp.obstacle_lookahead),
+                 (K.P_PASSAGE, sw.passage_clearance),
                  (K.P_BLEND_COT, 1.0 / np.tan(np.radians(sw.blend_slot_angle))
                   if math.isfinite(sw.blend_slot_angle) else -1.0),
                  (K.P_CHAIN_PASSES, _chain_passes(tab.predecessor)),
