@@ -297,7 +297,7 @@ def blend_limit(par, pred, rigid, src, col, rf, b, mode, elapsed, pvx, pvy, omeg
     the chain sums in ``rf[b, :, R_CHAIN]`` (robots in index order, ``P_CHAIN_PASSES`` times:
     1 where every predecessor precedes its follower)."""
     cot, bt = par[P_BLEND_COT], par[P_BLEND_TIME]
-    if cot < 0 or bt <= 0:
+    if cot < 0 or bt <= 0 or not elapsed < bt:  # (off, or no blend under way: q' = 0)
         return 1.0
     sp = math.hypot(pvx, pvy)
     dq = smooth_step(elapsed / bt)[1]

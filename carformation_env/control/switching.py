@@ -184,9 +184,11 @@ def blend_limit(offset_from, predecessor, rigid_to, elapsed, path_velocity, path
     """
     pv = np.asarray(path_velocity, dtype=np.float64)
     sp = np.hypot(pv[..., 0], pv[..., 1])
-    if not np.isfinite(params.blend_slot_angle) or params.blend_time <= 0:
+    el = np.asarray(elapsed, dtype=np.float64)
+    if not np.isfinite(params.blend_slot_angle) or params.blend_time <= 0 or \
+            not np.any(el < params.blend_time):  # (off, or no blend under way: q' = 0)
         return np.ones(sp.shape)
-    dq = smooth_step(np.asarray(elapsed) / params.blend_time)[1]
+    dq = smooth_step(el / params.blend_time)[1]
     tx, ty = pv[..., 0] / np.where(sp > 0, sp, 1.0), pv[..., 1] / np.where(sp > 0, sp, 1.0)
     D = chain_sums(offset_from, predecessor)
     along = rigid_to[..., 0] - (tx[..., None] * D[..., 0] + ty[..., None] * D[..., 1])
