@@ -9,7 +9,8 @@ Runs a set of fixed residual policies (:data:`POLICIES`) on the evaluation suite
 and seeds of a scenario in one :class:`~carformation_env.envs.vector.BatchedCore` (one per seed
 for the placement families), and prints per scenario each policy's mean RMS formation error and
 mean episode return (per agent) under the env's default reward, the pairs of policies the two
-order differently among those whose RMS errors differ by more than ``--margin`` (10 %), and the
+order differently among those whose RMS errors differ by more than ``--margin`` (10 %) and by
+more than two standard errors of the per-seed paired difference, and the
 per-agent-step magnitudes of every reward term under the scripted controller (mean, and the
 99th percentile of the step's total). ``--out DIR`` writes the same as ``ranking.json`` and
 ``ranking.md``. ``tests/envs/test_reward_ranking.py`` runs a part of it.
@@ -115,16 +116,22 @@ def run_scenario(entry: dict[str, Any], seeds: Sequence[int],
     }
 
 
-def discordant_pairs(result: dict[str, Any], margin: float = 0.10) -> tuple[list, int]:
-    """Pairs of policies whose mean RMS errors differ by more than ``margin`` (relative) but
-    whose mean returns order them the other way; and the number of such resolvable pairs."""
+def discordant_pairs(result: dict[str, Any], margin: float = 0.10, z: float = 2.0
+                     ) -> tuple[list, int]:
+    """Pairs of policies whose mean returns order them against their mean RMS errors, among
+    the *resolvable* pairs: mean RMS errors more than ``margin`` (relative) apart, and the mean
+    of the per-seed (paired) differences more than ``z`` standard errors from 0 (the closed
+    loop is chaotic: under lag 0.3 s one policy's RMS error ranges 1.7-2.8 m over six seeds);
+    and the number of resolvable pairs."""
     per = result["policies"]
     rms = {p: float(np.mean(v["rms"])) for p, v in per.items()}
     ret = {p: float(np.mean(v["return"])) for p, v in per.items()}
     bad, total = [], 0
     for a, b in itertools.combinations(per, 2):
         lo, hi = sorted((rms[a], rms[b]))
-        if hi > (1.0 + margin) * lo:
+        d = np.asarray(per[a]["rms"], dtype=np.float64) - np.asarray(per[b]["rms"])
+        se = float(np.std(d, ddof=1) / np.sqrt(d.size)) if d.size > 1 else 0.0
+        if hi > (1.0 + margin) * lo and abs(float(d.mean())) > z * se:
             total += 1
             if (rms[a] < rms[b]) != (ret[a] > ret[b]):
                 bad.append((a, b))
@@ -134,7 +141,8 @@ def discordant_pairs(result: dict[str, Any], margin: float = 0.10) -> tuple[list
 def markdown(results: list[dict[str, Any]], margin: float) -> str:
     lines = ["Mean RMS formation error [m] / mean return per agent-episode, evaluation seeds "
              f"{results[0]['seeds']}; discordant: pairs more than {100 * margin:.0f} % apart in "
-             "RMS that the return orders the other way.", "",
+             "RMS (and more than 2 standard errors of the paired per-seed difference) that the "
+             "return orders the other way.", "",
              "| scenario | " + " | ".join(POLICIES) + " | discordant |",
              "|---|" + "---|" * (len(POLICIES) + 1)]
     for r in results:

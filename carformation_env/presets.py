@@ -154,7 +154,10 @@ class FieldParams:
     """
 
     k_p: float = 3.0
-    """k_p [N m], robot-robot spring coefficient, eq (21), Table 1."""
+    """k_p [N m], robot-robot spring coefficient, eq (21), Table 1 (20 in ``paper-calibrated``,
+    deviation 41: eq (8)'s velocity gain k1 = 20 1/s takes up a field acceleration a as a
+    velocity offset of only a/k1, so at 3 the spring could not keep two robots converging in a
+    formation change apart)."""
     k_d: float = 26.0
     """k_d [N s/m], robot-robot damping coefficient, eq (21), Table 1; tapered to zero at the
     robot cut-off (spec section 7: so a 1 m convoy feels no force at rest)."""
@@ -383,7 +386,7 @@ PRESETS: dict[str, Preset] = {
                                     heading_guard_lookahead=1.0, forward_guard=1.0,
                                     path_rate_feedforward=1.0, path_rate_window=15.0,
                                     leader_wait=5.0),
-        field=FieldParams(obstacle_swirl=1.0, obstacle_lookahead=4.0),
+        field=FieldParams(k_p=20.0, obstacle_swirl=1.0, obstacle_lookahead=4.0),
         switching=SwitchingParams(release_time=3.0, predict_loosening=True,
                                   passage_clearance=2.0, blend_slot_angle=65.0),
     ),

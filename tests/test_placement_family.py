@@ -68,14 +68,15 @@ def test_forward_guard_stops_the_crossing_robot_spinning(monkeypatch):
 
     from carformation_env import presets
 
-    # guarded and unguarded both without the obstacle look-ahead (deviation 38), as when the
-    # spin was found: with it the field pushes the robots out of the obstacle's way early and
-    # this robot is no longer pushed backwards (71 deg without the forward guard); and without
-    # the blend speed limit (deviation 40), which changes the blend's timing (83 deg without the
-    # forward guard)
+    # guarded and unguarded both without the obstacle look-ahead (deviation 38), with Table 1's
+    # k_p = 3 (deviation 41), as when the spin was found: with the look-ahead the field pushes
+    # the robots out of the obstacle's way early and this robot is no longer pushed backwards
+    # (71 deg without the forward guard); and without the blend speed limit (deviation 40),
+    # which changes the blend's timing (83 deg without the forward guard)
     member = [m for m in pf.family("tuned") if m[0] == "v=0.30 from left  t=22.0s"]
     pre = presets.get_preset()
-    now = dataclasses.replace(pre, field=dataclasses.replace(pre.field, obstacle_lookahead=0.0),
+    now = dataclasses.replace(pre, field=dataclasses.replace(pre.field, obstacle_lookahead=0.0,
+                                                             k_p=3.0),
                               switching=dataclasses.replace(pre.switching,
                                                             blend_slot_angle=math.inf))
     monkeypatch.setitem(presets.PRESETS, pre.name, now)

@@ -119,8 +119,10 @@ def test_presets_named_and_validated():
     cal = get_preset()
     assert cal.name == "paper-calibrated"
     assert (cal.field.k_po, cal.field.k_do, cal.field.obstacle_cutoff) == (40.0, 0.04, 1.5)
+    # k_p: Table 1's 3 N m in the other presets, 20 here (deviation 41)
     assert (cal.field.k_p, cal.field.k_d, cal.field.robot_cutoff, cal.field.delta) == \
-        (3.0, 26.0, 0.9, 0.05)
+        (20.0, 26.0, 0.9, 0.05)
+    assert get_preset("prototype").field.k_p == get_preset("paper-literal").field.k_p == 3.0
     assert cal.switching.thresholds == (0.25, 1.0)
     lit = get_preset("paper-literal")
     assert lit.field.k_po == 0.04
