@@ -185,6 +185,32 @@ def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_
     assert world.loosen_signal(world.reset(arrow, np.random.default_rng(0)), arrow) == 0.0
 
 
+def test_robot_spring_keeps_bodies_apart_on_a_12_m_circle(monkeypatch):
+    """``FieldParams.k_p`` = 20 N m (deviation 41): on a 12 m circle at 0.5 m/s with an obstacle
+    0.25 m outside the path where the leader is at 20 s, the wing robots converging in the
+    arrowhead -> convoy blend overlapped with Table 1's 3 N m; with 20 they keep apart."""
+    import dataclasses
+
+    from carformation_env import presets
+    from carformation_env.scenario import ObstacleSpec
+
+    path = PathSpec("circle", center=(0.0, 12.0), radius=12.0, speed=0.5)
+    p, v, _ = (np.asarray(x) for x in path_eval(path, 20.0))
+    pos = p - 0.25 * np.array([-v[1], v[0]]) / np.hypot(*v)
+    sc = paper_scenario(leader_path=path, obstacles=(ObstacleSpec(tuple(map(float, pos)), 0.3),),
+                        duration=80.0)
+    member = [("circle R=12", {}, sc)]
+    pre = presets.get_preset()
+    assert pre.field.k_p == 20.0
+    met = pf.evaluate(member)[0]
+    monkeypatch.setitem(presets.PRESETS, pre.name, dataclasses.replace(
+        pre, field=dataclasses.replace(pre.field, k_p=3.0)))
+    weak = pf.evaluate(member)[0]
+    assert weak["body_overlap_steps"] > 0 and weak["min_center_distance_m"] < 0.2
+    assert met["body_overlap_steps"] == 0 and met["min_center_distance_m"] > 0.3
+    assert met["all_claims_met"]
+
+
 def test_passage_pending_while_a_robot_closes_on_an_obstacle():
     """``world.passage_pending``: within the clearance and closing (static: ahead along the
     robot's motion; moving: the relative velocity), not once the robot is past or the obstacle
