@@ -119,21 +119,27 @@ def run_scenario(entry: dict[str, Any], seeds: Sequence[int],
 def discordant_pairs(result: dict[str, Any], margin: float = 0.10, z: float = 2.0
                      ) -> tuple[list, int]:
     """Pairs of policies whose mean returns order them against their mean RMS errors, among
-    the *resolvable* pairs: mean RMS errors more than ``margin`` (relative) apart, and the mean
+    the *resolvable* pairs: mean RMS errors more than ``margin`` (relative) apart, the mean
     of the per-seed (paired) differences more than ``z`` standard errors from 0 (the closed
-    loop is chaotic: under lag 0.3 s one policy's RMS error ranges 1.7-2.8 m over six seeds);
-    and the number of resolvable pairs."""
+    loop is chaotic: under lag 0.3 s one policy's RMS error ranges 1.7-2.8 m over six seeds),
+    and the policy with the lower error colliding no more (its mean collision and overlap
+    cost at most the other's: else the pair is a trade-off of error against collisions, which
+    the reward weighs and the RMS error does not see); and the number of resolvable pairs."""
     per = result["policies"]
     rms = {p: float(np.mean(v["rms"])) for p, v in per.items()}
     ret = {p: float(np.mean(v["return"])) for p, v in per.items()}
+    cost = {p: -sum(float(np.mean(v["terms"].get(t, 0.0))) for t in ("collision", "overlap"))
+            for p, v in per.items()}  # the terms are penalties (<= 0)
     bad, total = [], 0
     for a, b in itertools.combinations(per, 2):
         lo, hi = sorted((rms[a], rms[b]))
         d = np.asarray(per[a]["rms"], dtype=np.float64) - np.asarray(per[b]["rms"])
         se = float(np.std(d, ddof=1) / np.sqrt(d.size)) if d.size > 1 else 0.0
-        if hi > (1.0 + margin) * lo and abs(float(d.mean())) > z * se:
+        better, worse = (a, b) if rms[a] < rms[b] else (b, a)
+        if hi > (1.0 + margin) * lo and abs(float(d.mean())) > z * se \
+                and cost[better] <= cost[worse]:
             total += 1
-            if (rms[a] < rms[b]) != (ret[a] > ret[b]):
+            if ret[better] < ret[worse]:
                 bad.append((a, b))
     return bad, total
 
@@ -141,8 +147,8 @@ def discordant_pairs(result: dict[str, Any], margin: float = 0.10, z: float = 2.
 def markdown(results: list[dict[str, Any]], margin: float) -> str:
     lines = ["Mean RMS formation error [m] / mean return per agent-episode, evaluation seeds "
              f"{results[0]['seeds']}; discordant: pairs more than {100 * margin:.0f} % apart in "
-             "RMS (and more than 2 standard errors of the paired per-seed difference) that the "
-             "return orders the other way.", "",
+             "RMS (and more than 2 standard errors of the paired per-seed difference), the better "
+             "one colliding no more, that the return orders the other way.", "",
              "| scenario | " + " | ".join(POLICIES) + " | discordant |",
              "|---|" + "---|" * (len(POLICIES) + 1)]
     for r in results:

@@ -350,6 +350,17 @@ class FormationParams:
     the columns ahead of the leader)."""
     convoy_distance: float = 1.0
     """L^3 [m], convoy spacing, eq (20), Table 1 (erratum 20: behind the predecessor)."""
+    slot_frame_path: float = 0.0
+    """w [-], in [0, 1]: how far each slot's frame is turned from its predecessor's measured
+    body angle theta_p towards the leader path's heading psi_k where the rigid formation puts
+    the midpoint between the predecessor and the slot
+    (:func:`carformation_env.control.formations.path_frame_heading`; issue 15, deviation 42):
+    the slot is p_p + R(theta_p + w wrap(psi_k - theta_p)) mu. 0: R(theta_p) mu, eq (19)/(20)
+    (the paper). In the predecessor's frame every heading swing of a robot swings its
+    follower's slot by L times the angle (1.6 m in the arrowhead), which the follower's slower
+    loop passes on down the chain (eleven robots took 30-36 s to settle after a switch); at w
+    each link passes on only 1 - w of it. At 1 the slot moves only with the predecessor's
+    position, and followers no longer swing out with a predecessor dodging an obstacle."""
 
     def __post_init__(self) -> None:
         for name in ("arrowhead_distance", "double_line_front_distance", "double_line_distance",
@@ -361,6 +372,10 @@ class FormationParams:
             v = getattr(self, name)
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"FormationParams.{name} must be a finite angle in deg, got {v!r}")
+        w = self.slot_frame_path
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0.0 <= w <= 1.0:
+            raise ValueError(f"FormationParams.slot_frame_path must be a number in [0, 1], "
+                             f"got {w!r}")
 
 
 @dataclass(frozen=True)
@@ -389,6 +404,7 @@ PRESETS: dict[str, Preset] = {
         field=FieldParams(k_p=20.0, obstacle_swirl=1.0, obstacle_lookahead=4.0),
         switching=SwitchingParams(release_time=3.0, predict_loosening=True,
                                   passage_clearance=2.0, blend_slot_angle=65.0),
+        formation=FormationParams(slot_frame_path=0.5),
     ),
     "prototype": Preset("prototype"),
     "paper-literal": Preset(

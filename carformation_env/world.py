@@ -95,6 +95,8 @@ from carformation_env.control.formations import (
     FormationTable,
     body_offsets,
     formation_table,
+    frame_lags,
+    path_frame_heading,
     rigid_offsets,
     stack_tables,
     world_offset,
@@ -320,6 +322,9 @@ class ScenarioConstants(NamedTuple):
     rigid: np.ndarray
     """``(M, N, 2)`` [m], each formation's slots relative to the leader, in the leader's frame
     with every robot on its heading (for :func:`loosen_signal`)."""
+    frame_lag: np.ndarray
+    """``(M, N)`` [m], ``formations.frame_lags``: where along the path the heading is taken
+    that each slot's frame is turned towards (``FormationParams.slot_frame_path``)."""
 
 
 def prepare(scenario: Scenario) -> ScenarioConstants:
@@ -340,10 +345,12 @@ def prepare(scenario: Scenario) -> ScenarioConstants:
     rigid = np.stack([rigid_offsets(formation_table(nm, scenario.n_robots, preset.formation), 0.0)
                       for nm in scenario.formations])
     rigid.setflags(write=False)
+    lag = frame_lags(tables)
+    lag.setflags(write=False)
     return ScenarioConstants(scenario, preset, tables, offs, st, sm, paths,
                              scenario.formations.index(scenario.initial_formation),
                              _search_radius(scenario, preset),
-                             math.isfinite(preset.field.robot_cutoff), rigid)
+                             math.isfinite(preset.field.robot_cutoff), rigid, lag)
 
 
 def _constants(scenario: Scenario, constants: ScenarioConstants | None) -> ScenarioConstants:
@@ -503,13 +510,24 @@ def _switch_state(state: WorldState) -> SwitchState:
                        np.asarray(state.blend_elapsed))
 
 
+def _slot_frame(c: ScenarioConstants, t_ref, mode):
+    """The path headings ``(..., N)`` that the slots' frames are turned towards, with the
+    leader's reference at time ``t_ref`` (``formations.path_frame_heading``), or None with
+    ``FormationParams.slot_frame_path`` 0 (each predecessor's measured body angle, eq (19)/(20))."""
+    if c.preset.formation.slot_frame_path == 0:
+        return None
+    return path_frame_heading(c.scenario.leader_path, t_ref, c.frame_lag[mode])
+
+
 def _slot_targets(c: ScenarioConstants, robots, mode, blend_offset, blend_elapsed, rate=1.0,
-                  vel=None, acc=None, noise=None):
+                  vel=None, acc=None, noise=None, frame=None):
     """``(slot, desired velocity, desired acceleration, measured predecessor)``, each
     ``(..., N, 2)`` (the last ``(..., N, 7)``, columns as ``ControlInfo.measured_predecessor``):
     each follower's slot from what it measures of its predecessor (its pose, ``vel`` and ``acc``
-    (zero when not given), plus ``noise (..., N, 7)`` if given), blended since the last switch.
-    The leader's rows are to be replaced by its path."""
+    (zero when not given), plus ``noise (..., N, 7)`` if given), blended since the last switch,
+    its offset turned by the predecessor's measured heading theta_p, or, given the path headings
+    ``frame (..., N)`` (:func:`_slot_frame`), by theta_p + w wrap(frame - theta_p), w =
+    ``FormationParams.slot_frame_path``. The leader's rows are to be replaced by its path."""
     pi = np.maximum(c.tables.predecessor[mode], 0)
     pr = _rows(robots, pi)
     pp, pth = pr[..., :2], pr[..., 2]
@@ -520,7 +538,10 @@ def _slot_targets(c: ScenarioConstants, robots, mode, blend_offset, blend_elapse
         pth = pth + noise[..., 2]
         pv = pv + noise[..., 3:5]
         pa = pa + noise[..., 5:7]
-    slot, vd, ad = blend_targets(pp, pth, pv, pa, blend_offset, c.offsets[mode], blend_elapsed,
+    turn = pth  # the slot's frame (deviation 42)
+    if frame is not None:
+        turn = pth + c.preset.formation.slot_frame_path * wrap_angle(frame - pth)
+    slot, vd, ad = blend_targets(pp, turn, pv, pa, blend_offset, c.offsets[mode], blend_elapsed,
                                  c.preset.switching.blend_time, rate)
     meas = np.concatenate((pp, pth[..., None], pv, pa), axis=-1)
     return slot, vd, ad, meas
@@ -582,8 +603,13 @@ def _leader_time(c: ScenarioConstants, state: WorldState):
     """The time ``(...)`` of the leader's reference on its path: ``state.t``, or with
     ``ControllerParams.leader_wait`` held back to wait for the leader
     (``guards.leader_reference_time``)."""
+    return _reference_time(c, state.t, state.robots)
+
+
+def _reference_time(c: ScenarioConstants, t, robots):
+    """:func:`_leader_time` at time ``t`` with the robots ``robots (..., N, 5)``."""
     ctl = c.preset.controller
-    return leader_reference_time(c.scenario.leader_path, state.t, state.robots[..., 0, :2],
+    return leader_reference_time(c.scenario.leader_path, t, robots[..., 0, :2],
                                  ctl.leader_wait, ctl.leader_wait_window)
 
 
@@ -646,7 +672,8 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     rate = _blend_clock_rate(c, state, vel[..., 0, :], lv, la)
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
-                                       state.blend_elapsed, rate, vel, acc, noise)
+                                       state.blend_elapsed, rate, vel, acc, noise,
+                                       _slot_frame(c, t_ref, state.mode))
     if pre.controller.path_rate_feedforward > 0:  # the formation turning with the path
         steady = steady_path_rate(scenario.leader_path, t_ref,
                                   pre.controller.path_rate_window)
@@ -688,8 +715,10 @@ def formation_slots(state: WorldState, scenario: Scenario, *,
                     constants: ScenarioConstants | None = None) -> np.ndarray:
     """The (blended) slots ``(..., N, 2)`` at ``state`` (leader row: its path position)."""
     c = _constants(scenario, constants)
-    slot = _slot_targets(c, state.robots, state.mode, state.blend_offset, state.blend_elapsed)[0]
-    slot[..., 0, :] = path_eval(scenario.leader_path, _leader_time(c, state))[0]
+    t_ref = _leader_time(c, state)
+    slot = _slot_targets(c, state.robots, state.mode, state.blend_offset, state.blend_elapsed,
+                         frame=_slot_frame(c, t_ref, state.mode))[0]
+    slot[..., 0, :] = path_eval(scenario.leader_path, t_ref)[0]
     return slot
 
 
@@ -889,8 +918,9 @@ def switch(state: WorldState, new_robots: np.ndarray, scenario: Scenario,
     new_mode = sw.mode if batched else int(sw.mode)
     blend_offset = state.blend_offset
     if np.any(changed):
+        frame = _slot_frame(c, _reference_time(c, t_new, new_robots), state.mode)
         old_slot = _slot_targets(c, new_robots, state.mode, state.blend_offset,
-                                 state.blend_elapsed + dt * rate)[0]
+                                 state.blend_elapsed + dt * rate, frame=frame)[0]
         pi = np.maximum(c.tables.predecessor[new_mode], 0)
         blend_offset = reanchor(old_slot, _rows(new_robots, pi)[..., :2])
         blend_offset[..., 0, :] = 0.0

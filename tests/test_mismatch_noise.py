@@ -54,14 +54,20 @@ def _accel_error(sc):
     cmd, ci = world.scripted_command(st, sc)
     assert np.all(np.abs(st.robots[:, 4]) > 0.1)  # no u_min regularisation
     true_acc = world.measured_acceleration(st.robots, cmd, sc.vehicle)
-    return np.abs(true_acc - ci.V).max(), np.abs(ci.V).max()
+    th = st.robots[:, 2]
+    e = np.stack((np.cos(th), np.sin(th)), axis=-1)  # each body's heading
+    return np.abs(true_acc - ci.V).max(), ((true_acc - ci.V) * e).sum(-1), (ci.V * e).sum(-1)
 
 
 def test_eq11_holds_without_mismatch_and_fails_with_it():
-    err, _ = _accel_error(BASE.replace(controller_vehicle=VehicleParams()))
+    err, _, _ = _accel_error(BASE.replace(controller_vehicle=VehicleParams()))
     assert err < 1e-10
-    err, scale = _accel_error(BASE.replace(vehicle=HEAVY, controller_vehicle=VehicleParams()))
-    assert err > 0.05 * scale and err > 1e-3  # M_true / M_assumed = 1.3
+    err, err_t, v_t = _accel_error(BASE.replace(vehicle=HEAVY, controller_vehicle=VehicleParams()))
+    # M_true / M_assumed = 1.3: the torque the controller computes for the tangential part
+    # V_t moves the heavier body by about V_t / 1.3, 23 % short (w_n and the inertia add to it)
+    pushed = np.abs(v_t) > 1e-3
+    assert err > 1e-3 and pushed.sum() >= 3
+    assert np.all(np.abs(err_t[pushed]) > 0.15 * np.abs(v_t[pushed]))
 
 
 def test_scripted_command_without_rng_on_a_noisy_scenario_raises_naming_rng():

@@ -238,3 +238,30 @@ def test_prepared_constants_give_the_same_run_and_belong_to_their_scenario():
         world.step(b, cmd, paper_scenario(), constants=const)
     with pytest.raises(TypeError, match="ScenarioConstants"):
         world.scripted_command(b, sc, constants=object())
+
+
+@pytest.mark.parametrize("w", [0.0, 0.5, 1.0])
+def test_slot_frame_turns_from_the_predecessor_towards_the_path(monkeypatch, w):
+    """``FormationParams.slot_frame_path`` w (deviation 42): robot 1's slot is
+    p_0 + R(theta_0 + w (psi - theta_0)) mu, psi the straight path's heading; the measured
+    heading theta_0 of its predecessor (the leader) turned 40 deg off the path."""
+    import dataclasses
+
+    from carformation_env import presets
+    from carformation_env.control.formations import body_offsets, world_offset
+
+    pre = presets.get_preset()
+    monkeypatch.setitem(presets.PRESETS, pre.name, dataclasses.replace(
+        pre, formation=dataclasses.replace(pre.formation, slot_frame_path=w)))
+    sc = paper_scenario()
+    st = world.reset(sc, np.random.default_rng(0))
+    c = world.prepare(sc)
+    v = np.asarray(world.path_eval(sc.leader_path, 0.0)[1])
+    psi = float(np.arctan2(v[1], v[0]))
+    robots = st.robots.copy()
+    robots[0, 2] = psi + np.radians(40.0)
+    st = st._replace(robots=robots)
+    slot = world.formation_slots(st, sc, constants=c)
+    mu = body_offsets(c.tables)[st.mode, 1]
+    want = robots[0, :2] + world_offset(robots[0, 2] + w * (psi - robots[0, 2]), mu)
+    np.testing.assert_allclose(slot[1], want, atol=1e-12)

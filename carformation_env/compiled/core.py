@@ -27,7 +27,7 @@ from carformation_env.compiled.equations import (
     PATH_SINUSOID,
     VEHICLE_KINDS,
 )
-from carformation_env.control.formations import chain_sums, stack_tables
+from carformation_env.control.formations import chain_sums, frame_lags, stack_tables
 from carformation_env.control.paths import PathSpec, compile_polyline
 from carformation_env.dynamics import check_array
 from carformation_env.presets import get_preset
@@ -62,12 +62,12 @@ class CompiledScenario(NamedTuple):
     par: np.ndarray
     """The scalars, at the indices ``kernel.P_*``."""
     tables: tuple
-    """(pred (M, N) int64, offs (M, N, 2), thresholds, schedule times, schedule modes,
-    path rows (P, 12), polyline segments (P, S, 12), segment counts (P,), obstacle path rows
-    (K,), rigid offsets (M, N, 2)): the formations, the switching schedule, the paths (row 0:
-    the leader's), and each formation's slots relative to the leader with every robot on
-    heading 0 (``world.ScenarioConstants.rigid``, for the looser formation's predicted signal,
-    ``kernel.loosen_signal``)."""
+    """(pred (M, N) int64, offs (M, N, 3) (mu, and formations.frame_lags), thresholds,
+    schedule times, schedule modes, path rows (P, 12), polyline segments (P, S, 12), segment
+    counts (P,), obstacle path rows (K,), rigid offsets (M, N, 2)): the formations, the
+    switching schedule, the paths (row 0: the leader's), and each formation's slots relative
+    to the leader with every robot on heading 0 (``world.ScenarioConstants.rigid``, for the
+    looser formation's predicted signal, ``kernel.loosen_signal``)."""
     noise_std: np.ndarray | None
     """``(7,)`` std of the measurement noise (columns of ``ControlInfo.measured_predecessor``),
     None without noise."""
@@ -115,8 +115,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
     n = scenario.n_robots
     tab = stack_tables(scenario.formations, n, pre.formation)
     L = np.where(tab.predecessor < 0, 0.0, tab.distance)
-    offs = np.ascontiguousarray(np.stack((L * np.cos(tab.bearing), L * np.sin(tab.bearing)),
-                                         axis=-1))
+    offs = np.ascontiguousarray(np.stack((L * np.cos(tab.bearing), L * np.sin(tab.bearing),
+                                          frame_lags(tab)), axis=-1))
     specs = [scenario.leader_path] + [ob.path for ob in scenario.obstacles
                                       if ob.path is not None]
     segs = [compile_polyline(s.waypoints, s.corner_radius) if s.kind == "polyline"
@@ -179,7 +179,8 @@ def prepare(scenario: Scenario) -> CompiledScenario:
                  (K.P_BLEND_COT, 1.0 / np.tan(np.radians(sw.blend_slot_angle))
                   if math.isfinite(sw.blend_slot_angle) else -1.0),
                  (K.P_CHAIN_PASSES, _chain_passes(tab.predecessor)),
-                 (K.P_BLEND_TURN, np.radians(sw.blend_limit_turn))):
+                 (K.P_BLEND_TURN, np.radians(sw.blend_limit_turn)),
+                 (K.P_SLOT_FRAME, pre.formation.slot_frame_path)):
         par[i] = float(v)
     # Every table a fresh, writable C array: numba compiles one specialization per argument
     # type, and a read-only array (formations' cached tables are) is another type, so a

@@ -72,6 +72,7 @@ from carformation_env.compiled.equations import (
     vehicle_command,
     wrap_angle,
 )
+from carformation_env.control.formations import SPEED_FLOOR
 from carformation_env.control.guards import NEAREST_NEWTON_STEPS, NEAREST_SAMPLES_SPACING
 
 # ----------------------------------------------------------------------------- layouts
@@ -85,7 +86,7 @@ from carformation_env.control.guards import NEAREST_NEWTON_STEPS, NEAREST_SAMPLE
  P_MIN_RATE, P_SPARSE, P_CELL, P_KIND, P_C_KIND,
  P_GUARD, P_GUARD_WIDTH, P_GUARD_LOOKAHEAD, P_PATH_RATE, P_PATH_WINDOW, P_SWIRL, P_RELEASE,
  P_PREDICT, P_FORWARD, P_LOOKAHEAD, P_LEADER_WAIT, P_WAIT_WINDOW, P_OBS_LOOKAHEAD,
- P_PASSAGE, P_BLEND_COT, P_CHAIN_PASSES, P_BLEND_TURN, N_PAR) = range(64)
+ P_PASSAGE, P_BLEND_COT, P_CHAIN_PASSES, P_BLEND_TURN, P_SLOT_FRAME, N_PAR) = range(65)
 # rin (B, N, 8): per robot inputs
 I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 # env_in (B, 7): per environment inputs (V_T_REF: the leader's reference time at t,
@@ -98,9 +99,10 @@ I_LAG_OUT, I_LAG_IN, I_COMMAND, I_OFFSET, N_IN = 0, 2, 4, 6, 8
 O_ORIGIN, O_VEL, O_KIND, O_P0, O_P1, O_COS, O_SIN, O_POS, N_OBS_IN = 0, 2, 4, 5, 6, 7, 8, 9, 11
 # rf (B, N, N_RF): per robot float outputs (pairs: x, y)
 (R_LAG_OUT, R_LAG_IN, R_APPLIED, R_OFFSET, R_NEAR, R_CLEAR, R_FERR, R_RSLOT, R_SLOT, R_VD,
- R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, R_CHAIN, N_RF) = (
-    0, 2, 4, 6, 8, 9, 10, 11, 13, 15, 17, 19, 21, 23, 25, 26, 28, 30, 32, 39, 43, 45)
-# (R_CHAIN: scratch, the chain sums of d_from in blend_limit)
+ R_AFF, R_FIELD, R_ADES, R_V, R_OFORCE, R_VEL, R_ACC, R_BASE, R_MEAS, R_TRIG, R_CHAIN, R_FRAME,
+ N_RF) = (0, 2, 4, 6, 8, 9, 10, 11, 13, 15, 17, 19, 21, 23, 25, 26, 28, 30, 32, 39, 43, 45, 47)
+# (R_CHAIN: scratch, the chain sums of d_from in blend_limit; R_FRAME: cos, sin of the path
+# heading the slot's frame is turned towards, with slot_frame_path > 0)
 # rb (B, N, N_RB): per robot flags
 (F_SAT, F_LAGGED, F_LIMITED, F_OVERLAP, F_CLOSE, F_OBSTACLE, F_COLLISION, N_RB) = range(8)
 # env_out (B, N_ENV): per environment outputs and scratch
@@ -378,7 +380,29 @@ def blended_slot(par, offs, mode, i, ppx, ppy, c, s, ofx, ofy, q):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i):
+def frame_trig(path_par, path_seg, path_nseg, e, lag):
+    """cos, sin of ``formations.path_frame_heading``: the leader path's heading at
+    t_ref - lag / |v(t_ref)| (``e``: the environment's outputs, with the path at its reference
+    time t_ref in E_LEADER and E_T_REF; deviation 42)."""
+    speed = max(math.hypot(e[E_LEADER + 2], e[E_LEADER + 3]), SPEED_FLOOR)
+    p = path_eval(path_par[0], path_seg[0], path_nseg[0], e[E_T_REF] - lag / speed)
+    h = math.hypot(p[2], p[3])
+    if h > 0:
+        return p[2] / h, p[3] / h
+    return 1.0, 0.0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def slot_frame(c, s, fc, fs, w):
+    """cos, sin of theta_p + w wrap(psi - theta_p): the slot's frame turned from the
+    predecessor's heading (cos, sin c, s) towards the path's (fc, fs) (deviation 42)."""
+    ang = math.atan2(s, c) + w * math.atan2(fs * c - fc * s, fc * c + fs * s)
+    return math.cos(ang), math.sin(ang)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def reanchor(par, path_par, path_seg, path_nseg, pred, offs, robots_out, rin, env_in, env_out,
+             rf, b, i):
     """Where the formation changed: d_from = the slot at t + dt under the old formation minus the
     new predecessor's position, so the slot is continuous across the switch (deviation 27)."""
     switched = env_out[b, E_SWITCHED] != 0
@@ -389,11 +413,14 @@ def reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i):
     old = int(env_in[b, V_MODE])
     j = max(pred[old, i], 0)
     th = robots_out[b, j, 2]
+    c, s = math.cos(th), math.sin(th)
+    if par[P_SLOT_FRAME] > 0:
+        fc, fs = frame_trig(path_par, path_seg, path_nseg, env_out[b], offs[old, i, 2])
+        c, s = slot_frame(c, s, fc, fs, par[P_SLOT_FRAME])
     bt = par[P_BLEND_TIME]
     q = smooth_step(env_out[b, E_EL_PRE] / bt)[0] if bt > 0 else 1.0
     sx, sy, _, _ = blended_slot(par, offs, old, i, robots_out[b, j, 0], robots_out[b, j, 1],
-                                math.cos(th), math.sin(th), rin[b, i, I_OFFSET],
-                                rin[b, i, I_OFFSET + 1], q)
+                                c, s, rin[b, i, I_OFFSET], rin[b, i, I_OFFSET + 1], q)
     k = max(pred[int(env_out[b, E_MODE]), i], 0)
     rf[b, i, R_OFFSET] = sx - robots_out[b, k, 0]
     rf[b, i, R_OFFSET + 1] = sy - robots_out[b, k, 1]
@@ -434,10 +461,9 @@ def kinematics(par, robots_out, rf, b, i):
 
 # ----------------------------------------------------------------------------- phase 6
 @njit(cache=True, error_model="numpy", inline="always")
-def env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf, env_out,
-                b):
-    """The leader's reference on its path at the new state (at t + dt, or held back with
-    ``leader_wait``), the blend rate there and the blend progress."""
+def env_reference(par, path_par, path_seg, path_nseg, robots_out, env_in, env_out, b):
+    """The leader's reference at the new state: its time (t + dt, or held back with
+    ``leader_wait``) in E_T_REF (the next step's V_T_REF) and the path there in E_LEADER."""
     e = env_out[b]
     t_ref = leader_reference_time(par, path_par, path_seg, path_nseg,
                                   (env_in[b, V_STEP] + 1) * par[P_DT], robots_out[b, 0, 0],
@@ -445,6 +471,17 @@ def env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env
     p = path_eval(path_par[0], path_seg[0], path_nseg[0], t_ref)
     for k in range(6):
         e[E_LEADER + k] = p[k]
+    e[E_T_REF] = t_ref
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf, env_out,
+                b):
+    """At the new state (after :func:`env_reference`): the blend rate and the blend progress, and
+    the path's steady turning rate."""
+    e = env_out[b]
+    t_ref = e[E_T_REF]
+    p = e[E_LEADER:E_LEADER + 6]
     e[E_RATE] = blend_rate(rf[b, 0, R_VEL], rf[b, 0, R_VEL + 1], p[2], p[3],
                            par[P_LEADER_PROGRESS] != 0, par[P_MIN_RATE])
     if par[P_BLEND_COT] >= 0:  # (switching.blend_limit, on the new state's d_from)
@@ -458,7 +495,6 @@ def env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env
         e[E_Q], e[E_DQ], e[E_DDQ] = 1.0, 0.0, 0.0
     e[E_BLEND] = e[E_Q]
     e[E_OMEGA] = steady_path_rate(par, path_par, path_seg, path_nseg, p, t_ref)
-    e[E_T_REF] = t_ref  # the next step's V_T_REF
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -702,6 +738,7 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     m0, m1, m2 = robots_out[b, j, 0], robots_out[b, j, 1], robots_out[b, j, 2]
     m3, m4 = rf[b, j, R_VEL], rf[b, j, R_VEL + 1]
     m5, m6 = rf[b, j, R_ACC], rf[b, j, R_ACC + 1]
+    w_frame = par[P_SLOT_FRAME]
     if noisy:  # what the follower measures of its predecessor (zero row for the leader)
         m0, m1, m2 = m0 + noise[b, i, 0], m1 + noise[b, i, 1], m2 + noise[b, i, 2]
         m3, m4 = m3 + noise[b, i, 3], m4 + noise[b, i, 4]
@@ -709,6 +746,8 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
         c, s = math.cos(m2), math.sin(m2)
     else:
         c, s = rf[b, j, R_TRIG], rf[b, j, R_TRIG + 1]
+    if w_frame > 0:  # turned towards the path's heading (slot_frame_path, deviation 42)
+        c, s = slot_frame(c, s, rf[b, i, R_FRAME], rf[b, i, R_FRAME + 1], w_frame)
     M = R_MEAS
     rf[b, i, M], rf[b, i, M + 1], rf[b, i, M + 2], rf[b, i, M + 3] = m0, m1, m2, m3
     rf[b, i, M + 4], rf[b, i, M + 5], rf[b, i, M + 6] = m4, m5, m6
@@ -735,9 +774,11 @@ def robot_reports_and_command(par, pred, offs, robots_out, rf, rb, noise, noisy,
     rf[b, i, R_AFF], rf[b, i, R_AFF + 1] = adx, ady
     rx, ry = sx, sy  # the report's slot: the same without the noise
     if noisy and i > 0:
+        rc, rs = rf[b, j, R_TRIG], rf[b, j, R_TRIG + 1]
+        if w_frame > 0:
+            rc, rs = slot_frame(rc, rs, rf[b, i, R_FRAME], rf[b, i, R_FRAME + 1], w_frame)
         rx, ry, _, _ = blended_slot(par, offs, mode, i, robots_out[b, j, 0],
-                                    robots_out[b, j, 1], rf[b, j, R_TRIG],
-                                    rf[b, j, R_TRIG + 1], ofx, ofy, q)
+                                    robots_out[b, j, 1], rc, rs, ofx, ofy, q)
     rf[b, i, R_RSLOT], rf[b, i, R_RSLOT + 1] = rx, ry
     rf[b, i, R_FERR] = math.hypot(px - rx, py - ry)
     # eq (8)-(10) on the desired acceleration plus the field
@@ -777,11 +818,18 @@ def integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, hi):
 
 
 @njit(cache=True, error_model="numpy")
-def kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo, hi):
-    """Phases 3 and 5 for robots lo, ..., hi - 1 of environment b."""
+def kinematics_robots(par, path_par, path_seg, path_nseg, pred, offs, robots_out, rin, env_in,
+                      env_out, rf, b, lo, hi):
+    """Phases 3 and 5 for robots lo, ..., hi - 1 of environment b (with slot_frame_path, the
+    path headings of the new state's formation for the slots' frames)."""
+    mode = int(env_out[b, E_MODE])
     for i in range(lo, hi):
-        reanchor(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, i)
+        reanchor(par, path_par, path_seg, path_nseg, pred, offs, robots_out, rin, env_in,
+                 env_out, rf, b, i)
         kinematics(par, robots_out, rf, b, i)
+        if par[P_SLOT_FRAME] > 0:
+            rf[b, i, R_FRAME], rf[b, i, R_FRAME + 1] = frame_trig(
+                path_par, path_seg, path_nseg, env_out[b], offs[mode, i, 2])
 
 
 @njit(cache=True, error_model="numpy")
@@ -803,7 +851,9 @@ def env_step(par, pred, offs, thresholds, sched_t, sched_mode, path_par, path_se
     integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, n)
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
                pred, robots, rin, obs_in, env_in, rf, env_out, b)
-    kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo, n)
+    env_reference(par, path_par, path_seg, path_nseg, robots_out, env_in, env_out, b)
+    kinematics_robots(par, path_par, path_seg, path_nseg, pred, offs, robots_out, rin, env_in,
+                      env_out, rf, b, lo, n)
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
     env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf,
                 env_out, b)
@@ -848,10 +898,11 @@ def step_env_parallel(par, pred, offs, thresholds, sched_t, sched_mode, path_par
         integrate_robots(par, robots, rin, robots_out, rf, rb, b, lo, min(n, lo + chunk))
     switch_env(par, thresholds, sched_t, sched_mode, path_par, path_seg, path_nseg, rigid,
                pred, robots, rin, obs_in, env_in, rf, env_out, b)
+    env_reference(par, path_par, path_seg, path_nseg, robots_out, env_in, env_out, b)
     for c in prange(n_chunks):
         lo = np.int64(c) * chunk
-        kinematics_robots(par, pred, offs, robots_out, rin, env_in, env_out, rf, b, lo,
-                          min(n, lo + chunk))
+        kinematics_robots(par, path_par, path_seg, path_nseg, pred, offs, robots_out, rin,
+                          env_in, env_out, rf, b, lo, min(n, lo + chunk))
     move_obstacles(par, path_par, path_seg, path_nseg, obs_row, env_in, obs_in, obs_out, b)
     env_targets(par, path_par, path_seg, path_nseg, pred, rigid, robots_out, env_in, rf,
                 env_out, b)

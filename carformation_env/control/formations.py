@@ -36,6 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from carformation_env.control.paths import PathSpec, path_eval
 from carformation_env.presets import FormationParams
 
 __all__ = [
@@ -52,6 +53,8 @@ __all__ = [
     "chain_targets",
     "rigid_offsets",
     "chain_sums",
+    "frame_lags",
+    "path_frame_heading",
 ]
 
 FormationBuilder = Callable[[int, FormationParams], tuple]
@@ -255,3 +258,35 @@ def chain_sums(values, predecessor) -> np.ndarray:
         off = off + np.take_along_axis(off, anc[..., None], axis=-2) * (anc != 0)[..., None]
         anc = np.take_along_axis(anc, anc, axis=-1)
     return off
+
+
+def frame_lags(table: FormationTable) -> np.ndarray:
+    """``([M,] N)`` [m]: how far behind the leader, along its path, the rigid formation puts the
+    midpoint between each follower's predecessor and its slot (0 for the leader), for
+    :func:`path_frame_heading` (``FormationParams.slot_frame_path``). On a circle the chord
+    from the predecessor to the slot is parallel to the tangent at that midpoint, so a convoy
+    of such links stays on the path."""
+    pred = np.asarray(table.predecessor)
+    if pred.ndim == 2:  # stacked levels
+        return np.stack([frame_lags(FormationTable(*(np.asarray(a)[m] for a in table)))
+                         for m in range(pred.shape[0])])
+    x = rigid_offsets(table, 0.0)[:, 0]  # along the path, ahead of the leader
+    return np.where(pred < 0, 0.0, -0.5 * (x[np.maximum(pred, 0)] + x))
+
+
+def path_frame_heading(path: PathSpec, t_ref, lag) -> np.ndarray:
+    """``(..., N)`` [rad]: the heading of the leader's ``path`` at ``t_ref - lag / |v(t_ref)|``
+    (``t_ref (...)`` the leader reference's time, ``lag (..., N)`` [m] from :func:`frame_lags`,
+    ``|v|`` the path's speed there): where a formation moving rigidly along the path has each
+    link's midpoint: the heading each slot's frame is turned towards by
+    ``FormationParams.slot_frame_path`` (deviation 42); on a straight path the path's one
+    heading."""
+    t_ref = np.asarray(t_ref, dtype=np.float64)
+    v0 = path_eval(path, t_ref)[1]
+    speed = np.maximum(np.hypot(v0[..., 0], v0[..., 1]), SPEED_FLOOR)
+    v = path_eval(path, t_ref[..., None] - np.asarray(lag) / speed[..., None])[1]
+    return np.arctan2(v[..., 1], v[..., 0])
+
+
+SPEED_FLOOR = 1e-3
+"""[m/s], the path speed below which :func:`path_frame_heading` takes the lag at this speed."""

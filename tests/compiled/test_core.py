@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from carformation_env import compiled, world
+from carformation_env.control.formations import frame_lags
 from carformation_env.scenario import Scenario, SensorNoiseSpec, paper_scenario
 
 
@@ -23,8 +24,9 @@ def test_prepare_needs_a_scenario():
 def test_prepare_packs_the_formations_and_paths(paper):
     sc, prep, _ = paper
     pred, offs = prep.tables[0], prep.tables[1]
-    assert pred.shape == (3, 7) and offs.shape == (3, 7, 2)
+    assert pred.shape == (3, 7) and offs.shape == (3, 7, 3)  # mu, and the frame lag
     assert (pred[:, 0] == -1).all() and (offs[:, 0] == 0).all()
+    np.testing.assert_array_equal(offs[..., 2], frame_lags(world.prepare(sc).tables))
     assert prep.tables[5].shape == (1, 12)  # the leader's path only
     assert prep.noise_std is None and not prep.sparse
 

@@ -11,12 +11,16 @@ from carformation_env.control.formations import (
     chain_targets,
     formation_names,
     formation_table,
+    frame_lags,
+    path_frame_heading,
     register_formation,
     rigid_offsets,
     slot_positions,
     stack_tables,
     validate_table,
 )
+from carformation_env.control.paths import PathSpec
+from carformation_env.presets import FormationParams
 from tests.tolerance import assert_close
 
 
@@ -111,3 +115,32 @@ def test_chain_sums_equal_a_walk_up_each_chain():
     assert np.array_equal(got[:, 0], vals[:, 0])  # the leader's row as given
     conv = formation_table("convoy", 5)
     assert_close(rigid_offsets(conv, 0.0)[:, 0], -np.arange(5.0))
+
+
+def test_frame_lags_are_the_link_midpoints_behind_the_leader():
+    """``frame_lags``: how far behind the leader the rigid formation puts the midpoint between
+    each predecessor and its slot (deviation 42), stacked or single."""
+    convoy = formation_table("convoy", 5)
+    np.testing.assert_allclose(frame_lags(convoy), [0.0, 0.5, 1.5, 2.5, 3.5])
+    arrow = formation_table("arrowhead", 5)
+    a = 1.6 * np.cos(np.radians(45.0))  # each link 1.6 m at 135 / 225 deg
+    np.testing.assert_allclose(frame_lags(arrow), [0.0, a / 2, a / 2, 1.5 * a, 1.5 * a])
+    stacked = stack_tables(("arrowhead", "convoy"), 5)
+    np.testing.assert_array_equal(frame_lags(stacked), [frame_lags(arrow), frame_lags(convoy)])
+
+
+def test_path_frame_heading_is_the_path_heading_that_far_back():
+    line = PathSpec("line", heading=0.3, speed=0.5)
+    lag = np.array([[0.0, 0.5, 2.0], [0.0, 1.0, 3.0]])
+    np.testing.assert_allclose(path_frame_heading(line, np.array([1.0, 40.0]), lag), 0.3)
+    R, v, t = 5.0, 0.5, 20.0
+    circle = PathSpec("circle", center=(0.0, R), radius=R, speed=v, start_angle=-np.pi / 2)
+    got = path_frame_heading(circle, np.asarray(t), np.array([0.0, 1.0, 2.5]))
+    want = -np.pi / 2 + v / R * (t - np.array([0.0, 1.0, 2.5]) / v) + np.pi / 2
+    np.testing.assert_allclose(np.unwrap(got), want, atol=1e-12)
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.5, float("nan"), True, "path"])
+def test_slot_frame_path_must_be_a_weight(value):
+    with pytest.raises(ValueError, match="slot_frame_path"):
+        FormationParams(slot_frame_path=value)

@@ -37,3 +37,20 @@ def test_lagcomp_from_the_observation_is_the_envs_lagcomp_base():
         ref.step({k: np.zeros(2) for k in ref.agents})
         # the observation is float32: the two agree to its rounding, not bit for bit
         np.testing.assert_allclose(env.world_state.robots, ref.world_state.robots, atol=1e-4)
+
+
+def test_discordant_pairs_count_only_resolved_pairs_without_a_collision_trade_off():
+    def pol(rms, ret, collision=0.0):
+        return {"rms": list(rms), "return": [ret] * len(rms),
+                "terms": {"collision": [collision] * len(rms), "overlap": [0.0] * len(rms)}}
+
+    good, bad = [1.0, 1.1, 0.9, 1.0], [2.0, 2.1, 1.9, 2.0]
+    res = {"policies": {"a": pol(good, -100.0), "b": pol(bad, -50.0)}}
+    assert rr.discordant_pairs(res) == ([("a", "b")], 1)  # lower error, lower return
+    res = {"policies": {"a": pol(good, -50.0), "b": pol(bad, -200.0, collision=-30.0)}}
+    assert rr.discordant_pairs(res) == ([], 1)  # ordered as the error (the better: no collision)
+    res = {"policies": {"a": pol(good, -100.0, collision=-30.0), "b": pol(bad, -50.0)}}
+    assert rr.discordant_pairs(res) == ([], 0)  # lower error but more collisions: a trade-off
+    noisy = {"policies": {"a": pol([1.0, 3.0, 1.0, 3.0], -100.0), "b": pol([2.2, 2.0, 2.2, 2.0],
+                                                                              -50.0)}}
+    assert rr.discordant_pairs(noisy) == ([], 0)  # 2.0 vs 2.1: not 10 % apart
