@@ -188,12 +188,22 @@ def test_loosen_signal_sees_an_obstacle_beside_the_convoy_where_the_wings_would_
     assert world.loosen_signal(world.reset(arrow, np.random.default_rng(0)), arrow) == 0.0
 
 
+def _evaluate_with(monkeypatch, member, base, group: str, **fields):
+    """``pf.evaluate(member)``'s row under the preset ``base`` with ``fields`` of its ``group``
+    (controller, field, switching, formation) replaced, for the rest of the test."""
+    import dataclasses
+
+    from carformation_env import presets
+
+    changed = dataclasses.replace(getattr(base, group), **fields)
+    monkeypatch.setitem(presets.PRESETS, base.name, dataclasses.replace(base, **{group: changed}))
+    return pf.evaluate(member)[0]
+
+
 def test_robot_spring_keeps_bodies_apart_on_a_12_m_circle(monkeypatch):
     """``FieldParams.k_p`` = 20 N m (deviation 41): on a 12 m circle at 0.5 m/s with an obstacle
     0.25 m outside the path where the leader is at 20 s, the wing robots converging in the
     arrowhead -> convoy blend overlapped with Table 1's 3 N m; with 20 they keep apart."""
-    import dataclasses
-
     from carformation_env import presets
     from carformation_env.scenario import ObstacleSpec
 
@@ -206,9 +216,7 @@ def test_robot_spring_keeps_bodies_apart_on_a_12_m_circle(monkeypatch):
     pre = presets.get_preset()
     assert pre.field.k_p == 20.0
     met = pf.evaluate(member)[0]
-    monkeypatch.setitem(presets.PRESETS, pre.name, dataclasses.replace(
-        pre, field=dataclasses.replace(pre.field, k_p=3.0)))
-    weak = pf.evaluate(member)[0]
+    weak = _evaluate_with(monkeypatch, member, pre, "field", k_p=3.0)
     assert weak["body_overlap_steps"] > 0 and weak["min_center_distance_m"] < 0.3
     assert met["body_overlap_steps"] == 0 and met["min_center_distance_m"] > 0.3
     assert met["all_claims_met"]
@@ -368,8 +376,6 @@ def test_slot_frame_lets_twelve_robots_settle(monkeypatch):
     obstacle 0.1 m left of the path (a stress family member) settle within 30 s of the last
     switch; with each slot turned by its predecessor's heading alone (eq (19)/(20), w = 0) the
     heading swings passed down the chain keep the rear robots off their slots for longer."""
-    import dataclasses
-
     from baselines import stress_family as sf
     from carformation_env import presets
 
@@ -378,9 +384,7 @@ def test_slot_frame_lets_twelve_robots_settle(monkeypatch):
     pre = presets.get_preset()
     assert pre.formation.slot_frame_path == 0.5
     met = pf.evaluate(member)[0]
-    monkeypatch.setitem(presets.PRESETS, pre.name, dataclasses.replace(
-        pre, formation=dataclasses.replace(pre.formation, slot_frame_path=0.0)))
-    slow = pf.evaluate(member)[0]
+    slow = _evaluate_with(monkeypatch, member, pre, "formation", slot_frame_path=0.0)
     assert met["all_claims_met"]
     assert not slow["claims"]["errors_settle_within_30s"]
     late = slow["settle_after_last_switch_s"]
