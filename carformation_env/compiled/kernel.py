@@ -5,12 +5,15 @@ One step is the phases of ``world.step_and_command``, in its order:
 1. per robot: actuator chain (eq 13, eq 14-15, erratum 16), integration (RK4 or Euler,
    substeps), phi clamp;
 2. per environment: formation switching on the pre-step signal (section 7, hysteresis, dwell,
-   or the scenario's schedule) with the leader-progress blend clock;
+   or the scenario's schedule) with the leader-progress blend clock; then the leader's reference
+   time and its path there at the new state (:func:`env_reference`: phases 3 and 5 need it for
+   the slots' path frame);
 3. per robot: re-anchoring of the slots on the new predecessors where the formation changed;
 4. per environment: obstacle motion (constant velocity or a path) to t + dt;
-5. per robot: centre velocity and measured acceleration at the new state;
-6. per environment: the leader's path at t + dt, the blend rate and progress q; and, for large
-   formations, the cell lists of the robots;
+5. per robot: centre velocity and measured acceleration at the new state, and the path heading
+   its slot's frame is turned towards (``FormationParams.slot_frame_path``);
+6. per environment: the blend rate and progress q, the path's steady turning rate; and, for
+   large formations, the cell lists of the robots;
 7. per robot: contact reports (body overlap, nearest robot, obstacle clearance), the slot and
    formation error, the potential field (eq 21, corrected) and the tracking command (eq 8-10);
 8. per environment: the switching signal of the new state.
