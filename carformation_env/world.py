@@ -510,13 +510,14 @@ def _switch_state(state: WorldState) -> SwitchState:
                        np.asarray(state.blend_elapsed))
 
 
-def _slot_frame(c: ScenarioConstants, t_ref, mode):
+def _slot_frame(c: ScenarioConstants, t_ref, mode, velocity=None):
     """The path headings ``(..., N)`` that the slots' frames are turned towards, with the
-    leader's reference at time ``t_ref`` (``formations.path_frame_heading``), or None with
-    ``FormationParams.slot_frame_path`` 0 (each predecessor's measured body angle, eq (19)/(20))."""
+    leader's reference at time ``t_ref`` (``formations.path_frame_heading``; ``velocity``: the
+    path's there, if at hand), or None with ``FormationParams.slot_frame_path`` 0 (each
+    predecessor's measured body angle, eq (19)/(20))."""
     if c.preset.formation.slot_frame_path == 0:
         return None
-    return path_frame_heading(c.scenario.leader_path, t_ref, c.frame_lag[mode])
+    return path_frame_heading(c.scenario.leader_path, t_ref, c.frame_lag[mode], velocity)
 
 
 def _slot_targets(c: ScenarioConstants, robots, mode, blend_offset, blend_elapsed, rate=1.0,
@@ -673,7 +674,7 @@ def scripted_command(state: WorldState, scenario: Scenario, neighbors=None, rng=
     noise = sensor_noise(state, scenario, rng, constants=c)
     slot, vd, ad, meas = _slot_targets(c, robots, state.mode, state.blend_offset,
                                        state.blend_elapsed, rate, vel, acc, noise,
-                                       _slot_frame(c, t_ref, state.mode))
+                                       _slot_frame(c, t_ref, state.mode, lv))
     if pre.controller.path_rate_feedforward > 0:  # the formation turning with the path
         steady = steady_path_rate(scenario.leader_path, t_ref,
                                   pre.controller.path_rate_window)

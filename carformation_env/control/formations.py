@@ -274,15 +274,15 @@ def frame_lags(table: FormationTable) -> np.ndarray:
     return np.where(pred < 0, 0.0, -0.5 * (x[np.maximum(pred, 0)] + x))
 
 
-def path_frame_heading(path: PathSpec, t_ref, lag) -> np.ndarray:
+def path_frame_heading(path: PathSpec, t_ref, lag, velocity=None) -> np.ndarray:
     """``(..., N)`` [rad]: the heading of the leader's ``path`` at ``t_ref - lag / |v(t_ref)|``
     (``t_ref (...)`` the leader reference's time, ``lag (..., N)`` [m] from :func:`frame_lags`,
     ``|v|`` the path's speed there): where a formation moving rigidly along the path has each
     link's midpoint: the heading each slot's frame is turned towards by
     ``FormationParams.slot_frame_path`` (deviation 42); on a straight path the path's one
-    heading."""
+    heading. ``velocity (..., 2)``: the path's velocity at ``t_ref``, if at hand."""
     t_ref = np.asarray(t_ref, dtype=np.float64)
-    v0 = path_eval(path, t_ref)[1]
+    v0 = np.asarray(path_eval(path, t_ref)[1] if velocity is None else velocity)
     speed = np.maximum(np.hypot(v0[..., 0], v0[..., 1]), SPEED_FLOOR)
     v = path_eval(path, t_ref[..., None] - np.asarray(lag) / speed[..., None])[1]
     return np.arctan2(v[..., 1], v[..., 0])

@@ -144,3 +144,12 @@ def test_path_frame_heading_is_the_path_heading_that_far_back():
 def test_slot_frame_path_must_be_a_weight(value):
     with pytest.raises(ValueError, match="slot_frame_path"):
         FormationParams(slot_frame_path=value)
+
+
+def test_path_frame_heading_takes_the_velocity_at_hand():
+    from carformation_env.control.paths import path_eval
+
+    path = PathSpec("sinusoid", heading=0.2, speed=0.5, amplitude=1.0, period=20.0)
+    t, lag = np.array([3.0, 7.5]), np.array([[0.5, 1.5], [0.0, 2.0]])
+    given = path_frame_heading(path, t, lag, path_eval(path, t)[1])
+    np.testing.assert_array_equal(given, path_frame_heading(path, t, lag))
