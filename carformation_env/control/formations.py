@@ -260,6 +260,10 @@ def chain_sums(values, predecessor) -> np.ndarray:
     return off
 
 
+SPEED_FLOOR = 1e-3
+"""[m/s], the path speed below which :func:`path_frame_heading` takes the lag at this speed."""
+
+
 def frame_lags(table: FormationTable) -> np.ndarray:
     """``([M,] N)`` [m]: how far behind the leader, along its path, the rigid formation puts the
     midpoint between each follower's predecessor and its slot (0 for the leader), for
@@ -287,6 +291,3 @@ def path_frame_heading(path: PathSpec, t_ref, lag, velocity=None) -> np.ndarray:
     v = path_eval(path, t_ref[..., None] - np.asarray(lag) / speed[..., None])[1]
     return np.arctan2(v[..., 1], v[..., 0])
 
-
-SPEED_FLOOR = 1e-3
-"""[m/s], the path speed below which :func:`path_frame_heading` takes the lag at this speed."""
